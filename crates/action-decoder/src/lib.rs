@@ -1,0 +1,147 @@
+//! The action policy of the Skill-Action architecture, `P(a_t | s_t, o_hat_t)` (paper §3.3,
+//! Eq. 13-14): one FFN decoder shared by every skill, fed the state and the active skill's
+//! context vector.
+//!
+//! Heads: [`ActionHead::Gaussian`] (continuous; mean `tanh(Linear(h))`, state-independent std
+//! `softplus(param)` as in every baseline) and [`ActionHead::Categorical`] (discrete logits).
+//!
+//! ```
+//! use burn::tensor::{Device, Tensor};
+//! use sa_action_decoder::{ActionDecoderConfig, ActionDist, ActionHead};
+//!
+//! let device = Device::flex();
+//! let decoder = ActionDecoderConfig::new(3, 40, ActionHead::Gaussian { dim: 1 }).init(&device);
+//! let dist = decoder.forward(Tensor::zeros([5, 3], &device), Tensor::zeros([5, 40], &device));
+//! match dist {
+//!     ActionDist::Gaussian(g) => assert_eq!(g.mean.dims(), [5, 1]),
+//!     ActionDist::Categorical(_) => unreachable!(),
+//! }
+//! ```
+
+use burn::config::Config;
+use burn::module::{Module, Param};
+use burn::nn::Linear;
+use burn::tensor::activation::softplus;
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use sa_core::distributions::{CategoricalTensor, DiagGaussianTensor};
+use sa_core::nn::{Activation, Init, Mlp, linear};
+use sa_core::rng::{Rng, seeded};
+
+/// The output distribution of the decoder.
+#[derive(Config, Debug, Copy, PartialEq)]
+pub enum ActionHead {
+    /// A diagonal Gaussian over `dim` continuous actions.
+    Gaussian { dim: usize },
+    /// A categorical distribution over `n` discrete actions.
+    Categorical { n: usize },
+}
+
+impl ActionHead {
+    pub fn output_dim(&self) -> usize {
+        match *self {
+            ActionHead::Gaussian { dim } => dim,
+            ActionHead::Categorical { n } => n,
+        }
+    }
+}
+
+#[derive(Config, Debug)]
+pub struct ActionDecoderConfig {
+    pub obs_dim: usize,
+    /// Size of the skill context vector `E`.
+    pub embed_dim: usize,
+    pub head: ActionHead,
+    #[config(default = "vec![64, 64]")]
+    pub hidden: Vec<usize>,
+    /// Initial value of the std parameter before softplus (0 gives std 0.693, as DAC).
+    #[config(default = 0.0)]
+    pub std_init: f64,
+    #[config(default = 0)]
+    pub seed: u64,
+}
+
+/// `FFN(concat[s_t, o_hat_t])` with a Gaussian or categorical head.
+#[derive(Module, Debug)]
+pub struct ActionDecoder {
+    pub body: Mlp,
+    /// Gaussian mean (before tanh) or categorical logits.
+    pub out: Linear,
+    /// Gaussian only: `std = softplus(std_param)`, `[A]`.
+    pub std_param: Option<Param<Tensor<1>>>,
+}
+
+/// The decoded distribution over actions.
+#[derive(Debug, Clone)]
+pub enum ActionDist {
+    Gaussian(DiagGaussianTensor),
+    Categorical(CategoricalTensor),
+}
+
+impl ActionDist {
+    /// `log P(a | s, o_hat)`, `[B]`. Continuous actions `[B, A]`; discrete: `[B, 1]` holding
+    /// class indices as floats.
+    pub fn log_prob(&self, actions: Tensor<2>) -> Tensor<1> {
+        match self {
+            ActionDist::Gaussian(g) => g.log_prob(actions),
+            ActionDist::Categorical(c) => {
+                let [b, _] = actions.dims();
+                c.log_prob(actions.reshape([b]).int())
+            }
+        }
+    }
+
+    pub fn entropy(&self) -> Tensor<1> {
+        match self {
+            ActionDist::Gaussian(g) => g.entropy(),
+            ActionDist::Categorical(c) => c.entropy(),
+        }
+    }
+}
+
+impl ActionDecoderConfig {
+    pub fn init(&self, device: &Device) -> ActionDecoder {
+        self.init_with(&mut seeded(self.seed, 0xdec0), device)
+    }
+
+    pub fn init_with(&self, rng: &mut Rng, device: &Device) -> ActionDecoder {
+        let init = Init::TorchDefault;
+        let mut sizes = vec![self.obs_dim + self.embed_dim];
+        sizes.extend(&self.hidden);
+        let last = *sizes.last().unwrap_or(&0);
+        let out = linear(last, self.head.output_dim(), init, rng, device);
+        let std_param = match self.head {
+            ActionHead::Gaussian { dim } => Some(Param::from_data(
+                TensorData::new(vec![self.std_init as f32; dim], [dim]),
+                device,
+            )),
+            ActionHead::Categorical { .. } => None,
+        };
+        ActionDecoder {
+            body: Mlp::new(&sizes, Activation::Relu, init, rng, device),
+            out,
+            std_param,
+        }
+    }
+}
+
+impl ActionDecoder {
+    /// Eq. 13-14: the action distribution for `obs [B, S]` and skill contexts `[B, E]`.
+    pub fn forward(&self, obs: Tensor<2>, context: Tensor<2>) -> ActionDist {
+        let h = self.body.forward(Tensor::cat(vec![obs, context], 1));
+        let out = self.out.forward(h);
+        match &self.std_param {
+            Some(p) => {
+                let a = p.shape()[0];
+                let std = softplus(p.val(), 1.0).reshape([1, a]);
+                ActionDist::Gaussian(DiagGaussianTensor::new(out.tanh(), std))
+            }
+            None => ActionDist::Categorical(CategoricalTensor::from_logits(out)),
+        }
+    }
+
+    /// Class indices `[B]` as an int tensor, for discrete heads.
+    pub fn classes(actions: Tensor<2>) -> Tensor<1, Int> {
+        let [b, _] = actions.dims();
+        actions.reshape([b]).int()
+    }
+}

@@ -1,0 +1,139 @@
+//! Small network building blocks on burn with explicit, seeded initialisation.
+//!
+//! Weights are drawn on the CPU from our own [`Rng`], so the same seed gives the same network
+//! whatever the backend.
+
+use crate::rng::{Rng, standard_normal, uniform};
+use burn::module::{Module, Param};
+use burn::nn::Linear;
+use burn::tensor::{Device, Tensor, TensorData};
+
+/// How a linear layer's weights are initialised.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Init {
+    /// PyTorch's `nn.Linear` default: weight and bias `U(-1/sqrt(fan_in), 1/sqrt(fan_in))`.
+    TorchDefault,
+    /// Orthogonal weights times `gain`, zero bias (DAC's `layer_init(w_scale)`).
+    Orthogonal { gain: f64 },
+}
+
+/// A `d_in -> d_out` linear layer (burn stores the weight as `[d_in, d_out]`).
+pub fn linear(d_in: usize, d_out: usize, init: Init, rng: &mut Rng, device: &Device) -> Linear {
+    let (w, b): (Vec<f32>, Vec<f32>) = match init {
+        Init::TorchDefault => {
+            let k = 1.0 / (d_in as f64).sqrt();
+            let w = (0..d_in * d_out)
+                .map(|_| uniform(rng, -k, k) as f32)
+                .collect();
+            let b = (0..d_out).map(|_| uniform(rng, -k, k) as f32).collect();
+            (w, b)
+        }
+        Init::Orthogonal { gain } => {
+            // PyTorch's orthogonal_ on the [out, in] weight, then transposed to burn's [in, out].
+            let w_torch = orthogonal(d_out, d_in, rng);
+            let mut w = vec![0f32; d_in * d_out];
+            for o in 0..d_out {
+                for i in 0..d_in {
+                    w[i * d_out + o] = (gain * w_torch[o * d_in + i]) as f32;
+                }
+            }
+            (w, vec![0.0; d_out])
+        }
+    };
+    Linear {
+        weight: Param::from_data(TensorData::new(w, [d_in, d_out]), device),
+        bias: Some(Param::from_data(TensorData::new(b, [d_out]), device)),
+    }
+}
+
+/// A `rows x cols` matrix (row-major) with orthonormal rows or columns, whichever are fewer:
+/// QR of a Gaussian matrix with the signs of `diag(R)` folded in (PyTorch's `orthogonal_`).
+pub fn orthogonal(rows: usize, cols: usize, rng: &mut Rng) -> Vec<f64> {
+    let (n, m) = (rows.max(cols), rows.min(cols));
+    // a: n x m, column-major for Gram-Schmidt on columns.
+    let mut a: Vec<Vec<f64>> = (0..m)
+        .map(|_| (0..n).map(|_| standard_normal(rng)).collect())
+        .collect();
+    for j in 0..m {
+        for k in 0..j {
+            let dot: f64 = (0..n).map(|i| a[j][i] * a[k][i]).sum();
+            for i in 0..n {
+                a[j][i] -= dot * a[k][i];
+            }
+        }
+        let norm = a[j].iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
+        // Modified Gram-Schmidt gives R's diagonal positive: the sign fix is the identity.
+        for x in a[j].iter_mut() {
+            *x /= norm;
+        }
+    }
+    let mut out = vec![0.0; rows * cols];
+    for r in 0..rows {
+        for c in 0..cols {
+            // Q is n x m; if rows >= cols the matrix is Q, else Q^T.
+            out[r * cols + c] = if rows >= cols { a[c][r] } else { a[r][c] };
+        }
+    }
+    out
+}
+
+/// Hidden-layer nonlinearity of an [`Mlp`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Activation {
+    Relu,
+    Tanh,
+}
+
+/// `Linear -> act -> Linear -> act ...`: the activation follows every layer, the last one
+/// included (DAC's `FCBody`; the paper's FFN 64-64 with ReLU). Output heads are separate.
+#[derive(Module, Debug)]
+pub struct Mlp {
+    pub layers: Vec<Linear>,
+    #[module(skip)]
+    pub activation: Activation,
+}
+
+impl Mlp {
+    /// `sizes = [d_in, h1, h2, ...]`.
+    pub fn new(
+        sizes: &[usize],
+        activation: Activation,
+        init: Init,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Self {
+        let layers = sizes
+            .windows(2)
+            .map(|w| linear(w[0], w[1], init, rng, device))
+            .collect();
+        Self { layers, activation }
+    }
+
+    pub fn output_dim(&self) -> usize {
+        self.layers.last().map(|l| l.weight.shape()[1]).unwrap_or(0)
+    }
+
+    pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
+        for l in &self.layers {
+            x = l.forward(x);
+            x = match self.activation {
+                Activation::Relu => burn::tensor::activation::relu(x),
+                Activation::Tanh => x.tanh(),
+            };
+        }
+        x
+    }
+}
+
+/// A `[rows, cols]` float tensor from row-major `f32` data.
+pub fn tensor2(data: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(data, [rows, cols]), device)
+}
+
+/// A tensor's values, as `f32`.
+pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data()
+        .convert::<f32>()
+        .try_into_vec::<f32>()
+        .unwrap_or_default()
+}

@@ -1,0 +1,85 @@
+//! The Skill-Action critic (paper §3.2-3.3).
+//!
+//! One network, the skill value `Q_O(s_t, o_hat_t) = FFN(concat[s_t, o_hat_t])` (Eq. 15). The
+//! skill value upon arrival is the expectation of `Q_O` under the skill policy,
+//! `V[s_t, o_hat_{t-1}] = sum_o P(o | s_t, o_hat_{t-1}) Q_O(s_t, W_S[o])` (Eq. 5), evaluated
+//! for all `M` skills at once ([`SkillCritic::q_all`], [`v_arrival`]).
+//!
+//! ```
+//! use burn::tensor::{Device, Tensor};
+//! use sa_critic::{SkillCriticConfig, v_arrival};
+//!
+//! let device = Device::flex();
+//! let critic = SkillCriticConfig::new(3, 40).init(&device);
+//! let obs = Tensor::<2>::zeros([2, 3], &device);
+//! let w_s = Tensor::<2>::ones([4, 40], &device);
+//! let q_o = critic.q_all(obs, w_s);          // [2, 4]: Q_O(s, W_S[o]) for every skill
+//! let probs = Tensor::<2>::full([2, 4], 0.25, &device);
+//! assert_eq!(v_arrival(probs, q_o).dims(), [2]);
+//! ```
+
+use burn::config::Config;
+use burn::module::Module;
+use burn::nn::Linear;
+use burn::tensor::{Device, Tensor};
+use sa_core::nn::{Activation, Init, Mlp, linear};
+use sa_core::rng::{Rng, seeded};
+
+#[derive(Config, Debug)]
+pub struct SkillCriticConfig {
+    pub obs_dim: usize,
+    pub embed_dim: usize,
+    #[config(default = "vec![64, 64]")]
+    pub hidden: Vec<usize>,
+    #[config(default = 0)]
+    pub seed: u64,
+}
+
+/// `Q_O(s, o_hat)`.
+#[derive(Module, Debug)]
+pub struct SkillCritic {
+    pub body: Mlp,
+    pub head: Linear,
+}
+
+impl SkillCriticConfig {
+    pub fn init(&self, device: &Device) -> SkillCritic {
+        self.init_with(&mut seeded(self.seed, 0xc817), device)
+    }
+
+    pub fn init_with(&self, rng: &mut Rng, device: &Device) -> SkillCritic {
+        let init = Init::TorchDefault;
+        let mut sizes = vec![self.obs_dim + self.embed_dim];
+        sizes.extend(&self.hidden);
+        let last = *sizes.last().unwrap_or(&0);
+        SkillCritic {
+            body: Mlp::new(&sizes, Activation::Relu, init, rng, device),
+            head: linear(last, 1, init, rng, device),
+        }
+    }
+}
+
+impl SkillCritic {
+    /// Eq. 15: `Q_O(s, o_hat)` for `obs [B, S]`, `context [B, E]`: `[B]`.
+    pub fn forward(&self, obs: Tensor<2>, context: Tensor<2>) -> Tensor<1> {
+        let [b, _] = obs.dims();
+        let h = self.body.forward(Tensor::cat(vec![obs, context], 1));
+        self.head.forward(h).reshape([b])
+    }
+
+    /// `Q_O(s_b, W_S[o])` for every sample and every skill: `[B, M]`.
+    pub fn q_all(&self, obs: Tensor<2>, w_s: Tensor<2>) -> Tensor<2> {
+        let [b, s] = obs.dims();
+        let [m, e] = w_s.dims();
+        let obs = obs.reshape([b, 1, s]).expand([b, m, s]).reshape([b * m, s]);
+        let ctx = w_s.reshape([1, m, e]).expand([b, m, e]).reshape([b * m, e]);
+        self.forward(obs, ctx).reshape([b, m])
+    }
+}
+
+/// Eq. 5: the skill value upon arrival `V[s, o_hat_prev] = sum_o P(o | s, o_hat_prev) Q_O(s, o)`
+/// from `probs [B, M]` and `q_o [B, M]`: `[B]`.
+pub fn v_arrival(probs: Tensor<2>, q_o: Tensor<2>) -> Tensor<1> {
+    let [b, _] = probs.dims();
+    (probs * q_o).sum_dim(1).reshape([b])
+}

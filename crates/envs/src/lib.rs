@@ -1,0 +1,92 @@
+//! Environments for the skill-action workspace, behind [`sa_core::Env`].
+//!
+//! For now the dependency-free classic-control tasks: [`Pendulum`] (`Pendulum-v1`,
+//! continuous) and [`CartPole`] (`CartPole-v1`, discrete), both exactly as Gymnasium defines
+//! them. [`make`] builds a registered env with its time limit; [`registry`] lists them.
+//! This crate does not depend on burn.
+//!
+//! ```
+//! use sa_core::Env;
+//!
+//! let mut env = sa_envs::make("Pendulum-v1").unwrap();
+//! let obs = env.reset(Some(42));
+//! assert_eq!(obs.len(), 3);
+//! let mut steps = 0;
+//! loop {
+//!     let s = env.step(&[0.0]).unwrap();
+//!     steps += 1;
+//!     if s.terminated || s.truncated { break; }
+//! }
+//! assert_eq!(steps, 200);
+//! assert!(sa_envs::make("Pendulum-v0").unwrap_err().to_string().contains("Pendulum-v1"));
+//! ```
+
+mod cartpole;
+mod pendulum;
+
+pub use cartpole::CartPole;
+pub use pendulum::{Pendulum, angle_normalize};
+
+use sa_core::{Env, TimeLimit};
+
+/// A registered environment: its id and how to build it.
+pub struct EnvSpec {
+    pub id: &'static str,
+    pub description: &'static str,
+    build: fn() -> Box<dyn Env>,
+}
+
+impl EnvSpec {
+    /// Build the env wrapped in its registered time limit.
+    pub fn make(&self) -> Box<dyn Env> {
+        (self.build)()
+    }
+}
+
+fn with_limit<E: Env + 'static>(env: E) -> Box<dyn Env> {
+    match env.max_episode_steps() {
+        Some(n) => Box::new(TimeLimit::new(env, n)),
+        None => Box::new(env),
+    }
+}
+
+/// Every environment this crate provides.
+pub fn registry() -> &'static [EnvSpec] {
+    static REGISTRY: [EnvSpec; 2] = [
+        EnvSpec {
+            id: "Pendulum-v1",
+            description: "classic control, continuous torque, 200-step limit",
+            build: || with_limit(Pendulum::new()),
+        },
+        EnvSpec {
+            id: "CartPole-v1",
+            description: "classic control, 2 discrete actions, 500-step limit",
+            build: || with_limit(CartPole::new()),
+        },
+    ];
+    &REGISTRY
+}
+
+/// An env id that is not registered.
+#[derive(Debug, thiserror::Error, PartialEq)]
+#[error("unknown env id `{id}`; known ids: {known}")]
+pub struct UnknownEnv {
+    pub id: String,
+    pub known: String,
+}
+
+/// Build a registered env (with its time limit) by id.
+pub fn make(id: &str) -> Result<Box<dyn Env>, UnknownEnv> {
+    registry()
+        .iter()
+        .find(|s| s.id == id)
+        .map(EnvSpec::make)
+        .ok_or_else(|| UnknownEnv {
+            id: id.to_string(),
+            known: registry()
+                .iter()
+                .map(|s| s.id)
+                .collect::<Vec<_>>()
+                .join(", "),
+        })
+}

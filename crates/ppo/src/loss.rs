@@ -1,0 +1,35 @@
+//! The PPO clipped surrogate objective (Schulman et al. 2017, Eq. 7).
+
+use burn::Tensor;
+
+/// The clipped surrogate loss and its diagnostics, all scalar tensors (`[1]`).
+pub struct Surrogate {
+    /// `-E[min(rho A, clip(rho, 1 - eps, 1 + eps) A)]`.
+    pub loss: Tensor<1>,
+    /// `E[(rho - 1) - ln rho]` (the low-variance estimator CleanRL logs as `approx_kl`).
+    pub approx_kl: Tensor<1>,
+    /// Fraction of samples where `|rho - 1| > eps`.
+    pub clipfrac: Tensor<1>,
+}
+
+/// `new_logp`, `old_logp`, `adv`: `[B]`. `old_logp` and `adv` carry no gradient.
+pub fn clipped_surrogate(
+    new_logp: Tensor<1>,
+    old_logp: Tensor<1>,
+    adv: Tensor<1>,
+    clip: f64,
+) -> Surrogate {
+    let log_ratio = new_logp - old_logp;
+    let ratio = log_ratio.clone().exp();
+    let unclipped = ratio.clone() * adv.clone();
+    let clipped = ratio.clone().clamp(1.0 - clip, 1.0 + clip) * adv;
+    let loss = unclipped.min_pair(clipped).mean().neg();
+    let ratio_d = ratio.detach();
+    let approx_kl = ((ratio_d.clone() - 1.0) - log_ratio.detach()).mean();
+    let clipfrac = (ratio_d - 1.0).abs().greater_elem(clip).float().mean();
+    Surrogate {
+        loss,
+        approx_kl,
+        clipfrac,
+    }
+}

@@ -1,0 +1,51 @@
+//! The Skill-Action (SA) agent (Algorithm 1 of the paper, A.7), trained by PPO.
+//!
+//! This crate is all a user needs to depend on to get SA: it re-exports the skill policy
+//! ([`skill_policy`]), the action decoder ([`action_decoder`]), the critic ([`critic`]) and the
+//! PPO machinery ([`ppo`]), and composes them into [`SaAgent`]:
+//!
+//! * rollouts sample `o_t ~ P(o_t | s_t, o_hat_{t-1})` (Eq. 10-12), then
+//!   `a_t ~ P(a_t | s_t, o_hat_t)` (Eq. 13-14) on the `valid()` copy of the networks;
+//! * two advantages by GAE: `A^O` from the skill value upon arrival `V[s_t, o_hat_{t-1}]`
+//!   (Eq. 5) and `A^A` from `Q_O[s_t, o_hat_t]` (Eq. 15) (Algorithm 1, lines 19-20);
+//! * one loss per minibatch: PPO-clip on the skill policy with `A^O`, PPO-clip on the action
+//!   policy with `A^A` at the stored skill, `1/2 (Q_O - R)^2`, skill entropy 0.01
+//!   ([`loss::sa_loss`]).
+//!
+//! ```
+//! use burn::tensor::Device;
+//! use sa_core::{Env, ObsNormalizer, rng::seeded};
+//! use sa_ppo::{Agent, Outcome, PpoConfig};
+//! use skill_action::{SaAgent, SaConfig};
+//!
+//! let mut env = sa_envs::make("Pendulum-v1").unwrap();
+//! let ppo = PpoConfig { rollout_length: 64, minibatch_size: 32, epochs: 1, ..Default::default() };
+//! let mut rng = seeded(1, 0);
+//! let mut agent = SaAgent::new(3, env.action_space().clone(), SaConfig::default(), ppo,
+//!                              &mut rng, &Device::flex());
+//! let mut norm = ObsNormalizer::new(3);
+//! let mut obs = norm.observe(&env.reset(Some(1)));
+//! while !agent.rollout_full() {
+//!     let action = agent.act(&obs, &mut rng);
+//!     let step = env.step(&action).unwrap();
+//!     obs = norm.observe(&step.obs);
+//!     agent.record(&Outcome { rewards: &[step.reward], terminated: &[step.terminated],
+//!                             truncated: &[step.truncated], final_obs: &[None] });
+//! }
+//! let metrics = agent.update(&obs, &mut rng).unwrap();
+//! assert!(metrics.iter().any(|(k, _)| k == "losses/value_loss"));
+//! ```
+
+mod agent;
+mod config;
+pub mod loss;
+mod net;
+
+pub use agent::SaAgent;
+pub use config::SaConfig;
+pub use net::SaNet;
+
+pub use sa_action_decoder as action_decoder;
+pub use sa_critic as critic;
+pub use sa_ppo as ppo;
+pub use sa_skill_policy as skill_policy;

@@ -1,0 +1,319 @@
+//! Running the grid of training runs as child processes, `jobs` at a time,
+//! and keeping `manifest.json` up to date.
+
+use std::collections::VecDeque;
+use std::fs::{self, OpenOptions};
+use std::io::{IsTerminal, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::sync::{Mutex, mpsc};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, Result, anyhow, bail};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::Serialize;
+
+use crate::fsutil::{tail, write_atomic};
+use crate::runs::{self, RunSpec};
+
+/// Lines of a failed run's log shown on the terminal.
+const LOG_TAIL_LINES: usize = 20;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RunState {
+    Pending,
+    Running,
+    Finished,
+    Failed,
+}
+
+#[derive(Debug, Serialize)]
+struct ManifestEntry {
+    name: String,
+    algo: String,
+    env: String,
+    seed: u64,
+    state: RunState,
+}
+
+#[derive(Debug, Serialize)]
+struct Manifest<'a> {
+    scale: &'a str,
+    steps: u64,
+    runs: &'a [ManifestEntry],
+}
+
+/// What the grid needs to know.
+pub struct GridConfig<'a> {
+    pub sa_bin: &'a Path,
+    pub scale: &'a str,
+    pub steps: u64,
+    pub jobs: usize,
+    pub out_dir: &'a Path,
+}
+
+/// The result of running the grid.
+#[derive(Debug)]
+pub struct GridOutcome {
+    pub wall_time: Duration,
+    /// Environment steps run by this invocation: `steps` per successful run,
+    /// less what a resumed run had already logged.
+    pub env_steps: u64,
+    /// Runs that were finished before this invocation.
+    pub skipped: usize,
+    /// Names of runs that failed.
+    pub failed: Vec<String>,
+    /// Runs whose state is finished now.
+    pub finished: Vec<RunSpec>,
+}
+
+pub fn runs_dir(out_dir: &Path) -> PathBuf {
+    out_dir.join("runs")
+}
+
+enum Event {
+    Started(usize),
+    Done(usize, Result<u64>, Duration),
+}
+
+/// Runs every run of `specs` that is not finished yet.
+pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
+    let runs_dir = runs_dir(cfg.out_dir);
+    fs::create_dir_all(&runs_dir)
+        .with_context(|| format!("cannot create {}", runs_dir.display()))?;
+
+    let mut entries: Vec<ManifestEntry> = specs
+        .iter()
+        .map(|s| {
+            let name = s.name();
+            let state = if runs::is_finished(&runs_dir.join(&name)) {
+                RunState::Finished
+            } else {
+                RunState::Pending
+            };
+            ManifestEntry {
+                name,
+                algo: s.algo.clone(),
+                env: s.env.clone(),
+                seed: s.seed,
+                state,
+            }
+        })
+        .collect();
+    let todo: VecDeque<usize> = (0..specs.len())
+        .filter(|&i| entries[i].state == RunState::Pending)
+        .collect();
+    let skipped = specs.len() - todo.len();
+    if skipped > 0 {
+        eprintln!(
+            "{skipped} of {} runs already finished; skipping them",
+            specs.len()
+        );
+    }
+    let manifest_path = cfg.out_dir.join("manifest.json");
+    write_manifest(&manifest_path, cfg, &entries)?;
+
+    let total = todo.len();
+    let progress = Progress::new(total as u64);
+    let start = Instant::now();
+    let mut env_steps = 0u64;
+    let mut failed = Vec::new();
+    let mut manifest_error: Option<anyhow::Error> = None;
+
+    let queue = Mutex::new(todo);
+    let (tx, rx) = mpsc::channel::<Event>();
+    std::thread::scope(|scope| {
+        for _ in 0..cfg.jobs.min(total) {
+            let tx = tx.clone();
+            let queue = &queue;
+            let runs_dir = &runs_dir;
+            scope.spawn(move || {
+                loop {
+                    let next = queue.lock().unwrap_or_else(|e| e.into_inner()).pop_front();
+                    let Some(i) = next else { break };
+                    if tx.send(Event::Started(i)).is_err() {
+                        break;
+                    }
+                    let t0 = Instant::now();
+                    let result = run_one(cfg, runs_dir, &specs[i]);
+                    if tx.send(Event::Done(i, result, t0.elapsed())).is_err() {
+                        break;
+                    }
+                }
+            });
+        }
+        drop(tx);
+
+        let mut done = 0;
+        for event in rx {
+            match event {
+                Event::Started(i) => {
+                    entries[i].state = RunState::Running;
+                    progress.message(&format!("running {}", entries[i].name));
+                }
+                Event::Done(i, result, took) => {
+                    done += 1;
+                    let name = entries[i].name.clone();
+                    match result {
+                        Ok(steps) => {
+                            entries[i].state = RunState::Finished;
+                            env_steps += steps;
+                            let rate = steps as f64 / took.as_secs_f64().max(1e-9);
+                            progress.line(&format!(
+                                "[{done}/{total}] finished {name} in {:.1} s ({rate:.0} env-steps/s)",
+                                took.as_secs_f64()
+                            ));
+                        }
+                        Err(e) => {
+                            entries[i].state = RunState::Failed;
+                            let log = log_path(&runs_dir, &name);
+                            progress.line(&format!(
+                                "[{done}/{total}] FAILED {name}: {e:#}\n--- last {LOG_TAIL_LINES} lines of {} ---\n{}\n---",
+                                log.display(),
+                                tail(&log, LOG_TAIL_LINES)
+                            ));
+                            failed.push(name);
+                        }
+                    }
+                    progress.inc();
+                    if let Err(e) = write_manifest(&manifest_path, cfg, &entries) {
+                        manifest_error.get_or_insert(e);
+                    }
+                }
+            }
+        }
+    });
+    progress.finish();
+    if let Some(e) = manifest_error {
+        return Err(e);
+    }
+
+    let finished = specs
+        .iter()
+        .zip(&entries)
+        .filter(|(_, e)| e.state == RunState::Finished)
+        .map(|(s, _)| s.clone())
+        .collect();
+    Ok(GridOutcome {
+        wall_time: start.elapsed(),
+        env_steps,
+        skipped,
+        failed,
+        finished,
+    })
+}
+
+fn log_path(runs_dir: &Path, name: &str) -> PathBuf {
+    runs_dir.join(format!("{name}.log"))
+}
+
+fn write_manifest(path: &Path, cfg: &GridConfig, entries: &[ManifestEntry]) -> Result<()> {
+    let manifest = Manifest {
+        scale: cfg.scale,
+        steps: cfg.steps,
+        runs: entries,
+    };
+    let json = serde_json::to_string_pretty(&manifest).context("cannot serialise the manifest")?;
+    write_atomic(path, json.as_bytes())
+}
+
+/// Runs one training run to completion; returns the environment steps it ran.
+fn run_one(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> Result<u64> {
+    let name = spec.name();
+    let run_dir = runs_dir.join(&name);
+    let resume = run_dir.exists();
+    let already = if resume {
+        runs::max_global_step(&runs::metrics_path(&run_dir)).unwrap_or(0)
+    } else {
+        0
+    };
+
+    let mut cmd = Command::new(cfg.sa_bin);
+    cmd.arg("train")
+        .args(["--algo", &spec.algo, "--env", &spec.env])
+        .args(["--steps", &cfg.steps.to_string()])
+        .args(["--seed", &spec.seed.to_string()])
+        .arg("--out")
+        .arg(&run_dir);
+    if resume {
+        cmd.arg("--resume");
+    }
+    cmd.env("RAYON_NUM_THREADS", "1").stdin(Stdio::null());
+
+    let log = log_path(runs_dir, &name);
+    let mut out = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&log)
+        .with_context(|| format!("cannot open the log {}", log.display()))?;
+    let now = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    writeln!(out, "=== xtask: starting at unix time {now}: {cmd:?}")
+        .with_context(|| format!("cannot write the log {}", log.display()))?;
+    let err = out
+        .try_clone()
+        .with_context(|| format!("cannot reopen the log {}", log.display()))?;
+    let status = cmd
+        .stdout(out)
+        .stderr(err)
+        .status()
+        .with_context(|| format!("cannot start {}", cfg.sa_bin.display()))?;
+    if !status.success() {
+        bail!("`sa train` exited with {status}");
+    }
+    if !runs::is_finished(&run_dir) {
+        return Err(anyhow!(
+            "`sa train` exited successfully but {} does not say \"state\": \"finished\"",
+            runs::status_path(&run_dir).display()
+        ));
+    }
+    Ok(cfg.steps.saturating_sub(already))
+}
+
+/// Progress output: an indicatif bar when stderr is a terminal, plain lines otherwise.
+struct Progress {
+    bar: Option<ProgressBar>,
+}
+
+impl Progress {
+    fn new(total: u64) -> Self {
+        let bar = (std::io::stderr().is_terminal() && total > 0).then(|| {
+            let bar = ProgressBar::new(total);
+            if let Ok(style) =
+                ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} runs  {msg}")
+            {
+                bar.set_style(style.progress_chars("=> "));
+            }
+            bar.enable_steady_tick(Duration::from_millis(500));
+            bar
+        });
+        Progress { bar }
+    }
+
+    fn line(&self, text: &str) {
+        match &self.bar {
+            Some(bar) => bar.println(text),
+            None => eprintln!("{text}"),
+        }
+    }
+
+    fn message(&self, text: &str) {
+        if let Some(bar) = &self.bar {
+            bar.set_message(text.to_owned());
+        }
+    }
+
+    fn inc(&self) {
+        if let Some(bar) = &self.bar {
+            bar.inc(1);
+        }
+    }
+
+    fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish_and_clear();
+        }
+    }
+}

@@ -1,0 +1,245 @@
+//! Learning-curve figures: one per environment, as PNG and SVG.
+
+use std::path::Path;
+use std::sync::OnceLock;
+
+use anyhow::{Result, anyhow};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::{FontStyle, register_font};
+
+use crate::stats::Band;
+
+const SIZE: (u32, u32) = (960, 600);
+const FONT: &str = "sans-serif";
+pub const X_LABEL: &str = "environment steps";
+pub const Y_LABEL: &str = "episode return (20-episode moving average)";
+
+/// Line colours, one per algorithm (colour-blind friendly "Okabe-Ito" set).
+const COLOURS: [RGBColor; 7] = [
+    RGBColor(0, 114, 178),
+    RGBColor(213, 94, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(230, 159, 0),
+    RGBColor(86, 180, 233),
+    RGBColor(0, 0, 0),
+];
+
+/// One algorithm's curve in a figure.
+pub struct Series<'a> {
+    pub label: &'a str,
+    pub band: &'a Band,
+}
+
+/// The embedded DejaVu Sans font, registered once as "sans-serif": without a
+/// registered font, text drawing fails at run time with the `ab_glyph` feature.
+fn ensure_font() -> Result<()> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    let ok = *REGISTERED.get_or_init(|| {
+        register_font(
+            FONT,
+            FontStyle::Normal,
+            include_bytes!("../assets/DejaVuSans.ttf"),
+        )
+        .is_ok()
+    });
+    if ok {
+        Ok(())
+    } else {
+        Err(anyhow!(
+            "the embedded font xtask/assets/DejaVuSans.ttf is not a valid font"
+        ))
+    }
+}
+
+/// Draws the figure for `env` into `png` and `svg`.
+pub fn plot_env(env: &str, series: &[Series], png: &Path, svg: &Path) -> Result<()> {
+    ensure_font()?;
+    {
+        let root = BitMapBackend::new(png, SIZE).into_drawing_area();
+        draw(&root, env, series)?;
+        root.present()
+            .map_err(|e| anyhow!("cannot write {}: {e}", png.display()))?;
+    }
+    {
+        let root = SVGBackend::new(svg, SIZE).into_drawing_area();
+        draw(&root, env, series)?;
+        root.present()
+            .map_err(|e| anyhow!("cannot write {}: {e}", svg.display()))?;
+    }
+    Ok(())
+}
+
+/// Axis ranges covering every curve and band, with a little vertical margin.
+fn ranges(series: &[Series]) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
+    let (mut x_max, mut y_min, mut y_max) = (0.0f64, f64::INFINITY, f64::NEG_INFINITY);
+    for s in series {
+        let b = s.band;
+        for i in 0..b.xs.len() {
+            let (m, e) = (b.mean[i], b.stderr[i]);
+            if !m.is_finite() {
+                continue;
+            }
+            let e = if e.is_finite() { e } else { 0.0 };
+            x_max = x_max.max(b.xs[i]);
+            y_min = y_min.min(m - e);
+            y_max = y_max.max(m + e);
+        }
+    }
+    if !y_min.is_finite() || !y_max.is_finite() {
+        (y_min, y_max) = (0.0, 1.0);
+    }
+    let pad = if y_max > y_min {
+        0.05 * (y_max - y_min)
+    } else {
+        y_min.abs().max(1.0) * 0.05
+    };
+    if x_max <= 0.0 {
+        x_max = 1.0;
+    }
+    (0.0..x_max, (y_min - pad)..(y_max + pad))
+}
+
+/// Step counts as `0`, `500`, `20k`, `1.5M`.
+fn steps_label(v: f64) -> String {
+    let a = v.abs();
+    let (scaled, suffix) = if a >= 1e6 {
+        (v / 1e6, "M")
+    } else if a >= 1e3 {
+        (v / 1e3, "k")
+    } else {
+        (v, "")
+    };
+    let text = format!("{scaled:.2}");
+    let text = text.trim_end_matches('0').trim_end_matches('.');
+    format!("{text}{suffix}")
+}
+
+/// Returns with as many decimals as the axis span needs.
+fn return_label(v: f64, span: f64) -> String {
+    let decimals = if span >= 20.0 {
+        0
+    } else if span >= 2.0 {
+        1
+    } else {
+        3
+    };
+    format!("{v:.decimals$}")
+}
+
+fn draw<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    env: &str,
+    series: &[Series],
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let err = |e: DrawingAreaErrorKind<DB::ErrorType>| anyhow!("drawing the figure for {env}: {e}");
+    root.fill(&WHITE).map_err(err)?;
+    let (x_range, y_range) = ranges(series);
+    let y_span = y_range.end - y_range.start;
+    let mut chart = ChartBuilder::on(root)
+        .caption(env, (FONT, 26))
+        .margin(16)
+        .margin_right(40)
+        .x_label_area_size(48)
+        .y_label_area_size(72)
+        .build_cartesian_2d(x_range, y_range)
+        .map_err(err)?;
+    chart
+        .configure_mesh()
+        .x_desc(X_LABEL)
+        .y_desc(Y_LABEL)
+        .x_label_formatter(&|v| steps_label(*v))
+        .y_label_formatter(&|v| return_label(*v, y_span))
+        .label_style((FONT, 14))
+        .axis_desc_style((FONT, 16))
+        .light_line_style(RGBColor(235, 235, 235))
+        .draw()
+        .map_err(err)?;
+
+    for (i, s) in series.iter().enumerate() {
+        let colour = COLOURS[i % COLOURS.len()];
+        let b = s.band;
+        let points: Vec<(f64, f64, f64)> = (0..b.xs.len())
+            .filter(|&j| b.mean[j].is_finite())
+            .map(|j| {
+                let e = if b.stderr[j].is_finite() {
+                    b.stderr[j]
+                } else {
+                    0.0
+                };
+                (b.xs[j], b.mean[j], e)
+            })
+            .collect();
+        // Standard-error band: upper edge left to right, lower edge back.
+        let mut outline: Vec<(f64, f64)> = points.iter().map(|&(x, m, e)| (x, m + e)).collect();
+        outline.extend(points.iter().rev().map(|&(x, m, e)| (x, m - e)));
+        if points.len() >= 2 {
+            chart
+                .draw_series(std::iter::once(Polygon::new(
+                    outline,
+                    colour.mix(0.2).filled(),
+                )))
+                .map_err(err)?;
+        }
+        let line = points.iter().map(|&(x, m, _)| (x, m));
+        let style = colour.stroke_width(2);
+        let anno = if points.len() == 1 {
+            chart
+                .draw_series(line.map(|p| Circle::new(p, 3, style.filled())))
+                .map_err(err)?
+        } else {
+            chart
+                .draw_series(LineSeries::new(line, style))
+                .map_err(err)?
+        };
+        anno.label(format!("{} (n={})", s.label, b.n_runs))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(2))
+            });
+    }
+
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .label_font((FONT, 15))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK.mix(0.4))
+        .draw()
+        .map_err(err)?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ranges_cover_band() {
+        let band = Band {
+            n_runs: 2,
+            xs: vec![100.0, 200.0],
+            mean: vec![-10.0, 10.0],
+            stderr: vec![1.0, 2.0],
+        };
+        let (x, y) = ranges(&[Series {
+            label: "a",
+            band: &band,
+        }]);
+        assert_eq!(x, 0.0..200.0);
+        assert!(y.start < -11.0 && y.end > 12.0);
+    }
+
+    #[test]
+    fn labels() {
+        assert_eq!(steps_label(0.0), "0");
+        assert_eq!(steps_label(500.0), "500");
+        assert_eq!(steps_label(20000.0), "20k");
+        assert_eq!(steps_label(2500.0), "2.5k");
+        assert_eq!(steps_label(1_500_000.0), "1.5M");
+        assert_eq!(return_label(-200.0, 1000.0), "-200");
+    }
+}

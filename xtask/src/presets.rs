@@ -1,0 +1,104 @@
+//! Experiment presets (`presets.toml`, embedded at compile time) and parsing
+//! of step counts given on the command line.
+
+use std::collections::BTreeMap;
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+/// The preset file, embedded so the binary works from any directory.
+const PRESETS_TOML: &str = include_str!("../presets.toml");
+
+/// One named experiment scale.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Preset {
+    pub algos: Vec<String>,
+    pub envs: Vec<String>,
+    /// Number of seeds; runs use seeds `1..=seeds`.
+    pub seeds: u64,
+    /// Environment steps per run.
+    pub steps: u64,
+}
+
+/// All presets, by name.
+pub fn all() -> Result<BTreeMap<String, Preset>> {
+    toml::from_str(PRESETS_TOML).context("xtask/presets.toml is not a valid preset file")
+}
+
+/// The preset called `name`, or an error listing the available ones.
+pub fn get(name: &str) -> Result<Preset> {
+    let mut presets = all()?;
+    match presets.remove(name) {
+        Some(p) => Ok(p),
+        None => {
+            let names: Vec<&str> = presets.keys().map(String::as_str).collect();
+            bail!(
+                "unknown scale {name:?}; available scales (xtask/presets.toml): {}",
+                names.join(", ")
+            )
+        }
+    }
+}
+
+/// Parses a positive step count: `20480`, `100_000`, `2e6` or `1.5e5`.
+pub fn parse_steps(text: &str) -> Result<u64> {
+    let cleaned: String = text.trim().chars().filter(|&c| c != '_').collect();
+    if let Ok(n) = cleaned.parse::<u64>() {
+        if n == 0 {
+            bail!("the number of steps must be positive, got {text:?}");
+        }
+        return Ok(n);
+    }
+    let value: f64 = cleaned
+        .parse()
+        .with_context(|| format!("{text:?} is not a number of steps (examples: 20480, 2e6)"))?;
+    if !value.is_finite() || value < 1.0 || value.fract() != 0.0 || value > u64::MAX as f64 {
+        bail!("the number of steps must be a positive whole number, got {text:?}");
+    }
+    Ok(value as u64)
+}
+
+/// Parses a comma-separated list, dropping blanks.
+pub fn parse_list(text: &str) -> Vec<String> {
+    text.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(str::to_owned)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_presets() {
+        let smoke = get("smoke").unwrap();
+        assert_eq!(smoke.algos, ["sa", "ppo"]);
+        assert_eq!(smoke.envs, ["Pendulum-v1"]);
+        assert_eq!((smoke.seeds, smoke.steps), (2, 20480));
+        let quick = get("quick").unwrap();
+        assert_eq!(quick.algos, ["sa", "ppo"]);
+        assert_eq!(quick.envs, ["Pendulum-v1"]);
+        assert_eq!((quick.seeds, quick.steps), (3, 100_000));
+        assert!(get("huge-nonexistent").is_err());
+    }
+
+    #[test]
+    fn steps_parsing() {
+        assert_eq!(parse_steps("20480").unwrap(), 20480);
+        assert_eq!(parse_steps("100_000").unwrap(), 100_000);
+        assert_eq!(parse_steps("2e6").unwrap(), 2_000_000);
+        assert_eq!(parse_steps("1.5e5").unwrap(), 150_000);
+        assert!(parse_steps("0").is_err());
+        assert!(parse_steps("-3").is_err());
+        assert!(parse_steps("1.5").is_err());
+        assert!(parse_steps("abc").is_err());
+    }
+
+    #[test]
+    fn list_parsing() {
+        assert_eq!(parse_list("sa, ppo,,"), ["sa", "ppo"]);
+    }
+}

@@ -1,0 +1,153 @@
+//! What one training run is, and how to read the files it leaves behind:
+//! `status.json` (is it finished?) and `metrics.csv` (episode returns).
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+
+/// The metric name of episode returns in `metrics.csv`.
+pub const EPISODIC_RETURN: &str = "charts/episodic_return";
+
+/// One cell of the grid: an algorithm trained on an environment with a seed.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize)]
+pub struct RunSpec {
+    pub algo: String,
+    pub env: String,
+    pub seed: u64,
+}
+
+impl RunSpec {
+    /// Directory name of the run: `ALGO__ENV__sSEED`.
+    pub fn name(&self) -> String {
+        format!(
+            "{}__{}__s{}",
+            file_safe(&self.algo),
+            file_safe(&self.env),
+            self.seed
+        )
+    }
+
+    /// Inverse of [`RunSpec::name`] (for names whose parts needed no escaping).
+    pub fn parse_name(name: &str) -> Option<RunSpec> {
+        let mut parts = name.split("__");
+        let (algo, env, seed) = (parts.next()?, parts.next()?, parts.next()?);
+        if parts.next().is_some() || algo.is_empty() || env.is_empty() {
+            return None;
+        }
+        let seed = seed.strip_prefix('s')?.parse().ok()?;
+        Some(RunSpec {
+            algo: algo.to_owned(),
+            env: env.to_owned(),
+            seed,
+        })
+    }
+}
+
+/// Replaces characters that do not belong in a file name (e.g. `/` in
+/// `ALE/Pong-v5`) with `-`.
+pub fn file_safe(text: &str) -> String {
+    text.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.') {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect()
+}
+
+pub fn status_path(run_dir: &Path) -> PathBuf {
+    run_dir.join("status.json")
+}
+
+pub fn metrics_path(run_dir: &Path) -> PathBuf {
+    run_dir.join("metrics.csv")
+}
+
+/// A run is finished when `status.json` exists and its `"state"` is `"finished"`.
+/// A missing or unreadable status file means "not finished".
+pub fn is_finished(run_dir: &Path) -> bool {
+    let Ok(text) = fs::read_to_string(status_path(run_dir)) else {
+        return false;
+    };
+    let Ok(json) = serde_json::from_str::<serde_json::Value>(&text) else {
+        return false;
+    };
+    json.get("state").and_then(|s| s.as_str()) == Some("finished")
+}
+
+/// One row of the long-format `metrics.csv`.
+#[derive(Debug, Deserialize)]
+struct MetricRow {
+    global_step: f64,
+    metric: String,
+    value: f64,
+}
+
+/// Episode returns of a run as `(global_step, return)`, sorted by step.
+/// Non-finite returns are dropped.
+pub fn read_episode_returns(metrics_csv: &Path) -> Result<Vec<(f64, f64)>> {
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(metrics_csv)
+        .with_context(|| format!("cannot open {}", metrics_csv.display()))?;
+    let headers = reader
+        .headers()
+        .with_context(|| format!("cannot read the header of {}", metrics_csv.display()))?;
+    for column in ["global_step", "metric", "value"] {
+        if !headers.iter().any(|h| h == column) {
+            bail!(
+                "{} has no {column:?} column (expected header global_step,metric,value)",
+                metrics_csv.display()
+            );
+        }
+    }
+    let mut episodes = Vec::new();
+    for (i, row) in reader.deserialize::<MetricRow>().enumerate() {
+        let row = row
+            .with_context(|| format!("{}: malformed data row {}", metrics_csv.display(), i + 1))?;
+        if row.metric == EPISODIC_RETURN && row.value.is_finite() && row.global_step.is_finite() {
+            episodes.push((row.global_step, row.value));
+        }
+    }
+    // Stable: episodes finishing at the same step keep their logged order.
+    episodes.sort_by(|a, b| a.0.total_cmp(&b.0));
+    Ok(episodes)
+}
+
+/// Largest `global_step` in a `metrics.csv`, if it can be read (best effort).
+pub fn max_global_step(metrics_csv: &Path) -> Option<u64> {
+    let mut reader = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(metrics_csv)
+        .ok()?;
+    reader
+        .deserialize::<MetricRow>()
+        .filter_map(|r| r.ok())
+        .map(|r| r.global_step)
+        .filter(|s| s.is_finite() && *s >= 0.0)
+        .map(|s| s as u64)
+        .max()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_round_trip() {
+        let spec = RunSpec {
+            algo: "sa".into(),
+            env: "Pendulum-v1".into(),
+            seed: 2,
+        };
+        assert_eq!(spec.name(), "sa__Pendulum-v1__s2");
+        assert_eq!(RunSpec::parse_name(&spec.name()), Some(spec));
+        assert_eq!(RunSpec::parse_name("sa__Pendulum-v1"), None);
+        assert_eq!(RunSpec::parse_name("sa__Pendulum-v1__2"), None);
+        assert_eq!(file_safe("ALE/Pong-v5"), "ALE-Pong-v5");
+    }
+}
