@@ -20,14 +20,16 @@ fn target_dir(root: &Path) -> PathBuf {
     }
 }
 
-/// Runs `cargo build --release -p sa-experiments --bin sa` in the workspace
-/// root and returns the path of the built binary.
+/// Runs `cargo build -p sa-experiments --bin sa` in the workspace root and returns the path
+/// of the built binary. The workspace's dev profile is optimised (opt-level 2, dependencies 3),
+/// so this shares one build of burn with `cargo test --workspace` instead of compiling a
+/// second, release copy.
 pub fn build() -> Result<PathBuf> {
     let root = workspace_root();
     let cargo = env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    eprintln!("building the training binary: cargo build --release -p sa-experiments --bin sa");
+    eprintln!("building the training binary: cargo build -p sa-experiments --bin sa");
     let status = Command::new(&cargo)
-        .args(["build", "--release", "-p", "sa-experiments", "--bin", "sa"])
+        .args(["build", "-p", "sa-experiments", "--bin", "sa"])
         .current_dir(&root)
         .status()
         .with_context(|| format!("cannot start {}", Path::new(&cargo).display()))?;
@@ -35,7 +37,7 @@ pub fn build() -> Result<PathBuf> {
         bail!("building the training binary failed ({status}); see the cargo output above");
     }
     let bin = target_dir(&root)
-        .join("release")
+        .join("debug")
         .join(format!("sa{}", env::consts::EXE_SUFFIX));
     if !bin.is_file() {
         bail!("cargo succeeded but {} does not exist", bin.display());

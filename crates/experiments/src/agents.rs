@@ -1,0 +1,31 @@
+//! Building an agent from a config: the one place that knows every algorithm.
+
+use crate::config::TrainConfig;
+use sa_core::Space;
+use sa_core::rng::seeded;
+use sa_ppo::Agent;
+
+/// A fresh agent for `cfg.algo` (initialised from `cfg.seed`).
+pub fn make_agent(cfg: &TrainConfig, obs_dim: usize, action_space: &Space) -> Box<dyn Agent> {
+    let device = cfg.backend.device();
+    let mut rng = seeded(cfg.seed, 3);
+    match cfg.algo.as_str() {
+        "ppo" => Box::new(sa_baselines::PpoAgent::new(
+            obs_dim,
+            action_space.clone(),
+            cfg.flat_ppo.clone(),
+            cfg.ppo.clone(),
+            &mut rng,
+            &device,
+        )),
+        // `validate` admits only known algorithms; "sa" is the default.
+        _ => Box::new(skill_action::SaAgent::new(
+            obs_dim,
+            action_space.clone(),
+            cfg.sa.clone(),
+            cfg.ppo.clone(),
+            &mut rng,
+            &device,
+        )),
+    }
+}

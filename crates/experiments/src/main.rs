@@ -1,0 +1,167 @@
+//! `sa`: train and evaluate Skill-Action and its baselines.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+use sa_experiments::config::{Backend, TrainConfig};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "sa",
+    version,
+    about = "Skill-Action and option-framework baselines, trained by PPO"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train an agent; writes a run directory (config, metrics, checkpoints).
+    Train {
+        /// Algorithm: sa | ppo.
+        #[arg(long, default_value = "sa")]
+        algo: String,
+        /// Environment id (see `sa list-envs`).
+        #[arg(long, default_value = "Pendulum-v1")]
+        env: String,
+        /// Total environment steps (accepts 1e6).
+        #[arg(long)]
+        steps: Option<String>,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// flex (default, fastest here) or ndarray.
+        #[arg(long)]
+        backend: Option<String>,
+        /// A TOML file of settings (any key of the resolved config.toml).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Override one setting, e.g. --set ppo.lr=1e-4 (repeatable).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Run directory (default runs/<algo>-<env>-s<seed>).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Continue the run in --out from its last checkpoint.
+        #[arg(long)]
+        resume: bool,
+    },
+    /// Evaluate a checkpoint: mean and std of episode returns.
+    Eval {
+        #[arg(long)]
+        checkpoint: PathBuf,
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Use each distribution's mode instead of sampling.
+        #[arg(long)]
+        deterministic: bool,
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+    },
+    /// List the environments with their observation and action sizes.
+    ListEnvs,
+}
+
+fn parse_steps(s: &str) -> Result<u64> {
+    let v: f64 = s
+        .parse()
+        .map_err(|_| anyhow::anyhow!("--steps {s}: not a number (use e.g. 100000 or 1e6)"))?;
+    if !(v >= 1.0 && v.is_finite() && v.fract() == 0.0) {
+        anyhow::bail!("--steps {s}: must be a positive whole number");
+    }
+    Ok(v as u64)
+}
+
+fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Train {
+            algo,
+            env,
+            steps,
+            seed,
+            backend,
+            config,
+            sets,
+            out,
+            resume,
+        } => {
+            let mut base = TrainConfig {
+                algo: algo.clone(),
+                env: env.clone(),
+                seed,
+                ..TrainConfig::default()
+            };
+            if let Some(s) = &steps {
+                base.total_steps = parse_steps(s)?;
+            }
+            if let Some(b) = &backend {
+                base.backend = Backend::parse(b).map_err(anyhow::Error::msg)?;
+            }
+            let cfg = TrainConfig::load(base, config.as_deref(), &sets)?;
+            let out = out.unwrap_or_else(|| {
+                PathBuf::from(format!("runs/{}-{}-s{}", cfg.algo, cfg.env, cfg.seed))
+            });
+            sa_experiments::train::train(cfg, &out, resume)
+        }
+        Command::Eval {
+            checkpoint,
+            episodes,
+            deterministic,
+            seed,
+        } => {
+            let r = sa_experiments::eval::evaluate(&checkpoint, episodes, deterministic, seed)?;
+            println!(
+                "{} episodes ({}): return mean {:.3} std {:.3}",
+                r.returns.len(),
+                if deterministic {
+                    "deterministic"
+                } else {
+                    "stochastic"
+                },
+                r.mean,
+                r.std
+            );
+            Ok(())
+        }
+        Command::ListEnvs => {
+            println!("{:<16} {:>8} {:<24} description", "id", "obs", "action");
+            for spec in sa_envs::registry() {
+                let env = spec.make();
+                let act = match env.action_space() {
+                    sa_core::Space::Box(b) => {
+                        format!("Box({}) [{}, {}]", b.dim(), b.low[0], b.high[0])
+                    }
+                    sa_core::Space::Discrete(n) => format!("Discrete({n})"),
+                };
+                println!(
+                    "{:<16} {:>8} {:<24} {}",
+                    spec.id,
+                    env.observation_space().dim(),
+                    act,
+                    spec.description
+                );
+            }
+            Ok(())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_target(false)
+        .init();
+    let cli = Cli::parse();
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
