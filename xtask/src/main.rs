@@ -4,7 +4,10 @@
 //!   training runs, write the report (report.md, summary.json, figures).
 //! - `cargo xtask plot --runs DIR --out DIR`: the report alone, from
 //!   existing run directories.
+//! - `cargo xtask bench`: env-steps per second of whole training runs, one
+//!   thread each, per algorithm and backend (results/bench/bench.md).
 
+mod bench;
 mod fsutil;
 mod grid;
 mod plot;
@@ -40,6 +43,8 @@ enum Cmd {
     ReproducePaper(ReproduceArgs),
     /// Write the report (report.md, summary.json, figures) from existing runs.
     Plot(PlotArgs),
+    /// Build `sa` and measure env-steps/s of whole training runs per algorithm and backend.
+    Bench(bench::BenchArgs),
 }
 
 #[derive(Args)]
@@ -88,6 +93,7 @@ fn main() {
     let result = match cli.command {
         Cmd::ReproducePaper(args) => reproduce(args),
         Cmd::Plot(args) => plot_existing(args),
+        Cmd::Bench(args) => bench::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

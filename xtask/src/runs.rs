@@ -81,15 +81,15 @@ pub fn is_finished(run_dir: &Path) -> bool {
 
 /// One row of the long-format `metrics.csv`.
 #[derive(Debug, Deserialize)]
-struct MetricRow {
-    global_step: f64,
-    metric: String,
-    value: f64,
+pub struct MetricRow {
+    pub global_step: f64,
+    pub metric: String,
+    pub value: f64,
 }
 
-/// Episode returns of a run as `(global_step, return)`, sorted by step.
-/// Non-finite returns are dropped.
-pub fn read_episode_returns(metrics_csv: &Path) -> Result<Vec<(f64, f64)>> {
+/// Opens a long-format `metrics.csv` and checks its header
+/// (`global_step,metric,value`); deserialize the rows as [`MetricRow`].
+pub fn open_metrics(metrics_csv: &Path) -> Result<csv::Reader<fs::File>> {
     let mut reader = csv::ReaderBuilder::new()
         .trim(csv::Trim::All)
         .from_path(metrics_csv)
@@ -105,6 +105,13 @@ pub fn read_episode_returns(metrics_csv: &Path) -> Result<Vec<(f64, f64)>> {
             );
         }
     }
+    Ok(reader)
+}
+
+/// Episode returns of a run as `(global_step, return)`, sorted by step.
+/// Non-finite returns are dropped.
+pub fn read_episode_returns(metrics_csv: &Path) -> Result<Vec<(f64, f64)>> {
+    let mut reader = open_metrics(metrics_csv)?;
     let mut episodes = Vec::new();
     for (i, row) in reader.deserialize::<MetricRow>().enumerate() {
         let row = row

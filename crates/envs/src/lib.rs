@@ -18,7 +18,7 @@
 //!     if s.terminated || s.truncated { break; }
 //! }
 //! assert_eq!(steps, 200);
-//! assert!(sa_envs::make("Pendulum-v0").unwrap_err().to_string().contains("Pendulum-v1"));
+//! assert!(sa_envs::make("Pendulum-v0").err().unwrap().to_string().contains("Pendulum-v1"));
 //! ```
 
 mod cartpole;

@@ -1,0 +1,683 @@
+//! `cargo xtask bench`: env-steps per second of whole training runs, one
+//! thread each, for every (algorithm, backend) pair, measured in one
+//! invocation so the PPO baseline always comes with the numbers it is
+//! compared to.
+//!
+//! Runs go one at a time (never in parallel: they would skew each other's
+//! timing), each as `RAYON_NUM_THREADS=1 sa train ...`. The report is
+//! `<out>/bench.md` (also printed) and `<out>/bench.json`.
+
+use std::fmt::Write as _;
+use std::fs::{self, File};
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use serde::Serialize;
+
+use crate::fsutil::{tail, write_atomic};
+use crate::runs::{self, MetricRow};
+use crate::{absolute, check_names, presets, sa_bin};
+
+/// Metric names read from `metrics.csv` (one row per PPO iteration).
+const ROLLOUT_SECONDS: &str = "perf/rollout_seconds";
+const UPDATE_SECONDS: &str = "perf/update_seconds";
+const SPS: &str = "charts/SPS";
+/// The seed of every benchmark run.
+const SEED: u64 = 1;
+/// Lines of a failed run's log shown in the error.
+const LOG_TAIL_LINES: usize = 20;
+
+#[derive(Args)]
+pub struct BenchArgs {
+    /// Algorithms, comma-separated.
+    #[arg(long, value_name = "A,B", default_value = "sa,ppo")]
+    algos: String,
+    /// Backends, comma-separated.
+    #[arg(long, value_name = "B1,B2", default_value = "flex,ndarray")]
+    backends: String,
+    /// Environment id.
+    #[arg(long, value_name = "ENV", default_value = "Pendulum-v1")]
+    env: String,
+    /// Environment steps per run, e.g. 20480 or 1e5.
+    #[arg(long, value_name = "N", default_value = "20480", value_parser = presets::parse_steps)]
+    steps: u64,
+    /// Runs per (algorithm, backend); repeats are interleaved.
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    repeats: u32,
+    /// Output directory [default: <workspace>/results/bench].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Use this training binary instead of building `sa` with cargo.
+    #[arg(long, value_name = "PATH")]
+    sa_bin: Option<PathBuf>,
+}
+
+/// What one run's `metrics.csv` says about its speed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Perf {
+    /// The largest `global_step` logged.
+    pub env_steps: u64,
+    /// PPO iterations: the number of `perf/update_seconds` rows.
+    pub iterations: u64,
+    /// Sum of `perf/rollout_seconds` (acting and stepping the environments).
+    pub rollout_s: f64,
+    /// Sum of `perf/update_seconds` (the PPO update).
+    pub update_s: f64,
+    /// `charts/SPS` of the last iteration (cumulative env-steps/s of the run).
+    pub last_sps: f64,
+}
+
+/// Reads and sums the timing metrics of a run's `metrics.csv`.
+pub fn read_perf(metrics_csv: &Path) -> Result<Perf> {
+    let mut reader = runs::open_metrics(metrics_csv)?;
+    let mut max_step: Option<f64> = None;
+    let (mut rollout_s, mut update_s) = (0.0, 0.0);
+    let (mut rollout_rows, mut update_rows) = (0u64, 0u64);
+    // (global_step, value) of the last `charts/SPS` row by step, later rows winning ties.
+    let mut last_sps: Option<(f64, f64)> = None;
+    for (i, row) in reader.deserialize::<MetricRow>().enumerate() {
+        let row = row
+            .with_context(|| format!("{}: malformed data row {}", metrics_csv.display(), i + 1))?;
+        if !row.global_step.is_finite() || row.global_step < 0.0 {
+            bail!(
+                "{}: data row {} has an invalid global_step {}",
+                metrics_csv.display(),
+                i + 1,
+                row.global_step
+            );
+        }
+        max_step = Some(max_step.map_or(row.global_step, |m: f64| m.max(row.global_step)));
+        let finite = row.value.is_finite();
+        match row.metric.as_str() {
+            ROLLOUT_SECONDS if finite => {
+                rollout_s += row.value;
+                rollout_rows += 1;
+            }
+            UPDATE_SECONDS if finite => {
+                update_s += row.value;
+                update_rows += 1;
+            }
+            SPS if finite && last_sps.is_none_or(|(step, _)| row.global_step >= step) => {
+                last_sps = Some((row.global_step, row.value));
+            }
+            _ => {}
+        }
+    }
+    let missing = [
+        (ROLLOUT_SECONDS, rollout_rows == 0),
+        (UPDATE_SECONDS, update_rows == 0),
+        (SPS, last_sps.is_none()),
+    ];
+    let missing: Vec<&str> = missing.iter().filter(|m| m.1).map(|m| m.0).collect();
+    if !missing.is_empty() {
+        bail!(
+            "{} has no {} rows (is the run empty, or was `sa` built from an older version?)",
+            metrics_csv.display(),
+            missing.join(", ")
+        );
+    }
+    Ok(Perf {
+        env_steps: max_step.map_or(0, |s| s as u64),
+        iterations: update_rows,
+        rollout_s,
+        update_s,
+        last_sps: last_sps.map_or(f64::NAN, |(_, v)| v),
+    })
+}
+
+/// One benchmark run: its `metrics.csv` and the wall time measured here.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunResult {
+    pub algo: String,
+    pub backend: String,
+    pub repeat: u32,
+    pub run_dir: String,
+    /// Wall time of the `sa train` process, start to exit.
+    pub wall_s: f64,
+    pub perf: Perf,
+}
+
+/// A row of the report: one (algorithm, backend) over its repeats. Seconds
+/// and steps are means over the repeats; rates and shares are ratios of sums.
+/// `None` (JSON `null`, `-` in the table) where a denominator is zero.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Row {
+    pub algo: String,
+    pub backend: String,
+    pub runs: usize,
+    pub env_steps: f64,
+    pub wall_s: f64,
+    /// Env steps / wall seconds.
+    pub wall_env_steps_per_s: Option<f64>,
+    /// Mean over repeats of the last `charts/SPS`.
+    pub last_sps: f64,
+    pub rollout_s: f64,
+    pub update_s: f64,
+    /// Update seconds / (rollout + update seconds), in percent.
+    pub update_share_pct: Option<f64>,
+    /// Env steps / rollout seconds.
+    pub rollout_env_steps_per_s: Option<f64>,
+    /// Update seconds per PPO iteration, in milliseconds.
+    pub update_ms_per_iter: Option<f64>,
+}
+
+fn ratio(num: f64, den: f64) -> Option<f64> {
+    (den > 0.0 && num.is_finite() && den.is_finite()).then(|| num / den)
+}
+
+/// Aggregates the runs of one (algorithm, backend); `None` when there are none.
+pub fn aggregate(algo: &str, backend: &str, results: &[RunResult]) -> Option<Row> {
+    let mine: Vec<&RunResult> = results
+        .iter()
+        .filter(|r| r.algo == algo && r.backend == backend)
+        .collect();
+    if mine.is_empty() {
+        return None;
+    }
+    let n = mine.len() as f64;
+    let sum = |f: &dyn Fn(&RunResult) -> f64| mine.iter().map(|r| f(r)).sum::<f64>();
+    let steps = sum(&|r| r.perf.env_steps as f64);
+    let wall = sum(&|r| r.wall_s);
+    let rollout = sum(&|r| r.perf.rollout_s);
+    let update = sum(&|r| r.perf.update_s);
+    let iterations = sum(&|r| r.perf.iterations as f64);
+    Some(Row {
+        algo: algo.to_owned(),
+        backend: backend.to_owned(),
+        runs: mine.len(),
+        env_steps: steps / n,
+        wall_s: wall / n,
+        wall_env_steps_per_s: ratio(steps, wall),
+        last_sps: sum(&|r| r.perf.last_sps) / n,
+        rollout_s: rollout / n,
+        update_s: update / n,
+        update_share_pct: ratio(100.0 * update, rollout + update),
+        rollout_env_steps_per_s: ratio(steps, rollout),
+        update_ms_per_iter: ratio(1000.0 * update, iterations),
+    })
+}
+
+/// The machine and toolchain the numbers were measured on.
+#[derive(Debug, Clone, Serialize)]
+pub struct Machine {
+    pub cpu: String,
+    pub logical_cpus: usize,
+    pub rustc: String,
+    pub date_utc: String,
+}
+
+#[derive(Serialize)]
+struct BenchJson<'a> {
+    machine: &'a Machine,
+    command: &'a str,
+    run_command: &'a str,
+    sa_bin: String,
+    env: &'a str,
+    steps: u64,
+    repeats: u32,
+    rows: &'a [Row],
+    runs: &'a [RunResult],
+}
+
+pub fn run(args: BenchArgs) -> Result<()> {
+    let algos = presets::parse_list(&args.algos);
+    let backends = presets::parse_list(&args.backends);
+    check_names("algorithm", &algos)?;
+    check_names("backend", &backends)?;
+    for (kind, list) in [("--algos", &algos), ("--backends", &backends)] {
+        if let Some((i, dup)) = list
+            .iter()
+            .enumerate()
+            .find(|(i, x)| list[..*i].contains(x))
+        {
+            bail!("{kind} lists {dup:?} twice (entry {})", i + 1);
+        }
+    }
+    if args.env.trim().is_empty() {
+        bail!("--env must not be empty");
+    }
+    if args.repeats == 0 {
+        bail!("--repeats must be at least 1");
+    }
+    let out = match &args.out {
+        Some(dir) => absolute(dir)?,
+        None => sa_bin::workspace_root().join("results").join("bench"),
+    };
+    fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+
+    let sa = match &args.sa_bin {
+        Some(path) => absolute(path)?,
+        None => sa_bin::build()?,
+    };
+    let total = algos.len() * backends.len() * args.repeats as usize;
+    eprintln!(
+        "bench: {total} runs of {} steps on {}, one at a time, RAYON_NUM_THREADS=1, output in {}",
+        args.steps,
+        args.env,
+        out.display()
+    );
+
+    let mut results = Vec::new();
+    for repeat in 1..=args.repeats {
+        for algo in &algos {
+            for backend in &backends {
+                let done = results.len();
+                let name = format!(
+                    "{}-{}-r{repeat}",
+                    runs::file_safe(algo),
+                    runs::file_safe(backend)
+                );
+                eprintln!("[{}/{total}] {name} ...", done + 1);
+                let result = run_one(&sa, &out, &name, algo, backend, repeat, &args)?;
+                let p = &result.perf;
+                eprintln!(
+                    "[{}/{total}] {name}: {} env steps in {:.1} s wall ({:.0} env-steps/s), rollout {:.1} s, update {:.1} s",
+                    done + 1,
+                    p.env_steps,
+                    result.wall_s,
+                    p.env_steps as f64 / result.wall_s.max(1e-9),
+                    p.rollout_s,
+                    p.update_s
+                );
+                results.push(result);
+            }
+        }
+    }
+
+    let rows: Vec<Row> = algos
+        .iter()
+        .flat_map(|a| backends.iter().map(move |b| (a, b)))
+        .filter_map(|(a, b)| aggregate(a, b, &results))
+        .collect();
+    let machine = machine();
+    let command = command_line(&args);
+    let run_command = format!(
+        "RAYON_NUM_THREADS=1 sa train --algo A --env {} --steps {} --seed {SEED} --backend B --out {}/A-B-rK",
+        shell_quote(&args.env),
+        args.steps,
+        shell_quote(&out.display().to_string())
+    );
+    let sa_desc = match &args.sa_bin {
+        Some(_) => format!("`{}` (given by --sa-bin)", sa.display()),
+        None => "built by `cargo build -p sa-experiments --bin sa` (the optimised dev profile)"
+            .to_owned(),
+    };
+    let markdown = render_markdown(&machine, &command, &run_command, &sa_desc, &rows, &results);
+    let json = serde_json::to_string_pretty(&BenchJson {
+        machine: &machine,
+        command: &command,
+        run_command: &run_command,
+        sa_bin: sa.display().to_string(),
+        env: &args.env,
+        steps: args.steps,
+        repeats: args.repeats,
+        rows: &rows,
+        runs: &results,
+    })
+    .context("cannot serialise the benchmark results")?;
+    write_atomic(&out.join("bench.md"), markdown.as_bytes())?;
+    write_atomic(&out.join("bench.json"), json.as_bytes())?;
+    print!("{markdown}");
+    eprintln!(
+        "wrote {} and {}",
+        out.join("bench.md").display(),
+        out.join("bench.json").display()
+    );
+    Ok(())
+}
+
+/// Runs `sa train` once into `<out>/<name>` (deleted first), logging to
+/// `<out>/<name>.log`, and reads its metrics.
+fn run_one(
+    sa: &Path,
+    out: &Path,
+    name: &str,
+    algo: &str,
+    backend: &str,
+    repeat: u32,
+    args: &BenchArgs,
+) -> Result<RunResult> {
+    let run_dir = out.join(name);
+    if run_dir.exists() {
+        fs::remove_dir_all(&run_dir)
+            .with_context(|| format!("cannot delete the old run {}", run_dir.display()))?;
+    }
+    let mut cmd = Command::new(sa);
+    cmd.arg("train")
+        .args(["--algo", algo, "--env", &args.env])
+        .args(["--steps", &args.steps.to_string()])
+        .args(["--seed", &SEED.to_string()])
+        .args(["--backend", backend])
+        .arg("--out")
+        .arg(&run_dir)
+        .env("RAYON_NUM_THREADS", "1")
+        .stdin(Stdio::null());
+
+    let log = out.join(format!("{name}.log"));
+    let mut log_file =
+        File::create(&log).with_context(|| format!("cannot create the log {}", log.display()))?;
+    writeln!(log_file, "=== xtask bench: {cmd:?}")
+        .with_context(|| format!("cannot write the log {}", log.display()))?;
+    let err = log_file
+        .try_clone()
+        .with_context(|| format!("cannot reopen the log {}", log.display()))?;
+
+    let start = Instant::now();
+    let status = cmd
+        .stdout(log_file)
+        .stderr(err)
+        .status()
+        .with_context(|| format!("cannot start {}", sa.display()))?;
+    let wall_s = start.elapsed().as_secs_f64();
+    if !status.success() {
+        bail!(
+            "`sa train` for {name} exited with {status}\n--- last {LOG_TAIL_LINES} lines of {} ---\n{}\n---",
+            log.display(),
+            tail(&log, LOG_TAIL_LINES)
+        );
+    }
+    if !runs::is_finished(&run_dir) {
+        bail!(
+            "`sa train` for {name} exited successfully but {} does not say \"state\": \"finished\"",
+            runs::status_path(&run_dir).display()
+        );
+    }
+    let perf = read_perf(&runs::metrics_path(&run_dir))?;
+    Ok(RunResult {
+        algo: algo.to_owned(),
+        backend: backend.to_owned(),
+        repeat,
+        run_dir: run_dir.display().to_string(),
+        wall_s,
+        perf,
+    })
+}
+
+fn fmt_opt(value: Option<f64>, decimals: usize) -> String {
+    value.map_or_else(|| "-".to_owned(), |v| format!("{v:.decimals$}"))
+}
+
+/// The table header; `runs` names the third column.
+fn table_header(runs: &str) -> String {
+    format!(
+        "| algo | backend | {runs} | env steps | wall s | env-steps/s (wall) | SPS (last charts/SPS) | rollout s | update s | update % | rollout env-steps/s | update ms/iter |\n\
+         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+    )
+}
+
+/// A table line; `runs` is the third cell (the run count, or the repeat).
+fn table_line(row: &Row, runs: &str) -> String {
+    format!(
+        "| {} | {} | {runs} | {:.0} | {:.2} | {} | {:.0} | {:.2} | {:.2} | {} | {} | {} |\n",
+        row.algo,
+        row.backend,
+        row.env_steps,
+        row.wall_s,
+        fmt_opt(row.wall_env_steps_per_s, 0),
+        row.last_sps,
+        row.rollout_s,
+        row.update_s,
+        fmt_opt(row.update_share_pct, 1),
+        fmt_opt(row.rollout_env_steps_per_s, 0),
+        fmt_opt(row.update_ms_per_iter, 1),
+    )
+}
+
+/// The report: machine, commands, the table per (algorithm, backend) and,
+/// with repeats, a table per run.
+pub fn render_markdown(
+    machine: &Machine,
+    command: &str,
+    run_command: &str,
+    sa_desc: &str,
+    rows: &[Row],
+    results: &[RunResult],
+) -> String {
+    let mut md = String::new();
+    md.push_str("## Env-steps per second of whole training runs (one thread each)\n\n");
+    let _ = writeln!(md, "- date (UTC): {}", machine.date_utc);
+    let _ = writeln!(
+        md,
+        "- machine: {}, {} logical CPUs",
+        machine.cpu, machine.logical_cpus
+    );
+    let _ = writeln!(md, "- rustc: {}", machine.rustc);
+    let _ = writeln!(md, "- command: `{command}`");
+    let _ = writeln!(md, "- each run, one at a time: `{run_command}`");
+    let _ = writeln!(md, "- sa: {sa_desc}\n");
+    md.push_str(&table_header("runs"));
+    for row in rows {
+        md.push_str(&table_line(row, &row.runs.to_string()));
+    }
+    if rows.iter().any(|r| r.runs > 1) {
+        md.push_str("\nSeconds and steps are means over the runs; rates and shares are ratios of sums.\n\n### Individual runs\n\n");
+        md.push_str(&table_header("repeat"));
+        for r in results {
+            if let Some(row) = aggregate(&r.algo, &r.backend, std::slice::from_ref(r)) {
+                md.push_str(&table_line(&row, &format!("r{}", r.repeat)));
+            }
+        }
+    }
+    md
+}
+
+fn machine() -> Machine {
+    let cpu = fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|text| {
+            text.lines()
+                .filter_map(|l| l.split_once(':'))
+                .find(|(k, _)| k.trim() == "model name")
+                .map(|(_, v)| v.trim().to_owned())
+        })
+        .unwrap_or_else(|| "unknown CPU".to_owned());
+    let logical_cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let rustc = std::env::var_os("RUSTC").unwrap_or_else(|| "rustc".into());
+    let rustc = Command::new(&rustc)
+        .arg("-V")
+        .current_dir(sa_bin::workspace_root())
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
+        .unwrap_or_else(|| "unknown (`rustc -V` failed)".to_owned());
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    Machine {
+        cpu,
+        logical_cpus,
+        rustc,
+        date_utc: utc_timestamp(secs),
+    }
+}
+
+/// `YYYY-MM-DDTHH:MM:SSZ` for seconds since the Unix epoch.
+pub fn utc_timestamp(secs: u64) -> String {
+    let days = (secs / 86_400) as i64;
+    let rem = secs % 86_400;
+    // Howard Hinnant's civil_from_days.
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+fn shell_quote(arg: &str) -> String {
+    let safe = !arg.is_empty()
+        && arg
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || "-_./,=:+@%".contains(c));
+    if safe {
+        arg.to_owned()
+    } else {
+        format!("'{}'", arg.replace('\'', r"'\''"))
+    }
+}
+
+/// The invocation as a `cargo xtask bench` command with every setting spelt out.
+fn command_line(args: &BenchArgs) -> String {
+    let mut parts = vec![
+        "cargo xtask bench".to_owned(),
+        format!("--algos {}", shell_quote(&args.algos)),
+        format!("--backends {}", shell_quote(&args.backends)),
+        format!("--env {}", shell_quote(&args.env)),
+        format!("--steps {}", args.steps),
+        format!("--repeats {}", args.repeats),
+    ];
+    if let Some(out) = &args.out {
+        parts.push(format!("--out {}", shell_quote(&out.display().to_string())));
+    }
+    if let Some(bin) = &args.sa_bin {
+        parts.push(format!(
+            "--sa-bin {}",
+            shell_quote(&bin.display().to_string())
+        ));
+    }
+    parts.join(" ")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn temp_dir(tag: &str) -> PathBuf {
+        let nanos = SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .unwrap()
+            .as_nanos();
+        let dir = std::env::temp_dir().join(format!(
+            "xtask-bench-test-{tag}-{}-{nanos}",
+            std::process::id()
+        ));
+        fs::create_dir_all(&dir).unwrap();
+        dir
+    }
+
+    /// A metrics.csv like `sa train` writes: 2 iterations of 1024 steps.
+    const METRICS: &str = "global_step,metric,value
+512,charts/episodic_return,-1200.5
+512,charts/episodic_length,200
+1024,losses/value_loss,3.5
+1024,charts/SPS,800
+1024,perf/rollout_seconds,0.75
+1024,perf/update_seconds,0.5
+1024,charts/iteration,1
+1800,charts/episodic_return,NaN
+2048,charts/SPS,1000
+2048,perf/rollout_seconds,1.25
+2048,perf/update_seconds,0.5
+2048,charts/iteration,2
+";
+
+    #[test]
+    fn perf_from_synthetic_metrics() {
+        let dir = temp_dir("perf");
+        let csv = dir.join("metrics.csv");
+        fs::write(&csv, METRICS).unwrap();
+        let perf = read_perf(&csv).unwrap();
+        assert_eq!(
+            perf,
+            Perf {
+                env_steps: 2048,
+                iterations: 2,
+                rollout_s: 2.0,
+                update_s: 1.0,
+                last_sps: 1000.0,
+            }
+        );
+
+        let run = |repeat, wall_s| RunResult {
+            algo: "sa".into(),
+            backend: "flex".into(),
+            repeat,
+            run_dir: String::new(),
+            wall_s,
+            perf: perf.clone(),
+        };
+        let row = aggregate("sa", "flex", &[run(1, 4.0)]).unwrap();
+        assert_eq!(row.runs, 1);
+        assert_eq!(row.env_steps, 2048.0);
+        assert_eq!(row.wall_env_steps_per_s, Some(512.0));
+        assert_eq!(row.last_sps, 1000.0);
+        assert_eq!(row.rollout_env_steps_per_s, Some(1024.0));
+        assert_eq!(row.update_ms_per_iter, Some(500.0));
+        let share = row.update_share_pct.unwrap();
+        assert!((share - 100.0 / 3.0).abs() < 1e-9, "{share}");
+        assert!(aggregate("ppo", "flex", &[run(1, 4.0)]).is_none());
+
+        // Two repeats: means of seconds, ratios of sums for rates.
+        let results = [run(1, 4.0), run(2, 12.0)];
+        let row = aggregate("sa", "flex", &results).unwrap();
+        assert_eq!(row.runs, 2);
+        assert_eq!(row.wall_s, 8.0);
+        assert_eq!(row.wall_env_steps_per_s, Some(256.0));
+
+        let machine = Machine {
+            cpu: "Test CPU".into(),
+            logical_cpus: 2,
+            rustc: "rustc 1.95.0".into(),
+            date_utc: utc_timestamp(0),
+        };
+        let md = render_markdown(
+            &machine,
+            "cargo xtask bench",
+            "sa train",
+            "built",
+            &[row],
+            &results,
+        );
+        assert!(
+            md.contains("| sa | flex | 2 | 2048 | 8.00 | 256 | 1000 |"),
+            "{md}"
+        );
+        assert!(md.contains("| sa | flex | r2 | 2048 | 12.00 |"), "{md}");
+        assert!(md.contains("Test CPU, 2 logical CPUs"));
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn perf_needs_timing_rows() {
+        let dir = temp_dir("missing");
+        let csv = dir.join("metrics.csv");
+        fs::write(&csv, "global_step,metric,value\n100,charts/SPS,5\n").unwrap();
+        let err = format!("{:#}", read_perf(&csv).unwrap_err());
+        assert!(
+            err.contains("perf/rollout_seconds, perf/update_seconds"),
+            "{err}"
+        );
+        assert!(read_perf(&dir.join("absent.csv")).is_err());
+        fs::write(&csv, "step,name,value\n").unwrap();
+        assert!(read_perf(&csv).is_err());
+        fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn timestamps() {
+        assert_eq!(utc_timestamp(0), "1970-01-01T00:00:00Z");
+        assert_eq!(utc_timestamp(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(utc_timestamp(1_767_225_599), "2025-12-31T23:59:59Z");
+    }
+
+    #[test]
+    fn quoting() {
+        assert_eq!(shell_quote("Pendulum-v1"), "Pendulum-v1");
+        assert_eq!(shell_quote("a b"), "'a b'");
+        assert_eq!(shell_quote("it's"), r"'it'\''s'");
+    }
+}
