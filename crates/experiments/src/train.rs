@@ -127,6 +127,25 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
             }
         }
     };
+    let save = |st: &mut LoopState,
+                agent: &dyn sa_ppo::Agent,
+                venv: &VecEnv<Box<dyn Env>>|
+     -> Result<()> {
+        st.envs = venv.save_state()?;
+        Checkpoint {
+            config: cfg.clone(),
+            obs_dim,
+            action_space: action_space.clone(),
+            state: st.clone(),
+            agent: agent.state(),
+        }
+        .save(&ckpt_path)
+        .context("writing checkpoint")
+    };
+    if st.iteration == 0 {
+        // The initial state is the first "last good" checkpoint.
+        save(&mut st, agent.as_ref(), &venv)?;
+    }
     let mut metrics = MetricsWriter::open(dir)?;
     run.status("running", st.global_step, cfg.total_steps, "")?;
     let mut progress = Progress::new(cfg.total_steps, st.global_step);
@@ -195,16 +214,7 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
             (!recent.is_empty()).then(|| recent.iter().sum::<f64>() / recent.len() as f64);
         progress.update(st.global_step, sps, recent_ret);
         if st.iteration % cfg.checkpoint_every == 0 || st.global_step >= cfg.total_steps {
-            st.envs = venv.save_state()?;
-            Checkpoint {
-                config: cfg.clone(),
-                obs_dim,
-                action_space: action_space.clone(),
-                state: st.clone(),
-                agent: agent.state(),
-            }
-            .save(&ckpt_path)
-            .context("writing checkpoint")?;
+            save(&mut st, agent.as_ref(), &venv)?;
             run.status("running", st.global_step, cfg.total_steps, "")?;
         }
     }

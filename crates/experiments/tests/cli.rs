@@ -1,0 +1,224 @@
+//! The `sa` command end to end: real training on real files.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn sa(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_sa"))
+        .args(args)
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .expect("run sa")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sa-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+/// metrics.csv without the timing rows (charts/SPS, perf/*), which differ run to run.
+fn deterministic_metrics(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("metrics.csv"))
+        .unwrap()
+        .lines()
+        .filter(|l| !l.contains(",charts/SPS,") && !l.contains(",perf/"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+const SMALL: [&str; 6] = [
+    "--set",
+    "ppo.rollout_length=256",
+    "--set",
+    "ppo.epochs=2",
+    "--set",
+    "checkpoint_every=1",
+];
+
+fn train(algo: &str, steps: &str, out: &Path, extra: &[&str]) -> Output {
+    let mut args = vec![
+        "train", "--algo", algo, "--steps", steps, "--seed", "3", "--out",
+    ];
+    let out = out.to_str().unwrap();
+    args.push(out);
+    args.extend(SMALL);
+    args.extend(extra);
+    sa(&args)
+}
+
+#[test]
+fn same_seed_and_config_give_identical_metrics_files() {
+    for algo in ["sa", "ppo"] {
+        let (a, b) = (tmp(&format!("det-a-{algo}")), tmp(&format!("det-b-{algo}")));
+        assert!(train(algo, "1024", &a, &[]).status.success());
+        assert!(train(algo, "1024", &b, &[]).status.success());
+        let (ma, mb) = (deterministic_metrics(&a), deterministic_metrics(&b));
+        assert!(ma.contains("charts/episodic_return") && ma.contains("losses/approx_kl"));
+        assert_eq!(ma, mb, "{algo}: metrics differ between two identical runs");
+        let other = tmp(&format!("det-c-{algo}"));
+        assert!(
+            train(algo, "1024", &other, &["--set", "seed=4"])
+                .status
+                .success()
+        );
+        assert_ne!(ma, deterministic_metrics(&other));
+    }
+}
+
+#[test]
+fn resume_gives_the_same_result_as_an_uninterrupted_run() {
+    for (algo, backend) in [("sa", "flex"), ("ppo", "flex"), ("sa", "ndarray")] {
+        let full = tmp(&format!("full-{algo}-{backend}"));
+        let part = tmp(&format!("part-{algo}-{backend}"));
+        let b = ["--backend", backend];
+        assert!(train(algo, "1536", &full, &b).status.success());
+        // 768 steps = 3 rollouts of 256: stop in the middle of an episode (200 steps each).
+        assert!(train(algo, "768", &part, &b).status.success());
+        let o = train(algo, "1536", &part, &[&b[..], &["--resume"]].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(
+            deterministic_metrics(&full),
+            deterministic_metrics(&part),
+            "{algo}/{backend}: resumed run differs"
+        );
+        let ck = std::fs::read(full.join("checkpoints/latest.ckpt")).unwrap();
+        let ck2 = std::fs::read(part.join("checkpoints/latest.ckpt")).unwrap();
+        assert_eq!(ck.len(), ck2.len());
+        let status = std::fs::read_to_string(part.join("status.json")).unwrap();
+        assert!(status.contains("\"finished\""));
+    }
+}
+
+#[test]
+fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
+    let cases: Vec<(Vec<&str>, &[&str])> = vec![
+        (
+            vec!["train", "--env", "Pendulum-v0"],
+            &["Pendulum-v1", "unknown env"],
+        ),
+        (
+            vec!["train", "--algo", "dqn"],
+            &["unknown algorithm", "sa, ppo"],
+        ),
+        (
+            vec!["train", "--set", "ppo.lrr=0.1"],
+            &["ppo.lrr", "did you mean `ppo.lr`"],
+        ),
+        (
+            vec!["train", "--set", "ppo.minibatch_size=5000"],
+            &["minibatch_size", "larger than the rollout"],
+        ),
+        (
+            vec!["train", "--set", "sa.num_skills=0"],
+            &["num_skills", "at least one skill"],
+        ),
+        (
+            vec!["train", "--set", "ppo.lr=-0.001"],
+            &["ppo.lr", "positive"],
+        ),
+        (vec!["train", "--set", "ppo.epochs=ten"], &["wrong type"]),
+        (vec!["train", "--backend", "cuda"], &["flex, ndarray"]),
+        (vec!["train", "--steps", "lots"], &["--steps"]),
+        (
+            vec!["eval", "--checkpoint", "/nonexistent/x.ckpt"],
+            &["cannot read checkpoint"],
+        ),
+    ];
+    for (args, needles) in cases {
+        let o = sa(&args);
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert!(!e.contains("panicked"), "{args:?} panicked: {e}");
+        for n in needles {
+            assert!(e.contains(n), "{args:?}: `{n}` not in: {e}");
+        }
+    }
+    let cfg = tmp("badcfg");
+    std::fs::create_dir_all(&cfg).unwrap();
+    std::fs::write(cfg.join("c.toml"), "[ppo]\ngama = 0.9\n").unwrap();
+    let o = sa(&["train", "--config", cfg.join("c.toml").to_str().unwrap()]);
+    assert!(
+        stderr(&o).contains("did you mean `ppo.gamma`"),
+        "{}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn corrupt_truncated_and_mismatched_checkpoints_are_refused() {
+    let run = tmp("ckpt");
+    assert!(train("sa", "256", &run, &[]).status.success());
+    let ck = run.join("checkpoints/latest.ckpt");
+    let eval = |p: &Path| {
+        sa(&[
+            "eval",
+            "--checkpoint",
+            p.to_str().unwrap(),
+            "--episodes",
+            "2",
+        ])
+    };
+    let o = eval(&ck);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("return mean"));
+
+    let bytes = std::fs::read(&ck).unwrap();
+    let bad = run.join("bad.ckpt");
+    std::fs::write(&bad, &bytes[..bytes.len() / 2]).unwrap();
+    assert!(stderr(&eval(&bad)).contains("truncated or corrupt"));
+    let mut flipped = bytes.clone();
+    let mid = flipped.len() - 100;
+    flipped[mid] ^= 0xff;
+    std::fs::write(&bad, &flipped).unwrap();
+    assert!(stderr(&eval(&bad)).contains("truncated or corrupt"));
+    std::fs::write(&bad, b"hello world, not a checkpoint").unwrap();
+    assert!(stderr(&eval(&bad)).contains("not a skill-action checkpoint"));
+
+    // Other algorithm: resuming an SA run as PPO.
+    let o = train("ppo", "512", &run, &["--resume"]);
+    assert!(stderr(&o).contains("holds a run of `sa`"), "{}", stderr(&o));
+    // Other observation size: the checkpoint edited to claim a CartPole run.
+    let mut ckpt = sa_experiments::checkpoint::Checkpoint::load(&ck).unwrap();
+    ckpt.config.env = "CartPole-v1".into();
+    ckpt.save(&bad).unwrap();
+    let e = stderr(&eval(&bad));
+    assert!(
+        e.contains("observation size 3") && e.contains("CartPole-v1 has 4"),
+        "{e}"
+    );
+    // An existing run is not overwritten without --resume.
+    assert!(stderr(&train("sa", "256", &run, &[])).contains("pass --resume"));
+}
+
+#[test]
+fn a_non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
+    let run = tmp("nan");
+    let o = train(
+        "sa",
+        "4096",
+        &run,
+        &["--set", "ppo.lr=1e30", "--set", "ppo.max_grad_norm=0"],
+    );
+    let e = stderr(&o);
+    assert!(!o.status.success() && !e.contains("panicked"), "{e}");
+    assert!(
+        e.contains("training stopped at iteration") && e.contains("not finite"),
+        "{e}"
+    );
+    let status = std::fs::read_to_string(run.join("status.json")).unwrap();
+    assert!(status.contains("\"failed\""));
+    let ck = run.join("checkpoints/latest.ckpt");
+    assert!(sa_experiments::checkpoint::Checkpoint::load(&ck).is_ok());
+}
+
+#[test]
+fn list_envs_shows_sizes() {
+    let o = sa(&["list-envs"]);
+    let s = String::from_utf8_lossy(&o.stdout);
+    assert!(s.contains("Pendulum-v1") && s.contains("Box(1)") && s.contains("Discrete(2)"));
+}
