@@ -51,6 +51,8 @@ pub struct GridConfig<'a> {
     pub steps: u64,
     pub jobs: usize,
     pub out_dir: &'a Path,
+    /// `--set KEY=VALUE` for every run (from the preset).
+    pub sets: &'a [String],
 }
 
 /// The result of running the grid.
@@ -236,6 +238,9 @@ fn run_one(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> Result<u64> {
         .args(["--seed", &spec.seed.to_string()])
         .arg("--out")
         .arg(&run_dir);
+    for kv in cfg.sets {
+        cmd.args(["--set", kv]);
+    }
     if resume {
         cmd.arg("--resume");
     }

@@ -129,6 +129,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         .map_or(preset.envs, presets::parse_list);
     let seeds = args.seeds.unwrap_or(preset.seeds);
     let steps = args.steps.unwrap_or(preset.steps);
+    let preset_sets = preset.sets.clone();
     let jobs = args
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
@@ -185,6 +186,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             steps,
             jobs,
             out_dir: &out,
+            sets: &preset_sets,
         },
         &specs,
     )?;

@@ -19,6 +19,9 @@ pub struct Preset {
     pub seeds: u64,
     /// Environment steps per run.
     pub steps: u64,
+    /// Settings passed to every run as `--set KEY=VALUE` (relative paths are not involved).
+    #[serde(default)]
+    pub sets: Vec<String>,
 }
 
 /// All presets, by name.
