@@ -80,7 +80,8 @@ mod tests {
         let smoke = get("smoke").unwrap();
         assert_eq!(smoke.algos, ["sa", "ppo"]);
         assert_eq!(smoke.envs, ["Pendulum-v1"]);
-        assert_eq!((smoke.seeds, smoke.steps), (2, 20480));
+        assert_eq!((smoke.seeds, smoke.steps), (2, 40960));
+        assert!(smoke.sets.iter().any(|s| s == "ppo.gamma=0.9"));
         let quick = get("quick").unwrap();
         assert_eq!(quick.algos, ["sa", "ppo"]);
         assert_eq!(quick.envs, ["Pendulum-v1"]);
