@@ -207,6 +207,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         steps,
         jobs: Some(jobs),
         runs_dir: runs_dir.display().to_string(),
+        sets: preset_sets.clone(),
     };
     if outcome.finished.is_empty() {
         bail!("all {} runs failed; no report written", specs.len());
@@ -302,6 +303,7 @@ fn plot_existing(args: PlotArgs) -> Result<()> {
         steps,
         jobs: None,
         runs_dir: runs_dir.display().to_string(),
+        sets: Vec::new(),
     };
     fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let summary = report::write_report(&Request {

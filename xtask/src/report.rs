@@ -28,6 +28,8 @@ pub struct Settings {
     /// Parallel runs (`None` when the runs were not executed by this command).
     pub jobs: Option<usize>,
     pub runs_dir: String,
+    /// `--set KEY=VALUE` passed to every run (from the preset).
+    pub sets: Vec<String>,
 }
 
 /// Timing of the grid execution.
@@ -293,6 +295,9 @@ fn markdown(s: &Summary) -> String {
         let _ = writeln!(md, "| parallel runs | {jobs} |");
     }
     let _ = writeln!(md, "| runs directory | `{}` |", set.runs_dir);
+    if !set.sets.is_empty() {
+        let _ = writeln!(md, "| settings of every run | `{}` |", set.sets.join(" "));
+    }
     let _ = writeln!(md, "| grid step | {} |\n", s.statistic.grid_step);
 
     let _ = writeln!(md, "## Statistic\n");
@@ -427,6 +432,7 @@ mod tests {
             steps: 6000,
             jobs: Some(2),
             runs_dir: runs_dir.display().to_string(),
+            sets: vec!["ppo.gamma=0.9".into()],
         };
         let summary = write_report(&Request {
             settings: &settings,
