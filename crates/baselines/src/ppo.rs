@@ -332,7 +332,9 @@ impl Agent for PpoAgent {
         let ret_t = float1(returns, d);
         let mut net = self.net.take().expect("network present");
         let mut stats = MeanMetrics::default();
-        for epoch in 0..self.ppo.epochs {
+        let mut grad_norms = Vec::new();
+        let mut failure = None;
+        'epochs: for epoch in 0..self.ppo.epochs {
             for idx in minibatches(rng, len, self.ppo.minibatch_size) {
                 let idx = sa_ppo::util::int1(idx.into_iter().map(|i| i as i64).collect(), d);
                 let obs = obs_t.clone().select(0, idx.clone());
@@ -360,18 +362,34 @@ impl Agent for PpoAgent {
                     ("losses/entropy", entropy.detach()),
                     ("losses/approx_kl", pg.approx_kl),
                     ("losses/clipfrac", pg.clipfrac),
-                    ("losses/grad_norm", float1(vec![grad_norm as f32], d)),
                 ];
-                if let Err(e) = stats.add(parts, self.updates, epoch) {
-                    self.net = Some(net);
-                    return Err(e);
+                stats.add(parts);
+                grad_norms.push(grad_norm);
+                if !grad_norm.is_finite() {
+                    failure = Some(UpdateError::NonFinite {
+                        update: self.updates,
+                        epoch,
+                        value: grad_norm,
+                    });
+                    break 'epochs;
                 }
             }
+            if let Err(e) = stats.check(self.updates, epoch) {
+                failure = Some(e);
+                break;
+            }
+        }
+        if let Some(e) = failure {
+            self.net = Some(net);
+            return Err(e);
         }
         self.net = Some(net);
         self.actor = None;
+        let mut metrics = stats.into_metrics(self.updates, self.ppo.epochs)?;
+        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
+        metrics.push(("losses/grad_norm".into(), gn));
         self.updates += 1;
-        Ok(stats.into_metrics())
+        Ok(metrics)
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

@@ -2,9 +2,12 @@
 //! `torch.nn.utils.clip_grad_norm_` + `torch.optim.Adam` do it.
 //!
 //! burn's own `GradientClippingConfig::Norm` clips each parameter tensor separately, which is a
-//! different (weaker) operation; this optimiser reads back one scalar, the global norm, per
-//! step. Its state is indexed by the order in which the module visits its parameters, so it
-//! can be saved with the model and restored exactly.
+//! different (weaker) operation. This optimiser works on one flat buffer: the gradients of all
+//! parameters are concatenated (in the module's visit order), the norm is one reduction and one
+//! scalar read back, the moments and the update are a handful of tensor ops for the whole
+//! network, and each parameter takes its slice of the update. Small networks are bound by the
+//! per-op overhead, so this is several times fewer ops than a per-tensor optimiser. A parameter
+//! without a gradient in a step is treated as having a zero gradient.
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
@@ -35,12 +38,15 @@ impl Default for AdamConfig {
     }
 }
 
-/// The optimiser: moments per parameter, the step count, and the config.
+/// The optimiser: flat first and second moments, the step count, and the config.
 pub struct Adam {
     pub config: AdamConfig,
     step: u64,
-    moments: Vec<Option<(Tensor<1>, Tensor<1>)>>,
-    /// Moments loaded from a checkpoint, moved onto the gradients' device at the next step.
+    /// `(m, v)` over all parameters, concatenated in visit order.
+    moments: Option<(Tensor<1>, Tensor<1>)>,
+    /// Number of elements of each parameter, in visit order (set at the first step).
+    sizes: Vec<usize>,
+    /// Moments loaded from a checkpoint, moved onto the device at the next step.
     pending: Vec<Option<(Vec<f32>, Vec<f32>)>>,
 }
 
@@ -52,73 +58,44 @@ pub struct AdamState {
     pub moments: Vec<Option<(Vec<f32>, Vec<f32>)>>,
 }
 
-struct NormVisitor<'a> {
+/// Collects every parameter's gradient, flattened (zeros where a parameter has none).
+struct Gather<'a> {
     grads: &'a GradientsParams,
-    sq_sums: Vec<Tensor<1>>,
+    flat: Vec<Tensor<1>>,
+    sizes: Vec<usize>,
 }
 
-impl ModuleVisitor for NormVisitor<'_> {
+impl ModuleVisitor for Gather<'_> {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = self.grads.get::<D>(param.id) {
-            self.sq_sums.push(g.square().sum());
-        }
+        let n = param.shape().num_elements();
+        let g = match self.grads.get::<D>(param.id) {
+            Some(g) => g.reshape([n]),
+            None => Tensor::zeros([n], &param.val().inner().device()),
+        };
+        self.flat.push(g);
+        self.sizes.push(n);
     }
 }
 
-struct StepMapper<'a> {
-    grads: &'a mut GradientsParams,
-    moments: &'a mut Vec<Option<(Tensor<1>, Tensor<1>)>>,
-    pending: &'a mut Vec<Option<(Vec<f32>, Vec<f32>)>>,
-    index: usize,
-    scale: f64,
-    config: AdamConfig,
-    bias1: f64,
-    bias2_sqrt: f64,
+/// Subtracts each parameter's slice of the flat update.
+struct Apply {
+    update: Tensor<1>,
+    offset: usize,
 }
 
-impl ModuleMapper for StepMapper<'_> {
+impl ModuleMapper for Apply {
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
-        let i = self.index;
-        self.index += 1;
-        if self.moments.len() <= i {
-            self.moments.resize(i + 1, None);
-        }
         let (id, tensor, mapper) = param.consume();
-        let Some(grad) = self.grads.remove::<D>(id) else {
-            return Param::from_mapped_value(id, tensor, mapper);
-        };
         let shape = tensor.shape();
-        let require_grad = tensor.is_require_grad();
         let n = shape.num_elements();
-        let c = self.config;
-        let g: Tensor<1> = grad.reshape([n]).mul_scalar(self.scale);
-        if let Some((m, v)) = self.pending.get_mut(i).and_then(Option::take) {
-            let dev = g.device();
-            self.moments[i] = Some((
-                Tensor::from_data(TensorData::new(m, [n]), &dev),
-                Tensor::from_data(TensorData::new(v, [n]), &dev),
-            ));
-        }
-        let (m, v) = match self.moments[i].take() {
-            Some((m, v)) => (
-                m.mul_scalar(c.beta1) + g.clone().mul_scalar(1.0 - c.beta1),
-                v.mul_scalar(c.beta2) + g.square().mul_scalar(1.0 - c.beta2),
-            ),
-            None => (
-                g.clone().mul_scalar(1.0 - c.beta1),
-                g.square().mul_scalar(1.0 - c.beta2),
-            ),
-        };
-        // p -= lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps)
-        let denom = v
+        let require_grad = tensor.is_require_grad();
+        let u = self
+            .update
             .clone()
-            .sqrt()
-            .div_scalar(self.bias2_sqrt)
-            .add_scalar(c.eps);
-        let update = (m.clone() / denom).mul_scalar(c.lr / self.bias1);
-        let p = tensor.inner().reshape([n]) - update;
-        self.moments[i] = Some((m, v));
-        let mut p: Tensor<D> = Tensor::from_inner(p.reshape(shape));
+            .slice([self.offset..self.offset + n])
+            .reshape(shape);
+        self.offset += n;
+        let mut p: Tensor<D> = Tensor::from_inner(tensor.inner() - u);
         if require_grad {
             p = p.require_grad();
         }
@@ -131,7 +108,8 @@ impl Adam {
         Self {
             config,
             step: 0,
-            moments: Vec::new(),
+            moments: None,
+            sizes: Vec::new(),
             pending: Vec::new(),
         }
     }
@@ -143,55 +121,88 @@ impl Adam {
     /// One optimisation step from the gradients of a loss. Returns the updated module and the
     /// global gradient norm before clipping.
     pub fn step<M: Module>(&mut self, module: M, grads: Gradients) -> (M, f64) {
-        let mut grads = GradientsParams::from_grads(grads, &module);
-        let mut norm_visitor = NormVisitor {
+        let grads = GradientsParams::from_grads(grads, &module);
+        let mut gather = Gather {
             grads: &grads,
-            sq_sums: Vec::new(),
+            flat: Vec::new(),
+            sizes: Vec::new(),
         };
-        module.visit(&mut norm_visitor);
-        let norm = if norm_visitor.sq_sums.is_empty() {
-            0.0
-        } else {
-            let total: f64 = Tensor::cat(norm_visitor.sq_sums, 0)
-                .sum()
-                .into_scalar::<f32>() as f64;
-            total.sqrt()
-        };
+        module.visit(&mut gather);
+        if gather.flat.is_empty() {
+            return (module, 0.0);
+        }
+        let g = Tensor::cat(gather.flat, 0);
+        let device = g.device();
+        let g2 = g.clone().square();
+        let norm = (g2.clone().sum().into_scalar::<f32>() as f64).sqrt();
         let scale = match self.config.max_grad_norm {
             // torch: clip_coef = max_norm / (total_norm + 1e-6), clamped to 1.
             Some(max) => (max / (norm + 1e-6)).min(1.0),
             None => 1.0,
         };
+        if self.moments.is_none() && !self.pending.is_empty() {
+            let (m, v): (Vec<f32>, Vec<f32>) = self
+                .pending
+                .drain(..)
+                .zip(&gather.sizes)
+                .flat_map(|(mv, n)| {
+                    let (m, v) = mv.unwrap_or_else(|| (vec![0.0; *n], vec![0.0; *n]));
+                    m.into_iter().zip(v)
+                })
+                .unzip();
+            if m.len() == g.dims()[0] {
+                let n = m.len();
+                self.moments = Some((
+                    Tensor::from_data(TensorData::new(m, [n]), &device),
+                    Tensor::from_data(TensorData::new(v, [n]), &device),
+                ));
+            }
+        }
+        let c = self.config;
         self.step += 1;
         let t = self.step as i32;
-        let mut mapper = StepMapper {
-            grads: &mut grads,
-            moments: &mut self.moments,
-            pending: &mut self.pending,
-            index: 0,
-            scale,
-            config: self.config,
-            bias1: 1.0 - self.config.beta1.powi(t),
-            bias2_sqrt: (1.0 - self.config.beta2.powi(t)).sqrt(),
+        // m = b1 m + (1 - b1) s g ; v = b2 v + (1 - b2) s^2 g^2   (s: the clip scale)
+        let (m, v) = match self.moments.take() {
+            Some((m, v)) => (
+                m.mul_scalar(c.beta1) + g.mul_scalar((1.0 - c.beta1) * scale),
+                v.mul_scalar(c.beta2) + g2.mul_scalar((1.0 - c.beta2) * scale * scale),
+            ),
+            None => (
+                g.mul_scalar((1.0 - c.beta1) * scale),
+                g2.mul_scalar((1.0 - c.beta2) * scale * scale),
+            ),
         };
-        let module = module.map(&mut mapper);
+        // p -= lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps)
+        //    = (lr sqrt(1 - b2^t) / (1 - b1^t)) * m / (sqrt(v) + eps sqrt(1 - b2^t))
+        let bias1 = 1.0 - c.beta1.powi(t);
+        let bias2_sqrt = (1.0 - c.beta2.powi(t)).sqrt();
+        let update = m.clone().mul_scalar(c.lr * bias2_sqrt / bias1)
+            / v.clone().sqrt().add_scalar(c.eps * bias2_sqrt);
+        self.moments = Some((m, v));
+        self.sizes = gather.sizes;
+        let module = module.map(&mut Apply { update, offset: 0 });
         (module, norm)
     }
 
     pub fn state(&self) -> AdamState {
-        let n = self.moments.len().max(self.pending.len());
-        let moments = (0..n)
-            .map(|i| {
-                if let Some(Some((m, v))) = self.moments.get(i) {
-                    Some((
-                        sa_core::nn::to_vec(m.clone()),
-                        sa_core::nn::to_vec(v.clone()),
-                    ))
-                } else {
-                    self.pending.get(i).cloned().flatten()
-                }
-            })
-            .collect();
+        let moments = match &self.moments {
+            Some((m, v)) => {
+                let (m, v) = (
+                    sa_core::nn::to_vec(m.clone()),
+                    sa_core::nn::to_vec(v.clone()),
+                );
+                let mut off = 0;
+                self.sizes
+                    .iter()
+                    .map(|n| {
+                        let r = off..off + n;
+                        off += n;
+                        Some((m[r.clone()].to_vec(), v[r].to_vec()))
+                    })
+                    .collect()
+            }
+            None => self.pending.clone(),
+        };
         AdamState {
             step: self.step,
             moments,
@@ -203,7 +214,8 @@ impl Adam {
         Self {
             config,
             step: state.step,
-            moments: Vec::new(),
+            moments: None,
+            sizes: Vec::new(),
             pending: state.moments,
         }
     }

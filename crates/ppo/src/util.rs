@@ -19,49 +19,56 @@ pub fn int1(v: Vec<i64>, device: &Device) -> Tensor<1, Int> {
     Tensor::from_data(TensorData::new(v, [n]), device)
 }
 
-/// Averages named scalars over the minibatches of an update.
+/// Averages named scalars over the minibatches of an update. The values stay on the device
+/// and are read back once per epoch ([`MeanMetrics::check`]), not once per minibatch.
 #[derive(Default)]
 pub struct MeanMetrics {
     names: Vec<&'static str>,
-    sums: Vec<f64>,
+    sum: Option<Tensor<1>>,
     count: usize,
 }
 
 impl MeanMetrics {
-    /// Read back `parts` (each a `[1]` tensor) in one transfer, fail if the first (the total
-    /// loss) or any other is not finite, and add them to the running means.
-    pub fn add(
-        &mut self,
-        parts: Vec<(&'static str, Tensor<1>)>,
-        update: u64,
-        epoch: usize,
-    ) -> Result<(), UpdateError> {
+    /// Add one minibatch's `parts` (each a `[1]` tensor, the total loss first).
+    pub fn add(&mut self, parts: Vec<(&'static str, Tensor<1>)>) {
         let (names, tensors): (Vec<_>, Vec<_>) = parts.into_iter().unzip();
-        let values = sa_core::nn::to_vec(Tensor::cat(tensors, 0));
-        if let Some(v) = values.iter().find(|v| !v.is_finite()) {
-            return Err(UpdateError::NonFinite {
+        let stacked = Tensor::cat(tensors, 0);
+        self.sum = Some(match self.sum.take() {
+            Some(s) => s + stacked,
+            None => stacked,
+        });
+        if self.names.is_empty() {
+            self.names = names;
+        }
+        self.count += 1;
+    }
+
+    /// Read the sums back (one transfer) and fail if any is not finite: a NaN or infinity in
+    /// any minibatch so far makes its sum non-finite.
+    pub fn check(&self, update: u64, epoch: usize) -> Result<Vec<f32>, UpdateError> {
+        let values = self
+            .sum
+            .clone()
+            .map(sa_core::nn::to_vec)
+            .unwrap_or_default();
+        match values.iter().find(|v| !v.is_finite()) {
+            Some(v) => Err(UpdateError::NonFinite {
                 update,
                 epoch,
                 value: *v as f64,
-            });
+            }),
+            None => Ok(values),
         }
-        if self.names.is_empty() {
-            self.names = names;
-            self.sums = vec![0.0; values.len()];
-        }
-        for (s, v) in self.sums.iter_mut().zip(&values) {
-            *s += *v as f64;
-        }
-        self.count += 1;
-        Ok(())
     }
 
-    pub fn into_metrics(self) -> Metrics {
+    pub fn into_metrics(self, update: u64, epoch: usize) -> Result<Metrics, UpdateError> {
+        let sums = self.check(update, epoch)?;
         let n = self.count.max(1) as f64;
-        self.names
+        Ok(self
+            .names
             .into_iter()
-            .zip(self.sums)
-            .map(|(k, s)| (k.to_string(), s / n))
-            .collect()
+            .zip(sums)
+            .map(|(k, s)| (k.to_string(), s as f64 / n))
+            .collect())
     }
 }

@@ -369,8 +369,10 @@ impl Agent for SaAgent {
         };
         let mut net = self.net.take().expect("network present");
         let mut stats = MeanMetrics::default();
+        let mut grad_norms = Vec::new();
+        let mut failure = None;
         let update = self.track.updates;
-        for epoch in 0..self.ppo.epochs {
+        'epochs: for epoch in 0..self.ppo.epochs {
             for idx in minibatches(rng, len, self.ppo.minibatch_size) {
                 let idx: Tensor<1, Int> = int1(idx.into_iter().map(|i| i as i64).collect(), d);
                 let mb = Minibatch {
@@ -388,7 +390,6 @@ impl Agent for SaAgent {
                 let grads = l.total.backward();
                 let (next, grad_norm) = self.adam.step(net, grads);
                 net = next;
-                let gn = float1(vec![grad_norm as f32], d);
                 let parts = vec![
                     ("losses/loss", l.total.detach()),
                     ("losses/skill_policy_loss", l.skill_policy.detach()),
@@ -400,19 +401,34 @@ impl Agent for SaAgent {
                     ("losses/skill_approx_kl", l.skill_approx_kl.detach()),
                     ("losses/clipfrac", l.action_clipfrac.detach()),
                     ("losses/skill_clipfrac", l.skill_clipfrac.detach()),
-                    ("losses/grad_norm", gn),
                 ];
-                if let Err(e) = stats.add(parts, update, epoch) {
-                    self.net = Some(net);
-                    return Err(e);
+                stats.add(parts);
+                grad_norms.push(grad_norm);
+                if !grad_norm.is_finite() {
+                    failure = Some(UpdateError::NonFinite {
+                        update: update,
+                        epoch,
+                        value: grad_norm,
+                    });
+                    break 'epochs;
                 }
             }
+            if let Err(e) = stats.check(update, epoch) {
+                failure = Some(e);
+                break;
+            }
+        }
+        if let Some(e) = failure {
+            self.net = Some(net);
+            return Err(e);
         }
         self.net = Some(net);
         self.actor = None;
-        self.track.updates += 1;
 
-        let mut metrics = stats.into_metrics();
+        let mut metrics = stats.into_metrics(self.track.updates, self.ppo.epochs)?;
+        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
+        metrics.push(("losses/grad_norm".into(), gn));
+        self.track.updates += 1;
         let pl = metrics
             .iter()
             .filter(|(k, _)| k.ends_with("_policy_loss"))

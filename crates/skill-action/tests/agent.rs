@@ -1,0 +1,103 @@
+use burn::tensor::Device;
+use sa_core::rng::seeded;
+use sa_core::{Env, ObsNormalizer};
+use sa_ppo::{Agent, Metrics, Outcome, PpoConfig};
+use skill_action::{SaAgent, SaConfig};
+
+fn get(m: &Metrics, k: &str) -> f64 {
+    m.iter()
+        .find(|(n, _)| n == k)
+        .map(|(_, v)| *v)
+        .unwrap_or(f64::NAN)
+}
+
+/// One rollout of `steps` on Pendulum (episodes of 200 steps, so one ends inside it).
+fn rollout_and_update(agent: &mut SaAgent, steps: usize, seed: u64) -> Metrics {
+    let mut env = sa_envs::make("Pendulum-v1").unwrap();
+    let mut rng = seeded(seed, 0);
+    let mut norm = ObsNormalizer::new(3);
+    let mut obs = norm.observe(&env.reset(Some(seed)));
+    for _ in 0..steps {
+        let a = agent.act(&obs, &mut rng);
+        let s = env.step(&a).unwrap();
+        let done = s.terminated || s.truncated;
+        let fin = [done.then(|| norm.normalize(&s.obs))];
+        obs = norm.observe(&if done { env.reset(None) } else { s.obs.clone() });
+        agent.record(&Outcome {
+            rewards: &[s.reward],
+            terminated: &[s.terminated],
+            truncated: &[s.truncated],
+            final_obs: &fin,
+        });
+    }
+    assert!(agent.rollout_full());
+    agent.update(&obs, &mut rng).unwrap()
+}
+
+#[test]
+fn ratios_are_one_in_the_first_update_step() {
+    // lr ~ 0: every minibatch sees the rollout's own parameters, so both ratios must be 1
+    // (the batched old log-probs on `valid()` equal the minibatch log-probs on autodiff).
+    let ppo = PpoConfig {
+        rollout_length: 256,
+        epochs: 1,
+        lr: 1e-12,
+        ..PpoConfig::default()
+    };
+    let space = sa_envs::make("Pendulum-v1").unwrap().action_space().clone();
+    let mut agent = SaAgent::new(
+        3,
+        space,
+        SaConfig::default(),
+        ppo,
+        &mut seeded(0, 0),
+        &Device::flex(),
+    );
+    let m = rollout_and_update(&mut agent, 256, 1);
+    for k in ["losses/approx_kl", "losses/skill_approx_kl"] {
+        assert!(get(&m, k).abs() < 1e-5, "{k} = {}", get(&m, k));
+    }
+    for k in ["losses/clipfrac", "losses/skill_clipfrac"] {
+        assert_eq!(get(&m, k), 0.0, "{k}");
+    }
+    let usage: f64 = (0..4).map(|k| get(&m, &format!("skill/usage_{k}"))).sum();
+    assert!((usage - 1.0).abs() < 1e-9);
+    assert!(get(&m, "skill/mean_duration") >= 1.0);
+    assert!(get(&m, "skill/entropy") > 0.0 && get(&m, "skill/entropy") <= 4f64.ln() + 1e-6);
+}
+
+#[test]
+fn an_update_changes_the_policy_and_its_state_round_trips() {
+    let ppo = PpoConfig {
+        rollout_length: 256,
+        epochs: 2,
+        ..PpoConfig::default()
+    };
+    let space = sa_envs::make("Pendulum-v1").unwrap().action_space().clone();
+    let mk = || {
+        SaAgent::new(
+            3,
+            space.clone(),
+            SaConfig::default(),
+            ppo.clone(),
+            &mut seeded(0, 0),
+            &Device::flex(),
+        )
+    };
+    let mut a = mk();
+    let before = a.state();
+    let m = rollout_and_update(&mut a, 256, 2);
+    assert!(get(&m, "losses/approx_kl") > 0.0);
+    let after = a.state();
+    assert_ne!(before.params, after.params);
+    assert_eq!(after.adam.step, 8);
+    let mut b = mk();
+    b.load_state(&after).unwrap();
+    assert_eq!(b.state(), after);
+    // Both continue identically.
+    let (ma, mb) = (
+        rollout_and_update(&mut a, 256, 3),
+        rollout_and_update(&mut b, 256, 3),
+    );
+    assert_eq!(ma, mb);
+}
