@@ -104,11 +104,13 @@ impl ActionDecoderConfig {
     }
 
     pub fn init_with(&self, rng: &mut Rng, device: &Device) -> ActionDecoder {
-        let init = Init::TorchDefault;
+        // Orthogonal layers, the output layer scaled by 1e-3 (reference.md "Decisions").
+        let init = Init::Orthogonal { gain: 1.0 };
         let mut sizes = vec![self.obs_dim + self.embed_dim];
         sizes.extend(&self.hidden);
         let last = *sizes.last().unwrap_or(&0);
-        let out = linear(last, self.head.output_dim(), init, rng, device);
+        let out_init = Init::Orthogonal { gain: 1e-3 };
+        let out = linear(last, self.head.output_dim(), out_init, rng, device);
         let std_param = match self.head {
             ActionHead::Gaussian { dim } => Some(Param::from_data(
                 TensorData::new(vec![self.std_init as f32; dim], [dim]),

@@ -245,6 +245,12 @@ impl Agent for PpoAgent {
             self.buf.terminated.push(o.terminated[i]);
             self.buf.truncated.push(o.truncated[i]);
             if o.terminated[i] || o.truncated[i] {
+                assert!(
+                    o.final_obs[i].is_some()
+                        || !o.truncated[i]
+                        || self.ppo.truncation_as_termination,
+                    "Outcome: env {i} was truncated but its final observation is missing (needed to bootstrap)"
+                );
                 if let Some(f) = &o.final_obs[i] {
                     self.buf.final_obs.push((base + i, f.clone()));
                 }

@@ -48,13 +48,14 @@ impl SkillCriticConfig {
     }
 
     pub fn init_with(&self, rng: &mut Rng, device: &Device) -> SkillCritic {
-        let init = Init::TorchDefault;
+        // Orthogonal layers, the output layer scaled by 1e-3 (reference.md "Decisions").
+        let init = Init::Orthogonal { gain: 1.0 };
         let mut sizes = vec![self.obs_dim + self.embed_dim];
         sizes.extend(&self.hidden);
         let last = *sizes.last().unwrap_or(&0);
         SkillCritic {
             body: Mlp::new(&sizes, Activation::Relu, init, rng, device),
-            head: linear(last, 1, init, rng, device),
+            head: linear(last, 1, Init::Orthogonal { gain: 1e-3 }, rng, device),
         }
     }
 }

@@ -81,7 +81,7 @@ fn fnv1a(bytes: &[u8]) -> u64 {
 }
 
 impl Checkpoint {
-    pub fn to_bytes(&self) -> Vec<u8> {
+    pub fn to_bytes(&self) -> Result<Vec<u8>, serde_json::Error> {
         let header = Header {
             format: 1,
             config: self.config.clone(),
@@ -104,7 +104,7 @@ impl Checkpoint {
                 .map(|m| m.as_ref().map_or(0, |(m, _)| m.len()))
                 .collect(),
         };
-        let header = serde_json::to_vec(&header).unwrap_or_default();
+        let header = serde_json::to_vec(&header)?;
         let mut blob: Vec<u8> = Vec::new();
         let mut put = |v: &[f32]| {
             for x in v {
@@ -126,7 +126,7 @@ impl Checkpoint {
         out.extend_from_slice(&blob);
         let sum = fnv1a(&out);
         out.extend_from_slice(&sum.to_le_bytes());
-        out
+        Ok(out)
     }
 
     pub fn from_bytes(bytes: &[u8], path: &str) -> Result<Self, CheckpointError> {
@@ -213,8 +213,10 @@ impl Checkpoint {
     }
 
     /// Write atomically: a temp file in the same directory, fsync, rename.
+    /// Nothing is written if the state cannot be serialised: the last good file stays.
     pub fn save(&self, path: &Path) -> std::io::Result<()> {
-        write_atomic(path, &self.to_bytes())
+        let bytes = self.to_bytes().map_err(std::io::Error::other)?;
+        write_atomic(path, &bytes)
     }
 }
 

@@ -104,10 +104,24 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
             agent
                 .load_state(&ck.agent)
                 .map_err(|e| anyhow::anyhow!("checkpoint {}: {e}", ckpt_path.display()))?;
-            venv.load_state(&ck.state.envs)?;
-            truncate_after(dir, ck.state.global_step)?;
-            tracing::info!("resumed {} at step {}", dir.display(), ck.state.global_step);
-            ck.state
+            let mut state = ck.state;
+            if state.envs.is_null() {
+                // The env cannot save its state: start fresh episodes (not bit-exact).
+                tracing::warn!(
+                    "{} cannot restore its state; resuming with new episodes, so this run will not match an uninterrupted one exactly",
+                    cfg.env
+                );
+                let raw = venv
+                    .reset(Some(cfg.seed.wrapping_add(state.global_step)))
+                    .to_vec();
+                state.obs = state.normalizer.observe(&raw);
+                (0..n).for_each(|i| agent.episode_end(i));
+            } else {
+                venv.load_state(&state.envs)?;
+            }
+            truncate_after(dir, state.global_step)?;
+            tracing::info!("resumed {} at step {}", dir.display(), state.global_step);
+            state
         }
         None => {
             // A run that died before its first checkpoint starts over.
@@ -131,7 +145,8 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
                 agent: &dyn sa_ppo::Agent,
                 venv: &VecEnv<Box<dyn Env>>|
      -> Result<()> {
-        st.envs = venv.save_state()?;
+        // An env without save_state gives a checkpoint that resumes with fresh episodes.
+        st.envs = venv.save_state().unwrap_or(serde_json::Value::Null);
         Checkpoint {
             config: cfg.clone(),
             obs_dim,
@@ -158,12 +173,15 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
         while !agent.rollout_full() {
             let actions = agent.act(&st.obs, &mut st.rng_policy);
             let step = venv.step(&actions)?;
+            // Update the statistics first, then normalise the next and the final observations
+            // with the same statistics (as SB3's VecNormalize does).
+            st.normalizer.update(&step.obs);
             let final_obs: Vec<Option<Vec<f32>>> = step
                 .final_obs
                 .iter()
                 .map(|f| f.as_ref().map(|o| st.normalizer.normalize(o)))
                 .collect();
-            st.obs = st.normalizer.observe(&step.obs);
+            st.obs = st.normalizer.normalize(&step.obs);
             agent.record(&Outcome {
                 rewards: &step.rewards,
                 terminated: &step.terminated,

@@ -135,6 +135,11 @@ impl Adam {
         let device = g.device();
         let g2 = g.clone().square();
         let norm = (g2.clone().sum().into_scalar::<f32>() as f64).sqrt();
+        if !norm.is_finite() {
+            // NaN or infinite gradients: leave parameters and moments as they are; the caller
+            // sees the norm and stops.
+            return (module, norm);
+        }
         let scale = match self.config.max_grad_norm {
             // torch: clip_coef = max_norm / (total_norm + 1e-6), clamped to 1.
             Some(max) => (max / (norm + 1e-6)).min(1.0),

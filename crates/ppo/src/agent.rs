@@ -49,7 +49,8 @@ pub trait Agent {
     /// Sample actions for all envs from `obs` (`n_envs x obs_dim`, normalised) and store what
     /// the update needs. Returns env actions, `n_envs x action_len`.
     fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f64>;
-    /// Record the outcome of the last `act`.
+    /// Record the outcome of the last `act`. Panics if a truncated env's final observation is
+    /// missing (it is needed to bootstrap), unless truncation counts as termination.
     fn record(&mut self, outcome: &Outcome);
     /// Whether the rollout is full.
     fn rollout_full(&self) -> bool;

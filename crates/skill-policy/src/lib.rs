@@ -28,7 +28,7 @@ use burn::module::{Module, Param};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear};
 use burn::tensor::activation::{log_softmax, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use sa_core::nn::{Activation, Init, Mlp, linear};
+use sa_core::nn::{Activation, Init, Mlp, linear, orthogonal};
 use sa_core::rng::{Rng, seeded, standard_normal};
 
 /// Sizes of the skill policy (defaults: paper A.8).
@@ -82,16 +82,21 @@ impl SkillPolicyConfig {
         self.init_with(&mut seeded(self.seed, 0x5c11), device)
     }
 
-    /// Initialise from an explicit generator (PyTorch's default schemes: `W_S` and the start
-    /// vector `N(0, 1)` as `nn.Embedding`, linear layers `U(+-1/sqrt(fan_in))`).
+    /// Initialise from an explicit generator, with the workspace's convention (reference.md
+    /// "Decisions"): orthogonal linear layers, the logits layer scaled by 1e-3 (uniform skill
+    /// probabilities at the start), `W_S` with orthonormal rows and a unit-norm start vector.
     pub fn init_with(&self, rng: &mut Rng, device: &Device) -> SkillPolicy {
         let (m, e) = (self.num_skills, self.embed_dim);
-        let normal = |n: usize, rng: &mut Rng| -> Vec<f32> {
-            (0..n).map(|_| standard_normal(rng) as f32).collect()
-        };
-        let w_s = Param::from_data(TensorData::new(normal(m * e, rng), [m, e]), device);
-        let start = Param::from_data(TensorData::new(normal(e, rng), [e]), device);
-        let init = Init::TorchDefault;
+        let w: Vec<f32> = orthogonal(m, e, rng)
+            .into_iter()
+            .map(|x| x as f32)
+            .collect();
+        let w_s = Param::from_data(TensorData::new(w, [m, e]), device);
+        let g: Vec<f64> = (0..e).map(|_| standard_normal(rng)).collect();
+        let norm = g.iter().map(|x| x * x).sum::<f64>().sqrt().max(1e-12);
+        let g: Vec<f32> = g.iter().map(|x| (x / norm) as f32).collect();
+        let start = Param::from_data(TensorData::new(g, [e]), device);
+        let init = Init::Orthogonal { gain: 1.0 };
         let mut sizes = vec![e];
         sizes.extend(&self.hidden);
         let last = *sizes.last().unwrap_or(&e);
@@ -105,7 +110,7 @@ impl SkillPolicyConfig {
             attn_out: linear(e, e, init, rng, device),
             norm: LayerNormConfig::new(e).init(device),
             ffn: Mlp::new(&sizes, Activation::Relu, init, rng, device),
-            logits: linear(last, m, init, rng, device),
+            logits: linear(last, m, Init::Orthogonal { gain: 1e-3 }, rng, device),
         }
     }
 }
