@@ -8,10 +8,12 @@ use burn::nn::Linear;
 use burn::tensor::activation::softplus;
 use burn::tensor::{Device, Tensor, TensorData};
 use sa_core::Space;
-use sa_core::distributions::{Categorical, CategoricalTensor, DiagGaussian, DiagGaussianTensor};
+use sa_core::distributions::{CategoricalTensor, DiagGaussianTensor};
 use sa_core::nn::{Activation, Init, Mlp, linear, tensor2, to_vec};
 use sa_core::rng::Rng;
-use sa_ppo::util::{MeanMetrics, float1, float2};
+use sa_ppo::util::{
+    MeanMetrics, bootstrap_states, float1, float2, sample_classes, sample_gaussian,
+};
 use sa_ppo::{
     Adam, Agent, AgentState, GaeInput, Metrics, Outcome, PpoConfig, UpdateError, ValueTarget,
     clipped_surrogate, env_actions, gae, load_snapshot, minibatches, normalize, snapshot,
@@ -193,33 +195,14 @@ impl PpoAgent {
         let dev = actor.actor_out.weight.val().device();
         match actor.dist(tensor2(obs.to_vec(), n, s, &dev)) {
             Dist::Gaussian(g) => {
-                let mean = to_vec(g.mean);
-                let std: Vec<f64> = to_vec(g.std).iter().map(|v| *v as f64).collect();
-                mean.chunks(std.len())
-                    .flat_map(|mu| {
-                        let mu: Vec<f64> = mu.iter().map(|v| *v as f64).collect();
-                        let d = DiagGaussian::new(&mu, &std);
-                        let x = if deterministic {
-                            d.mode()
-                        } else {
-                            d.sample(rng)
-                        };
-                        x.into_iter().map(|v| v as f32).collect::<Vec<_>>()
-                    })
-                    .collect()
+                sample_gaussian(&to_vec(g.mean), &to_vec(g.std), rng, deterministic)
             }
             Dist::Categorical(c) => {
                 let lp = to_vec(c.log_probs);
-                lp.chunks(lp.len() / n)
-                    .map(|row| {
-                        let row: Vec<f64> = row.iter().map(|v| *v as f64).collect();
-                        let c = Categorical::from_logits(&row);
-                        (if deterministic {
-                            c.mode()
-                        } else {
-                            c.sample(rng)
-                        }) as f32
-                    })
+                let k = lp.len() / n;
+                sample_classes(&lp, k, rng, deterministic)
+                    .into_iter()
+                    .map(|a| a as f32)
                     .collect()
             }
         }
@@ -279,21 +262,14 @@ impl Agent for PpoAgent {
                 .log_prob(float2(buf.action.clone(), aw, &dev)),
         );
         // V of truncated episodes' final observations and of the observations after the rollout.
-        let mut boot_obs = Vec::new();
-        let mut boot_at = Vec::new();
-        for (i, f) in &buf.final_obs {
-            if buf.truncated[*i] && !buf.terminated[*i] {
-                boot_obs.extend_from_slice(f);
-                boot_at.push(*i);
-            }
-        }
-        for e in 0..n {
-            let i = len - n + e;
-            if !(buf.terminated[i] || buf.truncated[i]) {
-                boot_obs.extend_from_slice(&next_obs[e * s..(e + 1) * s]);
-                boot_at.push(i);
-            }
-        }
+        let (boot_obs, boot_at) = bootstrap_states(
+            &buf.final_obs,
+            &buf.terminated,
+            &buf.truncated,
+            next_obs,
+            n,
+            s,
+        );
         let boot = if boot_at.is_empty() {
             Vec::new()
         } else {

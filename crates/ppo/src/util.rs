@@ -72,3 +72,79 @@ impl MeanMetrics {
             .collect())
     }
 }
+
+/// Sample (or take the mode of) one class per row of `logits` (`rows x k`, row-major; log
+/// probabilities work as well).
+pub fn sample_classes(
+    logits: &[f32],
+    k: usize,
+    rng: &mut sa_core::rng::Rng,
+    deterministic: bool,
+) -> Vec<usize> {
+    logits
+        .chunks(k.max(1))
+        .map(|row| {
+            let row: Vec<f64> = row.iter().map(|v| *v as f64).collect();
+            let c = sa_core::distributions::Categorical::from_logits(&row);
+            if deterministic {
+                c.mode()
+            } else {
+                c.sample(rng)
+            }
+        })
+        .collect()
+}
+
+/// Sample (or take the mean of) a diagonal Gaussian per row of `mean` (`rows x a`) with the
+/// shared `std` (`a`).
+pub fn sample_gaussian(
+    mean: &[f32],
+    std: &[f32],
+    rng: &mut sa_core::rng::Rng,
+    deterministic: bool,
+) -> Vec<f32> {
+    let std: Vec<f64> = std.iter().map(|v| *v as f64).collect();
+    mean.chunks(std.len().max(1))
+        .flat_map(|mu| {
+            let mu: Vec<f64> = mu.iter().map(|v| *v as f64).collect();
+            let d = sa_core::distributions::DiagGaussian::new(&mu, &std);
+            let x = if deterministic {
+                d.mode()
+            } else {
+                d.sample(rng)
+            };
+            x.into_iter().map(|v| v as f32)
+        })
+        .collect()
+}
+
+/// The states whose values bootstrap a rollout (`len = steps x n` rows, time-major): the final
+/// observation of every truncated (not terminated) episode, and the observation after the
+/// rollout for every env whose last step did not end an episode. Returns the rows (flattened,
+/// `obs_dim` each) and the rollout index each value belongs to.
+pub fn bootstrap_states(
+    final_obs: &[(usize, Vec<f32>)],
+    terminated: &[bool],
+    truncated: &[bool],
+    next_obs: &[f32],
+    n: usize,
+    obs_dim: usize,
+) -> (Vec<f32>, Vec<usize>) {
+    let len = terminated.len();
+    let mut rows = Vec::new();
+    let mut at = Vec::new();
+    for (i, f) in final_obs {
+        if truncated[*i] && !terminated[*i] {
+            rows.extend_from_slice(f);
+            at.push(*i);
+        }
+    }
+    for e in 0..n {
+        let i = len - n + e;
+        if !(terminated[i] || truncated[i]) {
+            rows.extend_from_slice(&next_obs[e * obs_dim..(e + 1) * obs_dim]);
+            at.push(i);
+        }
+    }
+    (rows, at)
+}

@@ -6,12 +6,14 @@ use crate::net::SaNet;
 use burn::module::Module;
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Int, Tensor};
+use sa_action_decoder::ActionDist;
 use sa_core::Space;
-use sa_core::distributions::{Categorical, DiagGaussian};
 use sa_core::nn::{tensor2, to_vec};
 use sa_core::rng::Rng;
 use sa_critic::v_arrival;
-use sa_ppo::util::{MeanMetrics, float1, float2, int1};
+use sa_ppo::util::{
+    MeanMetrics, bootstrap_states, float1, float2, int1, sample_classes, sample_gaussian,
+};
 use sa_ppo::{
     Adam, Agent, AgentState, GaeInput, Metrics, Outcome, PpoConfig, UpdateError, ValueTarget,
     env_actions, gae, load_snapshot, minibatches, normalize, snapshot,
@@ -133,50 +135,18 @@ impl SaAgent {
         let prev_ctx = table.clone().select(0, int1(prev, &dev));
         let logits = to_vec(actor.skill_policy.forward(obs_t.clone(), prev_ctx).logits);
         let m = logits.len() / n;
-        let skills: Vec<usize> = logits
-            .chunks(m)
-            .map(|row| {
-                let row: Vec<f64> = row.iter().map(|v| *v as f64).collect();
-                let c = Categorical::from_logits(&row);
-                if deterministic {
-                    c.mode()
-                } else {
-                    c.sample(rng)
-                }
-            })
-            .collect();
+        let skills = sample_classes(&logits, m, rng, deterministic);
         let ctx = table.select(0, int1(skills.iter().map(|k| *k as i64).collect(), &dev));
         let raw = match actor.decoder.forward(obs_t, ctx) {
-            sa_action_decoder::ActionDist::Gaussian(g) => {
-                let mean = to_vec(g.mean);
-                let std: Vec<f64> = to_vec(g.std).iter().map(|v| *v as f64).collect();
-                let a = std.len();
-                mean.chunks(a)
-                    .flat_map(|mu| {
-                        let mu: Vec<f64> = mu.iter().map(|v| *v as f64).collect();
-                        let d = DiagGaussian::new(&mu, &std);
-                        let x = if deterministic {
-                            d.mode()
-                        } else {
-                            d.sample(rng)
-                        };
-                        x.into_iter().map(|v| v as f32).collect::<Vec<_>>()
-                    })
-                    .collect()
+            ActionDist::Gaussian(g) => {
+                sample_gaussian(&to_vec(g.mean), &to_vec(g.std), rng, deterministic)
             }
-            sa_action_decoder::ActionDist::Categorical(c) => {
+            ActionDist::Categorical(c) => {
                 let lp = to_vec(c.log_probs);
                 let k = lp.len() / n;
-                lp.chunks(k)
-                    .map(|row| {
-                        let row: Vec<f64> = row.iter().map(|v| *v as f64).collect();
-                        let c = Categorical::from_logits(&row);
-                        (if deterministic {
-                            c.mode()
-                        } else {
-                            c.sample(rng)
-                        }) as f32
-                    })
+                sample_classes(&lp, k, rng, deterministic)
+                    .into_iter()
+                    .map(|a| a as f32)
                     .collect()
             }
         };
@@ -298,24 +268,15 @@ impl Agent for SaAgent {
 
         // Bootstrap values V[s', o_t] for truncated episodes' final observations and for the
         // observations after the rollout.
-        let mut boot_obs = Vec::new();
-        let mut boot_prev = Vec::new();
-        let mut boot_at = Vec::new();
-        for (i, f) in &buf.final_obs {
-            if buf.truncated[*i] && !buf.terminated[*i] {
-                boot_obs.extend_from_slice(f);
-                boot_prev.push(buf.skill[*i]);
-                boot_at.push(*i);
-            }
-        }
-        for e in 0..n {
-            let i = len - n + e;
-            if !(buf.terminated[i] || buf.truncated[i]) {
-                boot_obs.extend_from_slice(&next_obs[e * s..(e + 1) * s]);
-                boot_prev.push(buf.skill[i]);
-                boot_at.push(i);
-            }
-        }
+        let (boot_obs, boot_at) = bootstrap_states(
+            &buf.final_obs,
+            &buf.terminated,
+            &buf.truncated,
+            next_obs,
+            n,
+            s,
+        );
+        let boot_prev: Vec<i64> = boot_at.iter().map(|i| buf.skill[*i]).collect();
         let boot = self.v_arrival_of(&actor, boot_obs, boot_prev);
         let mut next_v_skill = vec![0f32; len];
         let mut next_q_action = vec![0f32; len];
