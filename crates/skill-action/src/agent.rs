@@ -16,7 +16,7 @@ use sa_ppo::util::{
 };
 use sa_ppo::{
     Adam, Agent, AgentState, GaeInput, Metrics, Outcome, PpoConfig, UpdateError, ValueTarget,
-    env_actions, gae, load_snapshot, minibatches, normalize, snapshot,
+    check_snapshot, env_actions, gae, load_snapshot, minibatches, normalize, snapshot,
 };
 use serde::{Deserialize, Serialize};
 
@@ -444,14 +444,10 @@ impl Agent for SaAgent {
     }
 
     fn load_state(&mut self, state: &AgentState) -> Result<(), String> {
+        // Check first, so that a mismatched state leaves the agent as it was.
+        check_snapshot(self.net(), &state.params).map_err(|e| e.to_string())?;
         let net = self.net.take().expect("network present");
-        match load_snapshot(net.clone(), &state.params) {
-            Ok(loaded) => self.net = Some(loaded),
-            Err(e) => {
-                self.net = Some(net);
-                return Err(e.to_string());
-            }
-        }
+        self.net = Some(load_snapshot(net, &state.params).map_err(|e| e.to_string())?);
         self.track = serde_json::from_value(state.extra.clone())
             .map_err(|e| format!("SA agent state: {e}"))?;
         self.adam = Adam::from_state(self.ppo.adam(), state.adam.clone());
