@@ -23,10 +23,12 @@
 
 mod cartpole;
 mod pendulum;
+pub mod planar;
 
 pub use cartpole::CartPole;
 pub use pendulum::{Pendulum, angle_normalize};
 
+use planar::PlanarEnv;
 use sa_core::{Env, TimeLimit};
 
 /// A registered environment: its id and how to build it.
@@ -52,7 +54,7 @@ fn with_limit<E: Env + 'static>(env: E) -> Box<dyn Env> {
 
 /// Every environment this crate provides.
 pub fn registry() -> &'static [EnvSpec] {
-    static REGISTRY: [EnvSpec; 2] = [
+    static REGISTRY: [EnvSpec; 7] = [
         EnvSpec {
             id: "Pendulum-v1",
             description: "classic control, continuous torque, 200-step limit",
@@ -62,6 +64,31 @@ pub fn registry() -> &'static [EnvSpec] {
             id: "CartPole-v1",
             description: "classic control, 2 discrete actions, 500-step limit",
             build: || with_limit(CartPole::new()),
+        },
+        EnvSpec {
+            id: "rapier/HalfCheetah-v0",
+            description: "planar runner (rapier2d), 17 obs, 6 actions, 1000-step limit",
+            build: || with_limit(PlanarEnv::<planar::HalfCheetah>::new()),
+        },
+        EnvSpec {
+            id: "rapier/Swimmer-v0",
+            description: "3-link swimmer in a viscous fluid (rapier2d), 8 obs, 2 actions, 1000-step limit",
+            build: || with_limit(PlanarEnv::<planar::Swimmer>::new()),
+        },
+        EnvSpec {
+            id: "rapier/Reacher-v0",
+            description: "2-link arm reaching a random target (rapier2d), 10 obs, 2 actions, 50-step limit",
+            build: || with_limit(PlanarEnv::<planar::Reacher>::new()),
+        },
+        EnvSpec {
+            id: "rapier/Hopper-v0",
+            description: "one-legged hopper (rapier2d), 11 obs, 3 actions, terminates when unhealthy, 1000-step limit",
+            build: || with_limit(PlanarEnv::<planar::Hopper>::new()),
+        },
+        EnvSpec {
+            id: "rapier/Walker2d-v0",
+            description: "planar biped (rapier2d), 17 obs, 6 actions, terminates when unhealthy, 1000-step limit",
+            build: || with_limit(PlanarEnv::<planar::Walker2d>::new()),
         },
     ];
     &REGISTRY
