@@ -54,6 +54,69 @@ pub struct BenchArgs {
     /// Use this training binary instead of building `sa` with cargo.
     #[arg(long, value_name = "PATH")]
     sa_bin: Option<PathBuf>,
+    /// Random-action steps per env for the env-speed table (`sa env-speed`); 0 skips it.
+    #[arg(long, value_name = "N", default_value = "20000", value_parser = parse_steps_or_zero)]
+    env_speed_steps: u64,
+    /// Envs of the env-speed table, comma-separated, or `all`.
+    #[arg(long, value_name = "E1,E2", default_value = "all")]
+    env_speed_envs: String,
+    /// Only the env-speed table: no training runs.
+    #[arg(long)]
+    env_speed_only: bool,
+}
+
+fn parse_steps_or_zero(s: &str) -> Result<u64> {
+    if s.trim() == "0" {
+        Ok(0)
+    } else {
+        presets::parse_steps(s)
+    }
+}
+
+/// One env's random-action speed, as `sa env-speed --json` prints it.
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+pub struct EnvSpeed {
+    pub env: String,
+    pub steps: u64,
+    pub episodes: u64,
+    pub seconds: f64,
+    pub steps_per_s: f64,
+}
+
+/// Runs `sa env-speed` (one process, one thread) and parses its JSON lines.
+fn env_speeds(sa: &Path, envs: &str, steps: u64) -> Result<Vec<EnvSpeed>> {
+    let out = Command::new(sa)
+        .args(["env-speed", "--env", envs, "--steps", &steps.to_string(), "--json"])
+        .env("RAYON_NUM_THREADS", "1")
+        .stderr(Stdio::inherit())
+        .output()
+        .with_context(|| format!("cannot run {} env-speed", sa.display()))?;
+    if !out.status.success() {
+        bail!("`sa env-speed --env {envs}` failed ({})", out.status);
+    }
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| serde_json::from_str(l).with_context(|| format!("bad env-speed line {l:?}")))
+        .collect()
+}
+
+/// The env-speed table.
+pub fn render_env_speed(machine: &Machine, command: &str, rows: &[EnvSpeed]) -> String {
+    let mut md = String::new();
+    md.push_str("## Env-steps per second under random actions (one thread)\n\n");
+    let _ = writeln!(md, "- date (UTC): {}", machine.date_utc);
+    let _ = writeln!(md, "- machine: {}, {} logical CPUs", machine.cpu, machine.logical_cpus);
+    let _ = writeln!(md, "- command: `{command}` (runs `sa env-speed --json`)\n");
+    md.push_str("| env | steps | episodes | seconds | env-steps/s |\n|---|---:|---:|---:|---:|\n");
+    for r in rows {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {:.2} | {:.0} |",
+            r.env, r.steps, r.episodes, r.seconds, r.steps_per_s
+        );
+    }
+    md
 }
 
 /// What one run's `metrics.csv` says about its speed.
@@ -221,6 +284,7 @@ struct BenchJson<'a> {
     repeats: u32,
     rows: &'a [Row],
     runs: &'a [RunResult],
+    env_speed: &'a [EnvSpeed],
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
@@ -253,6 +317,32 @@ pub fn run(args: BenchArgs) -> Result<()> {
         Some(path) => absolute(path)?,
         None => sa_bin::build()?,
     };
+    let machine = machine();
+    let command = command_line(&args);
+    let speeds = if args.env_speed_steps > 0 {
+        eprintln!(
+            "bench: env speed, {} random-action steps per env ({})",
+            args.env_speed_steps, args.env_speed_envs
+        );
+        env_speeds(&sa, &args.env_speed_envs, args.env_speed_steps)?
+    } else {
+        Vec::new()
+    };
+    let speed_md = if speeds.is_empty() {
+        String::new()
+    } else {
+        render_env_speed(&machine, &command, &speeds)
+    };
+    if args.env_speed_only {
+        let json = serde_json::to_string_pretty(&serde_json::json!({
+            "machine": &machine, "command": &command, "env_speed": &speeds,
+        }))?;
+        write_atomic(&out.join("env-speed.md"), speed_md.as_bytes())?;
+        write_atomic(&out.join("env-speed.json"), json.as_bytes())?;
+        print!("{speed_md}");
+        eprintln!("wrote {}", out.join("env-speed.md").display());
+        return Ok(());
+    }
     let total = algos.len() * backends.len() * args.repeats as usize;
     eprintln!(
         "bench: {total} runs of {} steps on {}, one at a time, RAYON_NUM_THREADS=1, output in {}",
@@ -293,8 +383,6 @@ pub fn run(args: BenchArgs) -> Result<()> {
         .flat_map(|a| backends.iter().map(move |b| (a, b)))
         .filter_map(|(a, b)| aggregate(a, b, &results))
         .collect();
-    let machine = machine();
-    let command = command_line(&args);
     let run_command = format!(
         "RAYON_NUM_THREADS=1 sa train --algo A --env {} --steps {} --seed {SEED} --backend B --out {}/A-B-rK",
         shell_quote(&args.env),
@@ -306,7 +394,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
         None => "built by `cargo build -p sa-experiments --bin sa` (the optimised dev profile)"
             .to_owned(),
     };
-    let markdown = render_markdown(&machine, &command, &run_command, &sa_desc, &rows, &results);
+    let mut markdown =
+        render_markdown(&machine, &command, &run_command, &sa_desc, &rows, &results);
+    if !speed_md.is_empty() {
+        markdown.push('\n');
+        markdown.push_str(&speed_md);
+    }
     let json = serde_json::to_string_pretty(&BenchJson {
         machine: &machine,
         command: &command,
@@ -317,6 +410,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         repeats: args.repeats,
         rows: &rows,
         runs: &results,
+        env_speed: &speeds,
     })
     .context("cannot serialise the benchmark results")?;
     write_atomic(&out.join("bench.md"), markdown.as_bytes())?;
@@ -539,7 +633,12 @@ fn command_line(args: &BenchArgs) -> String {
         format!("--env {}", shell_quote(&args.env)),
         format!("--steps {}", args.steps),
         format!("--repeats {}", args.repeats),
+        format!("--env-speed-steps {}", args.env_speed_steps),
+        format!("--env-speed-envs {}", shell_quote(&args.env_speed_envs)),
     ];
+    if args.env_speed_only {
+        parts.push("--env-speed-only".to_owned());
+    }
     if let Some(out) = &args.out {
         parts.push(format!("--out {}", shell_quote(&out.display().to_string())));
     }

@@ -49,7 +49,7 @@ enum Cmd {
 
 #[derive(Args)]
 struct ReproduceArgs {
-    /// Preset from xtask/presets.toml (smoke, quick).
+    /// Preset from xtask/presets.toml (smoke, quick, pendulum, paper).
     #[arg(long, default_value = "smoke")]
     scale: String,
     /// Algorithms, comma-separated (overrides the preset).

@@ -79,13 +79,15 @@ mod tests {
     fn builtin_presets() {
         let smoke = get("smoke").unwrap();
         assert_eq!(smoke.algos, ["sa", "ppo"]);
-        assert_eq!(smoke.envs, ["Pendulum-v1"]);
+        assert_eq!(smoke.envs, ["rapier/HalfCheetah-v0", "rapier/Reacher-v0"]);
         assert_eq!((smoke.seeds, smoke.steps), (2, 40960));
-        assert!(smoke.sets.iter().any(|s| s == "ppo.gamma=0.9"));
+        assert!(smoke.sets.is_empty());
         let quick = get("quick").unwrap();
         assert_eq!(quick.algos, ["sa", "ppo"]);
-        assert_eq!(quick.envs, ["Pendulum-v1"]);
-        assert_eq!((quick.seeds, quick.steps), (3, 100_000));
+        assert_eq!(quick.envs.len(), 3);
+        assert_eq!((quick.seeds, quick.steps), (3, 300_000));
+        let pendulum = get("pendulum").unwrap();
+        assert!(pendulum.sets.iter().any(|s| s == "ppo.gamma=0.9"));
         assert!(get("huge-nonexistent").is_err());
     }
 

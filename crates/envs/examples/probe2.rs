@@ -2,7 +2,10 @@ use sa_core::Env;
 use sa_envs::planar::{PlanarEnv, HalfCheetah};
 fn main() {
     let mut env = PlanarEnv::<HalfCheetah>::new();
-    for &(w, ph) in &[(8.0, 1.0), (10.0, 0.8), (12.0, 1.0), (8.0, 0.7), (6.0,0.7), (14.0, 1.0)] {
+    env.reset(Some(1));
+    for _ in 0..1000 { env.step(&[0.0; 6]).unwrap(); }
+    println!("max speed at rest {}", env.sim().max_speed());
+    for &(w, ph) in &[(12.0, 1.0), (10.0, 1.0), (14.0, 1.0), (12.0, 0.7), (8.0, 0.7), (16.0, 1.0), (12.0, 1.4)] {
         for dir in [1.0, -1.0] {
             let mut xs = vec![];
             for seed in 0..5 { env.reset(Some(seed));

@@ -89,7 +89,18 @@ fn cartpole_falls_and_terminates() {
 #[test]
 fn registry_lists_sizes_and_unknown_ids_name_the_known_ones() {
     let ids: Vec<&str> = registry().iter().map(|s| s.id).collect();
-    assert_eq!(ids, ["Pendulum-v1", "CartPole-v1"]);
+    assert_eq!(
+        ids,
+        [
+            "Pendulum-v1",
+            "CartPole-v1",
+            "rapier/HalfCheetah-v0",
+            "rapier/Swimmer-v0",
+            "rapier/Reacher-v0",
+            "rapier/Hopper-v0",
+            "rapier/Walker2d-v0"
+        ]
+    );
     let p = make("Pendulum-v1").unwrap();
     assert_eq!(
         (p.observation_space().dim(), p.action_space().action_len()),

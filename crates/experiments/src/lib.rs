@@ -13,6 +13,7 @@
 pub mod agents;
 pub mod checkpoint;
 pub mod config;
+pub mod env_speed;
 pub mod eval;
 pub mod metrics;
 pub mod progress;

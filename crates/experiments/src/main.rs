@@ -62,6 +62,19 @@ enum Command {
     },
     /// List the environments with their observation and action sizes.
     ListEnvs,
+    /// Env-steps per second under random actions, one thread (`--env all` for every env).
+    EnvSpeed {
+        #[arg(long, default_value = "all")]
+        env: String,
+        /// Steps per env (accepts 1e5).
+        #[arg(long, default_value = "20000")]
+        steps: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// One JSON object per line instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn parse_steps(s: &str) -> Result<u64> {
@@ -125,8 +138,33 @@ fn run(cli: Cli) -> Result<()> {
             );
             Ok(())
         }
+        Command::EnvSpeed {
+            env,
+            steps,
+            seed,
+            json,
+        } => {
+            let steps = parse_steps(&steps)?;
+            let ids: Vec<String> = if env == "all" {
+                sa_envs::registry().iter().map(|s| s.id.to_string()).collect()
+            } else {
+                env.split(',').map(|s| s.trim().to_string()).collect()
+            };
+            if !json {
+                println!("{:<24} {:>10} {:>10} {:>14}", "id", "steps", "episodes", "env-steps/s");
+            }
+            for id in ids {
+                let r = sa_experiments::env_speed::measure(&id, steps, seed)?;
+                if json {
+                    println!("{}", serde_json::to_string(&r)?);
+                } else {
+                    println!("{:<24} {:>10} {:>10} {:>14.0}", r.env, r.steps, r.episodes, r.steps_per_s);
+                }
+            }
+            Ok(())
+        }
         Command::ListEnvs => {
-            println!("{:<16} {:>8} {:<24} description", "id", "obs", "action");
+            println!("{:<24} {:>8} {:<24} description", "id", "obs", "action");
             for spec in sa_envs::registry() {
                 let env = spec.make();
                 let act = match env.action_space() {
@@ -136,7 +174,7 @@ fn run(cli: Cli) -> Result<()> {
                     sa_core::Space::Discrete(n) => format!("Discrete({n})"),
                 };
                 println!(
-                    "{:<16} {:>8} {:<24} {}",
+                    "{:<24} {:>8} {:<24} {}",
                     spec.id,
                     env.observation_space().dim(),
                     act,

@@ -151,8 +151,9 @@ impl<T: PlanarTask> Env for PlanarEnv<T> {
         Some(T::MAX_EPISODE_STEPS)
     }
     fn save_state(&self) -> Result<serde_json::Value, EnvError> {
+        let sim = self.sim.save().map_err(|e| self.bad_state(e))?;
         serde_json::to_value(State {
-            sim: self.sim.save(),
+            sim,
             task: self.task.clone(),
             rng: self.rng.clone(),
             ready: self.ready,

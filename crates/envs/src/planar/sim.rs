@@ -96,6 +96,9 @@ impl PlanarSim {
         let mut world = PhysicsWorld::new();
         world.gravity = Vector::new(0.0, -m.gravity as f32);
         world.integration_parameters.dt = m.timestep as f32;
+        // Friction also in the solver's bias pass: without it a robot at rest on the floor
+        // creeps (the zero-action cheetah slid about 1 m in 1000 steps, jittering on its springs).
+        world.integration_parameters.friction_in_bias_pass = true;
         if let Some(friction) = m.ground_friction {
             let ground = ColliderBuilder::cuboid(1.0e5, 1.0)
                 .translation(Vector::new(0.0, -1.0))
@@ -206,10 +209,11 @@ impl PlanarSim {
         let b = &self.world.bodies[self.bodies[i]];
         let w = b.angvel() as f64;
         let lv = b.linvel();
-        let com = b.center_of_mass();
-        let t = b.translation();
-        let r = [(t.x - com.x) as f64, (t.y - com.y) as f64];
-        (carry([lv.x as f64, lv.y as f64], w, r), w)
+        // rapier's linvel is the centre of mass's; its cached world centre of mass is stale
+        // right after a teleport, so rotate the local one ourselves.
+        let th = b.rotation().angle() as f64;
+        let com_off = rot(sub(self.mass[i].com, self.model.links[i].origin), th);
+        (carry([lv.x as f64, lv.y as f64], w, [-com_off[0], -com_off[1]]), w)
     }
 
     /// World position of a point given in link `i`'s rest-frame coordinates (world frame of the
@@ -425,20 +429,30 @@ impl PlanarSim {
             .fold(0.0, f64::max)
     }
 
-    /// The exact state, as JSON.
-    pub fn save(&self) -> serde_json::Value {
-        serde_json::to_value(SimStateRef {
+    /// The exact state, as JSON: the rapier world in bincode (exact f32 bits, infinities
+    /// included, which JSON numbers cannot hold), hex-encoded, next to the angles and the clock.
+    pub fn save(&self) -> Result<serde_json::Value, String> {
+        let bytes = bincode::serialize(&SimStateRef {
             world: &self.world,
             angles: &self.angles,
             time: self.time,
         })
-        .expect("a rapier world always serialises")
+        .map_err(|e| format!("cannot serialise the rapier world: {e}"))?;
+        Ok(serde_json::json!({ "rapier_bincode_hex": hex_encode(&bytes) }))
     }
 
     /// Restore a state written by [`Self::save`] for the same model.
     pub fn load(&mut self, state: &serde_json::Value) -> Result<(), String> {
-        let state: SimState = serde_json::from_value(state.clone()).map_err(|e| e.to_string())?;
-        if state.world.bodies.len() != self.world.bodies.len() || state.angles.len() != self.angles.len() {
+        let hex = state
+            .get("rapier_bincode_hex")
+            .and_then(|v| v.as_str())
+            .ok_or("no `rapier_bincode_hex` string in the saved simulation")?;
+        let bytes = hex_decode(hex)?;
+        let state: SimState = bincode::deserialize(&bytes)
+            .map_err(|e| format!("the saved rapier world is corrupt: {e}"))?;
+        if state.world.bodies.len() != self.world.bodies.len()
+            || state.angles.len() != self.angles.len()
+        {
             return Err(format!(
                 "the saved world has {} bodies, this robot has {}",
                 state.world.bodies.len(),
@@ -450,6 +464,31 @@ impl PlanarSim {
         self.time = state.time;
         Ok(())
     }
+}
+
+fn hex_encode(bytes: &[u8]) -> String {
+    const DIGITS: &[u8; 16] = b"0123456789abcdef";
+    let mut s = String::with_capacity(bytes.len() * 2);
+    for b in bytes {
+        s.push(DIGITS[(b >> 4) as usize] as char);
+        s.push(DIGITS[(b & 15) as usize] as char);
+    }
+    s
+}
+
+fn hex_decode(s: &str) -> Result<Vec<u8>, String> {
+    if s.len() % 2 != 0 {
+        return Err("the saved rapier world has an odd number of hex digits".into());
+    }
+    let digit = |c: u8| match c {
+        b'0'..=b'9' => Ok(c - b'0'),
+        b'a'..=b'f' => Ok(c - b'a' + 10),
+        _ => Err(format!("`{}` is not a hex digit in the saved rapier world", c as char)),
+    };
+    s.as_bytes()
+        .chunks(2)
+        .map(|p| Ok(digit(p[0])? << 4 | digit(p[1])?))
+        .collect()
 }
 
 /// Wrap an angle difference into `(-pi, pi]`.
