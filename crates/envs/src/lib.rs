@@ -23,6 +23,7 @@
 
 mod cartpole;
 mod pendulum;
+pub mod humanoid;
 pub mod planar;
 
 pub use cartpole::CartPole;
@@ -54,7 +55,7 @@ fn with_limit<E: Env + 'static>(env: E) -> Box<dyn Env> {
 
 /// Every environment this crate provides.
 pub fn registry() -> &'static [EnvSpec] {
-    static REGISTRY: [EnvSpec; 7] = [
+    static REGISTRY: [EnvSpec; 8] = [
         EnvSpec {
             id: "Pendulum-v1",
             description: "classic control, continuous torque, 200-step limit",
@@ -89,6 +90,11 @@ pub fn registry() -> &'static [EnvSpec] {
             id: "rapier/Walker2d-v0",
             description: "planar biped (rapier2d), 17 obs, 6 actions, terminates when unhealthy, 1000-step limit",
             build: || with_limit(PlanarEnv::<planar::Walker2d>::new()),
+        },
+        EnvSpec {
+            id: "rapier/HumanoidStandup-v0",
+            description: "3-D humanoid standing up from the floor (rapier3d multibody), 62 obs, 17 actions, 1000-step limit",
+            build: || with_limit(humanoid::HumanoidStandup::new()),
         },
     ];
     &REGISTRY

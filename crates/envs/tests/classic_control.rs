@@ -98,7 +98,8 @@ fn registry_lists_sizes_and_unknown_ids_name_the_known_ones() {
             "rapier/Swimmer-v0",
             "rapier/Reacher-v0",
             "rapier/Hopper-v0",
-            "rapier/Walker2d-v0"
+            "rapier/Walker2d-v0",
+            "rapier/HumanoidStandup-v0"
         ]
     );
     let p = make("Pendulum-v1").unwrap();

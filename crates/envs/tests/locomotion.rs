@@ -3,6 +3,7 @@
 
 use sa_core::rng::{Rng, seeded, uniform};
 use sa_core::{Env, EnvError};
+use sa_envs::humanoid::HumanoidStandup;
 use sa_envs::planar::{HalfCheetah, Hopper, PlanarEnv, PlanarTask, Reacher, Swimmer, Walker2d};
 
 fn random_action(rng: &mut Rng, n: usize, bound: f64) -> Vec<f64> {
@@ -30,12 +31,13 @@ fn rollout(env: &mut dyn Env, seed: u64, steps: usize) -> Vec<u64> {
     trace
 }
 
-const IDS: [&str; 5] = [
+const IDS: [&str; 6] = [
     "rapier/HalfCheetah-v0",
     "rapier/Swimmer-v0",
     "rapier/Reacher-v0",
     "rapier/Hopper-v0",
     "rapier/Walker2d-v0",
+    "rapier/HumanoidStandup-v0",
 ];
 
 #[test]
@@ -115,6 +117,22 @@ fn random_actions_for_100k_steps_stay_finite_and_bounded() {
     stays_finite_and_bounded::<Reacher>(100.0);
     stays_finite_and_bounded::<Hopper>(100.0);
     stays_finite_and_bounded::<Walker2d>(100.0);
+    // The humanoid, 100k steps too.
+    let mut env = HumanoidStandup::new();
+    let mut rng = seeded(5, 5);
+    env.reset(Some(5));
+    let (mut t, mut top) = (0, 0.0f64);
+    for _ in 0..100_000 {
+        let s = env.step(&random_action(&mut rng, 17, 0.8)).unwrap();
+        assert!(s.obs.iter().all(|x| x.is_finite()) && s.reward.is_finite(), "humanoid: NaN");
+        top = top.max(env.sim().max_speed());
+        t += 1;
+        if t >= 1000 {
+            env.reset(None);
+            t = 0;
+        }
+    }
+    assert!(top < 100.0, "humanoid: a body reached speed {top}");
 }
 
 #[test]
@@ -144,6 +162,7 @@ fn observation_and_action_sizes_and_limits_are_as_documented() {
         ("rapier/Reacher-v0", 10, 2, 50),
         ("rapier/Hopper-v0", 11, 3, 1000),
         ("rapier/Walker2d-v0", 17, 6, 1000),
+        ("rapier/HumanoidStandup-v0", 62, 17, 1000),
     ] {
         let mut env = sa_envs::make(id).unwrap();
         assert_eq!(env.observation_space().dim(), obs, "{id}");
@@ -189,6 +208,39 @@ fn generalised_coordinates_round_trip_through_the_bodies() {
         &[0.0, 1.25, -0.1, -0.2, -0.3, 0.1, -0.4, -0.5, 0.2],
         &[0.5, 0.0, 0.2, 1.0, -1.0, 0.5, -0.5, 1.0, 0.0],
     );
+    // The humanoid: a tilted torso, every hinge within its range, every velocity non-zero.
+    let mut env = HumanoidStandup::new();
+    let mut qpos = env.sim().qpos();
+    let (w, x) = (0.2f64.cos(), 0.2f64.sin());
+    qpos[2] = 0.3;
+    qpos[3..7].copy_from_slice(&[w, x, 0.0, 0.0]);
+    for (k, q) in qpos[7..].iter_mut().enumerate() {
+        *q = -0.1 - 0.01 * k as f64;
+    }
+    let qvel: Vec<f64> = (0..23).map(|i| 0.1 * ((i % 5) as f64 - 2.0)).collect();
+    env.set_state(&qpos, &qvel);
+    for (i, (got, want)) in env.sim().qpos().iter().zip(&qpos).enumerate() {
+        assert!((got - want).abs() < 1e-5, "humanoid qpos[{i}]: {got} vs {want}");
+    }
+    for (i, (got, want)) in env.sim().qvel().iter().zip(&qvel).enumerate() {
+        assert!((got - want).abs() < 1e-4, "humanoid qvel[{i}]: {got} vs {want}");
+    }
+}
+
+#[test]
+fn humanoid_with_zero_action_stays_on_the_ground() {
+    let mut env = HumanoidStandup::new();
+    let start = env.reset(Some(0))[0];
+    for _ in 0..1000 {
+        let s = env.step(&[0.0; 17]).unwrap();
+        // Torso height: lying, never rising.
+        assert!(s.obs[0] < 0.15, "torso rose to {}", s.obs[0]);
+        // Reward = height / 0.003 - costs + 1.
+        let linup = s.info.iter().find(|(k, _)| *k == "reward_linup").unwrap().1;
+        assert!((linup - s.obs[0] / 0.003).abs() < 1e-9);
+    }
+    assert!(start > 0.09, "starts lying at torso height 0.105 (+-0.01): {start}");
+    assert!(env.sim().max_speed() < 0.5);
 }
 
 #[test]

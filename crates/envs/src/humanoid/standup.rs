@@ -1,0 +1,166 @@
+//! The task: stand up from lying on the floor (humanoidstandup_v5.py).
+
+use super::sim::HumanoidSim;
+use sa_core::rng::{Rng, seeded, uniform};
+use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action};
+use serde::{Deserialize, Serialize};
+
+const CTRL_COST: f64 = 0.1;
+const IMPACT_COST: f64 = 0.5e-6;
+const IMPACT_MAX: f64 = 10.0;
+const RESET_NOISE: f64 = 1e-2;
+/// `model.opt.timestep`, by which Gymnasium divides the torso height.
+const TIMESTEP: f64 = 0.003;
+/// Observation: qpos without x, y (22), qvel (23), the actuator forces gear x ctrl (17).
+pub const OBS_DIM: usize = 62;
+
+/// Stand up. Observation (62): qpos[2:] (torso height, orientation quaternion, 17 hinge angles),
+/// qvel (23), and the actuators' joint forces (Gymnasium's `qfrc_actuator[6:]`). Action (17):
+/// controls in [-0.4, 0.4] x gears. Reward: torso height / 0.003 - 0.1 |ctrl|^2 - min(0.5e-6 x
+/// contact forces^2, 10) + 1. Never terminates; 1000-step limit.
+pub struct HumanoidStandup {
+    sim: HumanoidSim,
+    rng: Rng,
+    init_qpos: Vec<f64>,
+    last_ctrl: Vec<f64>,
+    ready: bool,
+    obs_space: BoxSpace,
+    act_space: Space,
+}
+
+#[derive(Serialize, Deserialize)]
+struct State {
+    sim: serde_json::Value,
+    rng: Rng,
+    last_ctrl: Vec<f64>,
+    ready: bool,
+}
+
+impl Default for HumanoidStandup {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl HumanoidStandup {
+    pub const ID: &'static str = "rapier/HumanoidStandup-v0";
+
+    pub fn new() -> Self {
+        let sim = HumanoidSim::new();
+        let init_qpos = sim.qpos();
+        let n = sim.num_hinges();
+        Self {
+            sim,
+            rng: seeded(0, 0),
+            init_qpos,
+            last_ctrl: vec![0.0; n],
+            ready: false,
+            obs_space: BoxSpace::new(vec![f64::NEG_INFINITY; OBS_DIM], vec![f64::INFINITY; OBS_DIM]),
+            act_space: Space::Box(BoxSpace::symmetric(n, 0.4)),
+        }
+    }
+
+    pub fn sim(&self) -> &HumanoidSim {
+        &self.sim
+    }
+
+    /// Put the robot in a given state (tests, replays).
+    pub fn set_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Vec<f64> {
+        self.sim.set_state(qpos, qvel);
+        self.last_ctrl.iter_mut().for_each(|c| *c = 0.0);
+        self.ready = true;
+        self.observe()
+    }
+
+    fn observe(&self) -> Vec<f64> {
+        let mut obs = self.sim.qpos()[2..].to_vec();
+        obs.extend(self.sim.qvel());
+        obs.extend(
+            super::model::ACTUATORS
+                .iter()
+                .zip(&self.last_ctrl)
+                .map(|((_, gear), u)| *gear as f64 * u),
+        );
+        obs
+    }
+
+    fn bad_state(&self, reason: String) -> EnvError {
+        EnvError::BadState {
+            env: Self::ID.into(),
+            reason,
+        }
+    }
+}
+
+impl Env for HumanoidStandup {
+    fn id(&self) -> &str {
+        Self::ID
+    }
+    fn observation_space(&self) -> &BoxSpace {
+        &self.obs_space
+    }
+    fn action_space(&self) -> &Space {
+        &self.act_space
+    }
+    fn reset(&mut self, seed: Option<u64>) -> Vec<f64> {
+        if let Some(s) = seed {
+            self.rng = seeded(s, 0);
+        }
+        let qpos: Vec<f64> = self
+            .init_qpos
+            .iter()
+            .map(|q| q + uniform(&mut self.rng, -RESET_NOISE, RESET_NOISE))
+            .collect();
+        let qvel: Vec<f64> = (0..self.init_qpos.len() - 1)
+            .map(|_| uniform(&mut self.rng, -RESET_NOISE, RESET_NOISE))
+            .collect();
+        self.set_state(&qpos, &qvel)
+    }
+    fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
+        if !self.ready {
+            return Err(EnvError::NotReset(Self::ID.into()));
+        }
+        let ctrl = check_action(Self::ID, &self.act_space, action)?;
+        self.sim.step(&ctrl);
+        self.last_ctrl.copy_from_slice(&ctrl);
+        let q = self.sim.qpos();
+        let uph = q[2] / TIMESTEP;
+        let ctrl_cost = CTRL_COST * ctrl.iter().map(|u| u * u).sum::<f64>();
+        let impact = (IMPACT_COST * self.sim.contact_sq()).min(IMPACT_MAX);
+        Ok(Step {
+            obs: self.observe(),
+            reward: uph - ctrl_cost - impact + 1.0,
+            terminated: false,
+            truncated: false,
+            info: vec![
+                ("x_position", q[0]),
+                ("y_position", q[1]),
+                ("z_distance_from_origin", q[2] - self.init_qpos[2]),
+                ("reward_linup", uph),
+                ("reward_quadctrl", -ctrl_cost),
+                ("reward_impact", -impact),
+            ],
+        })
+    }
+    fn max_episode_steps(&self) -> Option<usize> {
+        Some(1000)
+    }
+    fn save_state(&self) -> Result<serde_json::Value, EnvError> {
+        let sim = self.sim.save().map_err(|e| self.bad_state(e))?;
+        serde_json::to_value(State {
+            sim,
+            rng: self.rng.clone(),
+            last_ctrl: self.last_ctrl.clone(),
+            ready: self.ready,
+        })
+        .map_err(|e| self.bad_state(e.to_string()))
+    }
+    fn load_state(&mut self, state: &serde_json::Value) -> Result<(), EnvError> {
+        let s: State = serde_json::from_value(state.clone()).map_err(|e| self.bad_state(e.to_string()))?;
+        self.sim.load(&s.sim).map_err(|e| self.bad_state(e))?;
+        self.rng = s.rng;
+        self.last_ctrl = s.last_ctrl;
+        self.ready = s.ready;
+        Ok(())
+    }
+}
