@@ -84,7 +84,7 @@ mod tests {
         assert!(smoke.sets.is_empty());
         let quick = get("quick").unwrap();
         assert_eq!(quick.algos, ["sa", "ppo"]);
-        assert_eq!(quick.envs.len(), 3);
+        assert_eq!(quick.envs.len(), 4);
         assert_eq!((quick.seeds, quick.steps), (3, 300_000));
         let pendulum = get("pendulum").unwrap();
         assert!(pendulum.sets.iter().any(|s| s == "ppo.gamma=0.9"));
