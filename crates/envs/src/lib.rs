@@ -93,7 +93,7 @@ pub fn registry() -> &'static [EnvSpec] {
         },
         EnvSpec {
             id: "rapier/HumanoidStandup-v0",
-            description: "3-D humanoid standing up from the floor (rapier3d multibody), 62 obs, 17 actions, 1000-step limit",
+            description: "3-D humanoid standing up from the floor (rapier3d multibody), 348 obs, 17 actions, 1000-step limit",
             build: || with_limit(humanoid::HumanoidStandup::new()),
         },
     ];

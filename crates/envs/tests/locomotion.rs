@@ -144,9 +144,16 @@ fn out_of_bound_actions_are_clipped_and_bad_actions_are_errors() {
         assert_eq!(a.step(&vec![0.0; n]).unwrap_err(), EnvError::NotReset(id.into()));
         a.reset(Some(2));
         b.reset(Some(2));
+        let bound = match a.action_space() {
+            sa_core::Space::Box(b) => b.high[0],
+            sa_core::Space::Discrete(_) => unreachable!(),
+        };
         let big: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 7.0 } else { -3.0 }).collect();
-        let unit: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 1.0 } else { -1.0 }).collect();
-        assert_eq!(a.step(&big).unwrap().obs, b.step(&unit).unwrap().obs, "{id}");
+        let unit: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { bound } else { -bound }).collect();
+        let (sa, sb) = (a.step(&big).unwrap(), b.step(&unit).unwrap());
+        assert_eq!(sa.obs, sb.obs, "{id}");
+        // As in Gymnasium, the control cost is charged on the action as given.
+        assert!(sa.reward < sb.reward, "{id}: out-of-bound action not penalised more");
         let mut nan = vec![0.0; n];
         nan[n - 1] = f64::NAN;
         assert!(matches!(a.step(&nan), Err(EnvError::NonFiniteAction { .. })), "{id}");
@@ -162,7 +169,7 @@ fn observation_and_action_sizes_and_limits_are_as_documented() {
         ("rapier/Reacher-v0", 10, 2, 50),
         ("rapier/Hopper-v0", 11, 3, 1000),
         ("rapier/Walker2d-v0", 17, 6, 1000),
-        ("rapier/HumanoidStandup-v0", 62, 17, 1000),
+        ("rapier/HumanoidStandup-v0", 348, 17, 1000),
     ] {
         let mut env = sa_envs::make(id).unwrap();
         assert_eq!(env.observation_space().dim(), obs, "{id}");
@@ -345,4 +352,35 @@ fn hopper_and_walker_that_fall_terminate() {
     assert!(Hopper::is_healthy(hopper.sim()));
     let s = hopper.step(&[0.0; 3]).unwrap();
     assert!(!s.terminated && s.info.iter().any(|&(k, v)| k == "reward_survive" && v == 1.0));
+}
+
+#[test]
+fn humanoid_com_based_observations_hold_the_mass_and_the_weight() {
+    let mut env = HumanoidStandup::new();
+    env.reset(Some(3));
+    let mut obs = Vec::new();
+    for _ in 0..300 {
+        obs = env.step(&[0.0; 17]).unwrap().obs;
+    }
+    assert_eq!(obs.len(), 348);
+    // cinert: 13 bodies x 10 from entry 45; entry 9 of each is the body's mass.
+    let cinert = &obs[45..175];
+    let mass: f64 = (0..13).map(|b| cinert[10 * b + 9]).sum();
+    // MuJoCo's humanoid (density 1000 capsules and spheres) weighs about 45 kg.
+    assert!((40.0..50.0).contains(&mass), "total mass {mass}");
+    // The mass-weighted offsets from the c-frame origin (the centre of mass) cancel.
+    for k in 0..3 {
+        let first_moment: f64 = (0..13).map(|b| cinert[10 * b + 6 + k]).sum();
+        assert!(first_moment.abs() < 1e-3, "axis {k}: {first_moment}");
+    }
+    // cvel: lying still, every body nearly at rest.
+    let cvel = &obs[175..253];
+    assert!(cvel.iter().all(|v| v.abs() < 0.5), "{cvel:?}");
+    // qfrc_actuator: zero action, zero force.
+    assert!(obs[253..270].iter().all(|&f| f == 0.0));
+    // cfrc_ext: the floor carries the weight.
+    let cfrc = &obs[270..348];
+    let lift: f64 = (0..13).map(|b| cfrc[6 * b + 5]).sum();
+    let weight = mass * 9.81;
+    assert!((lift - weight).abs() < 0.05 * weight, "contact lift {lift} N vs weight {weight} N");
 }

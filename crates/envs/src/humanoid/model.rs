@@ -2,7 +2,7 @@
 //!
 //! Each MJCF body is a [`Body3`] in its parent's frame, with its geoms and its hinges (several
 //! hinges of one body turn it in sequence about the same or nearby points, as in MuJoCo).
-//! The feet have no joint: their sphere is part of the shin.
+//! The feet have no joint: they are welded to the shins.
 
 /// A 3-D vector.
 pub type V3 = [f32; 3];
@@ -37,6 +37,9 @@ pub struct Body3 {
     pub quat: [f32; 4],
     pub geoms: Vec<Geom3>,
     pub hinges: Vec<Hinge3>,
+    /// A child MJCF body without joints, welded to this one (the feet): its name and geom, in
+    /// this body's frame. It moves with this rapier body, but observations list it separately.
+    pub welded: Option<(&'static str, Geom3)>,
 }
 
 const ID: [f32; 4] = [1.0, 0.0, 0.0, 0.0];
@@ -87,6 +90,7 @@ pub fn bodies() -> Vec<Body3> {
                 cap([0.11, -0.06, 0.0], [0.11, 0.06, 0.0], 0.06),
             ],
             hinges: vec![],
+            welded: None,
         },
         Body3 {
             name: "lwaist",
@@ -98,6 +102,7 @@ pub fn bodies() -> Vec<Body3> {
                 hinge("abdomen_z", [0.0, 0.0, 1.0], [0.0, 0.0, 0.065], [-45.0, 45.0], 20.0, 5.0, 0.02),
                 hinge("abdomen_y", [0.0, 1.0, 0.0], [0.0, 0.0, 0.065], [-75.0, 30.0], 10.0, 5.0, 0.02),
             ],
+            welded: None,
         },
         Body3 {
             name: "pelvis",
@@ -106,6 +111,7 @@ pub fn bodies() -> Vec<Body3> {
             quat: TILT,
             geoms: vec![cap([-0.02, -0.07, 0.0], [-0.02, 0.07, 0.0], 0.09)],
             hinges: vec![hinge("abdomen_x", [1.0, 0.0, 0.0], [0.0, 0.0, 0.1], [-35.0, 35.0], 10.0, 5.0, 0.02)],
+            welded: None,
         },
         Body3 {
             name: "right_thigh",
@@ -118,21 +124,17 @@ pub fn bodies() -> Vec<Body3> {
                 hinge("right_hip_z", [0.0, 0.0, 1.0], z, [-60.0, 35.0], 10.0, 5.0, 0.01),
                 hinge("right_hip_y", [0.0, 1.0, 0.0], z, [-110.0, 20.0], 20.0, 5.0, 0.008),
             ],
+            welded: None,
         },
         Body3 {
             name: "right_shin",
             parent: Some(3),
             pos: [0.403, 0.01, 0.0],
             quat: ID,
-            geoms: vec![
-                cap([0.0, 0.0, 0.0], [0.3, 0.0, 0.0], 0.049),
-                // right_foot (pos 0.35 0 -0.1, no joint) with its sphere at +0.1 z.
-                Geom3::Sphere {
-                    c: [0.35, 0.0, 0.0],
-                    radius: 0.075,
-                },
-            ],
+            geoms: vec![cap([0.0, 0.0, 0.0], [0.3, 0.0, 0.0], 0.049)],
             hinges: vec![hinge("right_knee", [0.0, -1.0, 0.0], [0.0, 0.0, 0.02], [-160.0, -2.0], 0.0, d, 0.006)],
+            // right_foot: body at (0.35, 0, -0.1), its sphere at +0.1 z of that.
+            welded: Some(("right_foot", Geom3::Sphere { c: [0.35, 0.0, 0.0], radius: 0.075 })),
         },
         Body3 {
             name: "left_thigh",
@@ -145,20 +147,16 @@ pub fn bodies() -> Vec<Body3> {
                 hinge("left_hip_z", [0.0, 0.0, -1.0], z, [-60.0, 35.0], 10.0, 5.0, 0.01),
                 hinge("left_hip_y", [0.0, 1.0, 0.0], z, [-120.0, 20.0], 20.0, 5.0, 0.01),
             ],
+            welded: None,
         },
         Body3 {
             name: "left_shin",
             parent: Some(5),
             pos: [0.403, -0.01, 0.0],
             quat: ID,
-            geoms: vec![
-                cap([0.0, 0.0, 0.0], [0.3, 0.0, 0.0], 0.049),
-                Geom3::Sphere {
-                    c: [0.35, 0.0, 0.0],
-                    radius: 0.075,
-                },
-            ],
+            geoms: vec![cap([0.0, 0.0, 0.0], [0.3, 0.0, 0.0], 0.049)],
             hinges: vec![hinge("left_knee", [0.0, -1.0, 0.0], [0.0, 0.0, 0.02], [-160.0, -2.0], 1.0, d, 0.006)],
+            welded: Some(("left_foot", Geom3::Sphere { c: [0.35, 0.0, 0.0], radius: 0.075 })),
         },
         Body3 {
             name: "right_upper_arm",
@@ -170,6 +168,7 @@ pub fn bodies() -> Vec<Body3> {
                 hinge("right_shoulder1", [2.0, 1.0, 1.0], z, [-85.0, 60.0], 1.0, d, 0.0068),
                 hinge("right_shoulder2", [0.0, -1.0, 1.0], z, [-85.0, 60.0], 1.0, d, 0.0051),
             ],
+            welded: None,
         },
         Body3 {
             name: "right_lower_arm",
@@ -184,6 +183,7 @@ pub fn bodies() -> Vec<Body3> {
                 },
             ],
             hinges: vec![hinge("right_elbow", [0.0, -1.0, 1.0], z, [-90.0, 50.0], 0.0, d, 0.0028)],
+            welded: None,
         },
         Body3 {
             name: "left_upper_arm",
@@ -195,6 +195,7 @@ pub fn bodies() -> Vec<Body3> {
                 hinge("left_shoulder1", [2.0, -1.0, 1.0], z, [-60.0, 85.0], 1.0, d, 0.0068),
                 hinge("left_shoulder2", [0.0, 1.0, 1.0], z, [-60.0, 85.0], 1.0, d, 0.0051),
             ],
+            welded: None,
         },
         Body3 {
             name: "left_lower_arm",
@@ -209,6 +210,7 @@ pub fn bodies() -> Vec<Body3> {
                 },
             ],
             hinges: vec![hinge("left_elbow", [0.0, -1.0, -1.0], z, [-90.0, 50.0], 0.0, d, 0.0028)],
+            welded: None,
         },
     ]
 }

@@ -3,12 +3,24 @@
 //! joint limits in joint coordinates. A body with several hinges becomes a chain of massless
 //! spacer links, one hinge each (as rapier3d-mjcf does), so the hinges turn in MJCF order.
 
-use super::model::{ACTUATORS, Body3, Geom3, V3, bodies};
+use super::model::{ACTUATORS, Geom3, V3, bodies};
 use rapier3d::prelude::*;
 use serde::{Deserialize, Serialize};
 
 const ROBOT: Group = Group::GROUP_1;
 const GROUND: Group = Group::GROUP_2;
+
+/// One MJCF body, for the com-based observations (`cinert`, `cvel`, `cfrc_ext`).
+#[derive(Debug, Clone)]
+struct ObsBody {
+    /// The rapier body it is part of.
+    body: RigidBodyHandle,
+    mass: f32,
+    /// Centre of mass and inertia (about it), in the rapier body's frame.
+    com: Vector,
+    inertia: Matrix,
+    colliders: Vec<ColliderHandle>,
+}
 
 /// One hinge of the robot, as simulated.
 #[derive(Debug, Clone)]
@@ -38,20 +50,23 @@ pub struct HumanoidSim {
     frame_skip: usize,
     /// The torso's centre of mass in its own frame.
     torso_com: Vector,
-    /// Sum of squared contact forces (N^2) and torques over the robot's bodies at the last step.
-    contact_sq: f64,
+    /// The 13 MJCF bodies, in MJCF order.
+    obs_bodies: Vec<ObsBody>,
+    /// Each MJCF body's contact wrench at the last step: torque about the robot's centre of mass
+    /// and force, world frame (MuJoCo's `cfrc_ext`).
+    contact_wrench: Vec<[f32; 6]>,
 }
 
 #[derive(Serialize)]
 struct StateRef<'a> {
     world: &'a PhysicsWorld,
-    contact_sq: f64,
+    contact_wrench: &'a [[f32; 6]],
 }
 
 #[derive(Deserialize)]
 struct State {
     world: PhysicsWorld,
-    contact_sq: f64,
+    contact_wrench: Vec<[f32; 6]>,
 }
 
 fn v(a: V3) -> Vector {
@@ -62,10 +77,10 @@ fn quat(q: [f32; 4]) -> Rotation {
     Rotation::from_xyzw(q[1], q[2], q[3], q[0]).normalize()
 }
 
-/// MuJoCo's `inertiafromgeom` for one body: uniform solids of density 1000.
-fn mass_props(b: &Body3) -> MassProperties {
-    b.geoms
-        .iter()
+/// MuJoCo's `inertiafromgeom` for a set of geoms: uniform solids of density 1000.
+fn mass_props<'a>(geoms: impl IntoIterator<Item = &'a Geom3>) -> MassProperties {
+    geoms
+        .into_iter()
         .map(|g| match *g {
             Geom3::Capsule { a, b, radius } => MassProperties::from_capsule(1000.0, v(a), v(b), radius),
             Geom3::Sphere { c, radius } => {
@@ -91,7 +106,8 @@ impl HumanoidSim {
             timestep: Self::TIMESTEP * Self::FRAME_SKIP as f32,
             frame_skip: 1,
             torso_com: Vector::ZERO,
-            contact_sq: 0.0,
+            obs_bodies: Vec::new(),
+            contact_wrench: Vec::new(),
         };
         sim.rebuild();
         sim
@@ -118,6 +134,7 @@ impl HumanoidSim {
         let mut world_pose: Vec<Pose> = Vec::new();
         let mut handles = Vec::new();
         let mut hinges = Vec::new();
+        let mut obs_bodies = Vec::new();
         for (i, b) in model.iter().enumerate() {
             let local = Pose::from_parts(v(b.pos), quat(b.quat));
             let pose = match b.parent {
@@ -125,7 +142,8 @@ impl HumanoidSim {
                 None => local,
             };
             world_pose.push(pose);
-            let mp = mass_props(b);
+            let welded = b.welded.as_ref().map(|(_, g)| g);
+            let mp = mass_props(b.geoms.iter().chain(welded));
             if i == 0 {
                 self.torso_com = mp.local_com;
             }
@@ -134,7 +152,7 @@ impl HumanoidSim {
                 .additional_mass_properties(mp)
                 .can_sleep(false);
             let h = world.insert_body(body);
-            for g in &b.geoms {
+            let mut collider = |g: &Geom3| {
                 let c = match *g {
                     Geom3::Capsule { a, b, radius } => ColliderBuilder::capsule_from_endpoints(v(a), v(b), radius),
                     Geom3::Sphere { c, radius } => ColliderBuilder::ball(radius).translation(v(c)),
@@ -145,7 +163,23 @@ impl HumanoidSim {
                         .friction_combine_rule(CoefficientCombineRule::Max)
                         .collision_groups(InteractionGroups::new(ROBOT, GROUND, InteractionTestMode::And)),
                     Some(h),
-                );
+                )
+            };
+            let own: Vec<ColliderHandle> = b.geoms.iter().map(&mut collider).collect();
+            let part = |geoms: &[&Geom3], colliders: Vec<ColliderHandle>| {
+                let mp = mass_props(geoms.iter().copied());
+                ObsBody {
+                    body: h,
+                    mass: mp.mass(),
+                    com: mp.local_com,
+                    inertia: mp.reconstruct_inertia_matrix(),
+                    colliders,
+                }
+            };
+            obs_bodies.push(part(&b.geoms.iter().collect::<Vec<_>>(), own));
+            if let Some(g) = welded {
+                let c = collider(g);
+                obs_bodies.push(part(&[g], vec![c]));
             }
             // Mass properties now, not at the first step: set_state needs the centre of mass.
             let colliders = &world.colliders;
@@ -222,7 +256,8 @@ impl HumanoidSim {
             .collect();
         self.world = world;
         self.bodies = handles;
-        self.contact_sq = 0.0;
+        self.contact_wrench = vec![[0.0; 6]; obs_bodies.len()];
+        self.obs_bodies = obs_bodies;
     }
 
     pub fn num_hinges(&self) -> usize {
@@ -340,28 +375,100 @@ impl HumanoidSim {
             }
             self.world.step();
         }
-        self.contact_sq = self.contact_forces_sq();
+        self.contact_wrench = self.contact_wrenches();
     }
 
-    /// Sum over the robot's bodies of |contact force|^2 (N^2), from the last physics step's
-    /// contact impulses: our stand-in for MuJoCo's `cfrc_ext` (which also holds torques).
-    fn contact_forces_sq(&self) -> f64 {
+    /// The robot's centre of mass (MuJoCo's `subtree_com` of the torso: the c-frame origin).
+    pub fn com(&self) -> Vector {
+        let (mut m, mut mx) = (0.0, Vector::ZERO);
+        for b in &self.obs_bodies {
+            let pose = self.world.bodies[b.body].position();
+            m += b.mass;
+            mx += (*pose * b.com) * b.mass;
+        }
+        mx / m
+    }
+
+    /// Contact wrench of every MJCF body from the last step's contact impulses: normal forces
+    /// at the contact points, torque about the robot's centre of mass.
+    fn contact_wrenches(&self) -> Vec<[f32; 6]> {
         let dt = self.timestep;
-        let mut per_body = vec![Vector::ZERO; self.bodies.len()];
+        let c = self.com();
+        let mut out = vec![[0.0f32; 6]; self.obs_bodies.len()];
         for pair in self.world.narrow_phase.contact_pairs() {
-            let f = pair.total_impulse() / dt;
-            for (col, sign) in [(pair.collider1, 1.0f32), (pair.collider2, -1.0)] {
-                let Some(parent) = self.world.colliders[col].parent() else { continue };
-                if let Some(i) = self.bodies.iter().position(|&b| b == parent) {
-                    per_body[i] += f * sign;
+            for m in pair.manifolds() {
+                let n = m.data.normal;
+                for pt in &m.points {
+                    let lambda = pt.data.impulse / dt;
+                    if lambda == 0.0 {
+                        continue;
+                    }
+                    let p = *self.world.colliders[pair.collider1].position() * pt.local_p1;
+                    // The impulse pushes collider 2 along the normal and collider 1 against it.
+                    for (col, f) in [(pair.collider1, -n * lambda), (pair.collider2, n * lambda)] {
+                        if let Some(i) = self.obs_bodies.iter().position(|b| b.colliders.contains(&col)) {
+                            let t = (p - c).cross(f);
+                            for k in 0..3 {
+                                out[i][k] += t[k];
+                                out[i][3 + k] += f[k];
+                            }
+                        }
+                    }
                 }
             }
         }
-        per_body.iter().map(|f| f.length_squared() as f64).sum()
+        out
     }
 
+    /// MuJoCo's com-based observations of the 13 bodies, in the c-frame (origin at the robot's
+    /// centre of mass, world axes): `cinert` (10 each: inertia xx yy zz xy xz yz about the
+    /// origin, mass x offset, mass), `cvel` (6 each: angular, then linear velocity of the origin
+    /// moving with the body) and `cfrc_ext` (6 each: torque, force).
+    pub fn com_based(&self) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+        let c = self.com();
+        let (mut cinert, mut cvel, mut cfrc) = (Vec::new(), Vec::new(), Vec::new());
+        for (b, w) in self.obs_bodies.iter().zip(&self.contact_wrench) {
+            let rb = &self.world.bodies[b.body];
+            let pose = rb.position();
+            let r = Matrix::from_quat(pose.rotation);
+            let i = r * b.inertia * r.transpose();
+            let d = *pose * b.com - c;
+            let m = b.mass;
+            cinert.extend(
+                [
+                    i.x_axis.x + m * (d.y * d.y + d.z * d.z),
+                    i.y_axis.y + m * (d.x * d.x + d.z * d.z),
+                    i.z_axis.z + m * (d.x * d.x + d.y * d.y),
+                    i.y_axis.x - m * d.x * d.y,
+                    i.z_axis.x - m * d.x * d.z,
+                    i.z_axis.y - m * d.y * d.z,
+                    m * d.x,
+                    m * d.y,
+                    m * d.z,
+                    m,
+                ]
+                .map(f64::from),
+            );
+            let w_ang = rb.angvel();
+            let v_c = rb.velocity_at_point(c);
+            cvel.extend([w_ang.x, w_ang.y, w_ang.z, v_c.x, v_c.y, v_c.z].map(f64::from));
+            cfrc.extend(w.map(f64::from));
+        }
+        (cinert, cvel, cfrc)
+    }
+
+    /// `np.square(cfrc_ext).sum()`: the impact cost before its weight.
     pub fn contact_sq(&self) -> f64 {
-        self.contact_sq
+        self.contact_wrench
+            .iter()
+            .flat_map(|w| w.iter())
+            .map(|&x| (x as f64) * (x as f64))
+            .sum()
+    }
+
+    /// The hinge names in qpos order.
+    pub fn hinge_names(&self) -> Vec<&'static str> {
+        self.hinges.iter().map(|h| h.name).collect()
     }
 
     /// Largest linear or angular speed of any body.
@@ -378,7 +485,7 @@ impl HumanoidSim {
     pub fn save(&self) -> Result<serde_json::Value, String> {
         let bytes = bincode::serialize(&StateRef {
             world: &self.world,
-            contact_sq: self.contact_sq,
+            contact_wrench: &self.contact_wrench,
         })
         .map_err(|e| format!("cannot serialise the rapier world: {e}"))?;
         Ok(serde_json::json!({ "rapier_bincode_hex": crate::planar::sim::hex_encode(&bytes) }))
@@ -394,8 +501,11 @@ impl HumanoidSim {
         if s.world.bodies.len() != self.world.bodies.len() {
             return Err("the saved world is not this humanoid's".into());
         }
+        if s.contact_wrench.len() != self.obs_bodies.len() {
+            return Err("the saved contact forces are not this humanoid's".into());
+        }
         self.world = s.world;
-        self.contact_sq = s.contact_sq;
+        self.contact_wrench = s.contact_wrench;
         Ok(())
     }
 }

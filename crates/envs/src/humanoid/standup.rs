@@ -11,13 +11,16 @@ const IMPACT_MAX: f64 = 10.0;
 const RESET_NOISE: f64 = 1e-2;
 /// `model.opt.timestep`, by which Gymnasium divides the torso height.
 const TIMESTEP: f64 = 0.003;
-/// Observation: qpos without x, y (22), qvel (23), the actuator forces gear x ctrl (17).
-pub const OBS_DIM: usize = 62;
+/// Observation, as Gymnasium v5's default: qpos without x, y (22), qvel (23), cinert (13 x 10),
+/// cvel (13 x 6), qfrc_actuator without the root (17), cfrc_ext (13 x 6).
+pub const OBS_DIM: usize = 348;
 
-/// Stand up. Observation (62): qpos[2:] (torso height, orientation quaternion, 17 hinge angles),
-/// qvel (23), and the actuators' joint forces (Gymnasium's `qfrc_actuator[6:]`). Action (17):
-/// controls in [-0.4, 0.4] x gears. Reward: torso height / 0.003 - 0.1 |ctrl|^2 - min(0.5e-6 x
-/// contact forces^2, 10) + 1. Never terminates; 1000-step limit.
+/// Stand up. Observation (348, Gymnasium v5's layout): qpos[2:] (torso height, orientation
+/// quaternion, 17 hinge angles), qvel (23), the 13 bodies' com-based inertia (`cinert`, 130) and
+/// velocity (`cvel`, 78), the actuator forces on the hinges (`qfrc_actuator[6:]`, 17), the
+/// bodies' contact wrenches (`cfrc_ext`, 78). Action (17): controls in [-0.4, 0.4] x gears.
+/// Reward: torso height / 0.003 - 0.1 |ctrl|^2 - min(0.5e-6 |cfrc_ext|^2, 10) + 1. Never
+/// terminates; 1000-step limit.
 pub struct HumanoidStandup {
     sim: HumanoidSim,
     rng: Rng,
@@ -75,13 +78,27 @@ impl HumanoidStandup {
     fn observe(&self) -> Vec<f64> {
         let mut obs = self.sim.qpos()[2..].to_vec();
         obs.extend(self.sim.qvel());
-        obs.extend(
-            super::model::ACTUATORS
-                .iter()
-                .zip(&self.last_ctrl)
-                .map(|((_, gear), u)| *gear as f64 * u),
-        );
+        let (cinert, cvel, cfrc_ext) = self.sim.com_based();
+        obs.extend(cinert);
+        obs.extend(cvel);
+        obs.extend(self.qfrc_actuator());
+        obs.extend(cfrc_ext);
         obs
+    }
+
+    /// The motors' generalised forces, per hinge in qpos order (not actuator order).
+    fn qfrc_actuator(&self) -> Vec<f64> {
+        self.sim
+            .hinge_names()
+            .iter()
+            .map(|name| {
+                super::model::ACTUATORS
+                    .iter()
+                    .zip(&self.last_ctrl)
+                    .find(|((n, _), _)| n == name)
+                    .map_or(0.0, |((_, gear), u)| *gear as f64 * u)
+            })
+            .collect()
     }
 
     fn bad_state(&self, reason: String) -> EnvError {
@@ -125,7 +142,8 @@ impl Env for HumanoidStandup {
         self.last_ctrl.copy_from_slice(&ctrl);
         let q = self.sim.qpos();
         let uph = q[2] / TIMESTEP;
-        let ctrl_cost = CTRL_COST * ctrl.iter().map(|u| u * u).sum::<f64>();
+        // Gymnasium's `data.ctrl` holds the action as given; MuJoCo clamps it where it applies it.
+        let ctrl_cost = CTRL_COST * action.iter().map(|u| u * u).sum::<f64>();
         let impact = (IMPACT_COST * self.sim.contact_sq()).min(IMPACT_MAX);
         Ok(Step {
             obs: self.observe(),

@@ -28,7 +28,8 @@ pub trait PlanarTask: Send + Default + Clone + Serialize + DeserializeOwned + 's
     /// drawing from `rng` in Gymnasium's order; the task may keep per-episode state (a goal).
     fn initial_state(&mut self, init_qpos: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>);
     fn observe(&self, sim: &PlanarSim) -> Vec<f64>;
-    /// Reward and termination of a step from `qpos_before` with the (clipped) `action`.
+    /// Reward and termination of a step from `qpos_before` with `action` as the policy gave it
+    /// (the physics got it clipped; Gymnasium's control costs use it unclipped).
     fn outcome(&self, qpos_before: &[f64], sim: &PlanarSim, action: &[f64]) -> Outcome;
 }
 
@@ -138,7 +139,9 @@ impl<T: PlanarTask> Env for PlanarEnv<T> {
         let a = check_action(T::ID, &self.act_space, action)?;
         let before = self.sim.qpos();
         self.sim.step(&a);
-        let out = self.task.outcome(&before, &self.sim, &a);
+        // The motors see the clipped action; the control cost, as in Gymnasium, the raw one
+        // (MuJoCo clamps `ctrl` to `ctrlrange` only where it applies it).
+        let out = self.task.outcome(&before, &self.sim, action);
         Ok(Step {
             obs: self.task.observe(&self.sim),
             reward: out.reward,

@@ -96,6 +96,7 @@ impl PlanarTask for HalfCheetah {
             root_z_ref: 0.7,
             root_sign: -1.0,
             fluid: None,
+            root_armature: [0.0, 0.0],
         }
     }
 

@@ -132,6 +132,7 @@ impl PlanarTask for Hopper {
             root_z_ref: 0.0,
             root_sign: -1.0,
             fluid: None,
+            root_armature: [0.0, 0.0],
         }
     }
 

@@ -96,6 +96,10 @@ pub struct PlanarModel {
     /// `0 1 0` in the x-z plane, +1 for a hinge about `0 0 1` seen from above).
     pub root_sign: f64,
     pub fluid: Option<Fluid>,
+    /// Armature of a free root's three joints (its two slides, equal, and its hinge). For the
+    /// root these are exact as body properties: the slides' armature is a point mass at the
+    /// root's origin, the hinge's is extra rotational inertia of the root link.
+    pub root_armature: [f64; 2],
 }
 
 /// Mass, centre of mass and inertia (about the normal axis, at the centre of mass) of a link.
@@ -147,13 +151,19 @@ impl PlanarModel {
         }
     }
 
-    /// Mass properties of every link (without armature), in the world frame of the rest pose.
+    /// Mass properties of every link, in the world frame of the rest pose: its geoms, and for a
+    /// free root its armature (see [`PlanarModel::root_armature`]); hinge armature is not here.
     pub fn mass_props(&self) -> Vec<MassProps> {
         let scale = self.mass_scale();
         self.links
             .iter()
             .map(|l| {
-                let parts: Vec<_> = l.geoms.iter().map(geom_mass).collect();
+                let mut parts: Vec<_> = l.geoms.iter().map(geom_mass).collect();
+                if l.hinge.is_none() {
+                    let [slide, hinge] = self.root_armature;
+                    // (mass, centre, inertia, axial inertia), unscaled by settotalmass below.
+                    parts.push((slide / scale, l.origin, hinge / scale, 0.0));
+                }
                 let mass: f64 = parts.iter().map(|p| p.0 * scale).sum();
                 let mut com = [0.0; 2];
                 for (m, c, _, _) in &parts {

@@ -84,6 +84,8 @@ impl PlanarTask for Swimmer {
                 density: 4000.0,
                 viscosity: 0.1,
             }),
+            // `<default><joint armature='0.1'/>` reaches the root's slides and hinge too.
+            root_armature: [0.1, 0.1],
         }
     }
 
