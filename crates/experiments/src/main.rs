@@ -151,20 +151,20 @@ fn run(cli: Cli) -> Result<()> {
                 env.split(',').map(|s| s.trim().to_string()).collect()
             };
             if !json {
-                println!("{:<24} {:>10} {:>10} {:>14}", "id", "steps", "episodes", "env-steps/s");
+                println!("{:<26} {:>10} {:>10} {:>14}", "id", "steps", "episodes", "env-steps/s");
             }
             for id in ids {
                 let r = sa_experiments::env_speed::measure(&id, steps, seed)?;
                 if json {
                     println!("{}", serde_json::to_string(&r)?);
                 } else {
-                    println!("{:<24} {:>10} {:>10} {:>14.0}", r.env, r.steps, r.episodes, r.steps_per_s);
+                    println!("{:<26} {:>10} {:>10} {:>14.0}", r.env, r.steps, r.episodes, r.steps_per_s);
                 }
             }
             Ok(())
         }
         Command::ListEnvs => {
-            println!("{:<24} {:>8} {:<24} description", "id", "obs", "action");
+            println!("{:<26} {:>8} {:<24} description", "id", "obs", "action");
             for spec in sa_envs::registry() {
                 let env = spec.make();
                 let act = match env.action_space() {
@@ -174,7 +174,7 @@ fn run(cli: Cli) -> Result<()> {
                     sa_core::Space::Discrete(n) => format!("Discrete({n})"),
                 };
                 println!(
-                    "{:<24} {:>8} {:<24} {}",
+                    "{:<26} {:>8} {:<24} {}",
                     spec.id,
                     env.observation_space().dim(),
                     act,
