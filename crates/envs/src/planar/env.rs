@@ -4,7 +4,7 @@
 
 use super::model::PlanarModel;
 use super::sim::PlanarSim;
-use sa_core::rng::{Rng, seeded};
+use sa_core::rng::{Rng, seeded, uniform};
 use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action};
 use serde::{Serialize, de::DeserializeOwned};
 
@@ -177,4 +177,11 @@ impl<T: PlanarTask> Env for PlanarEnv<T> {
 /// Sum of squares (the control costs).
 pub fn sum_sq(a: &[f64]) -> f64 {
     a.iter().map(|x| x * x).sum()
+}
+
+/// Uniform reset noise of +-`scale` on every qpos and qvel entry (Swimmer, Hopper, Walker2d).
+pub fn uniform_noise(init_qpos: &[f64], scale: f64, rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
+    let qpos = init_qpos.iter().map(|q| q + uniform(rng, -scale, scale)).collect();
+    let qvel = (0..init_qpos.len()).map(|_| uniform(rng, -scale, scale)).collect();
+    (qpos, qvel)
 }

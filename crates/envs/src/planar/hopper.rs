@@ -1,9 +1,9 @@
 //! `rapier/Hopper-v0`: Gymnasium's `Hopper-v5` (hopper.xml) on rapier2d.
 
-use super::env::{Outcome, PlanarTask, sum_sq};
+use super::env::{Outcome, PlanarTask, sum_sq, uniform_noise};
 use super::model::{Actuator, Hinge, Link, Material, PlanarModel, capsule_xz};
 use super::sim::PlanarSim;
-use sa_core::rng::{Rng, uniform};
+use sa_core::rng::Rng;
 use serde::{Deserialize, Serialize};
 
 /// Hop forward on one leg without falling. Observation (11): qpos without rootx (rootz, rooty,
@@ -26,13 +26,6 @@ pub(crate) fn leg_hinge(anchor: [f64; 2], range_deg: [f64; 2], armature: f64, da
         damping,
         armature,
     })
-}
-
-/// The reset noise of Hopper and Walker2d: uniform on qpos and qvel.
-pub(crate) fn uniform_noise(init_qpos: &[f64], scale: f64, rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
-    let qpos = init_qpos.iter().map(|q| q + uniform(rng, -scale, scale)).collect();
-    let qvel = (0..init_qpos.len()).map(|_| uniform(rng, -scale, scale)).collect();
-    (qpos, qvel)
 }
 
 /// Observation of Hopper and Walker2d: qpos[1:], then qvel clipped to [-10, 10].

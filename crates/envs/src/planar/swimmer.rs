@@ -1,10 +1,10 @@
 //! `rapier/Swimmer-v0`: Gymnasium's `Swimmer-v5` (swimmer.xml) on rapier2d, with MuJoCo's
 //! inertia-box fluid forces computed here (rapier has no fluid).
 
-use super::env::{Outcome, PlanarTask, sum_sq};
+use super::env::{Outcome, PlanarTask, sum_sq, uniform_noise};
 use super::model::{Actuator, Fluid, Hinge, Link, Material, PlanarModel, capsule};
 use super::sim::PlanarSim;
-use sa_core::rng::{Rng, uniform};
+use sa_core::rng::Rng;
 use serde::{Deserialize, Serialize};
 
 /// Swim forward (+x) in a viscous fluid, seen from above. Observation (8): the root angle and
@@ -94,14 +94,7 @@ impl PlanarTask for Swimmer {
     }
 
     fn initial_state(&mut self, init_qpos: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
-        let qpos = init_qpos
-            .iter()
-            .map(|q| q + uniform(rng, -RESET_NOISE, RESET_NOISE))
-            .collect();
-        let qvel = (0..init_qpos.len())
-            .map(|_| uniform(rng, -RESET_NOISE, RESET_NOISE))
-            .collect();
-        (qpos, qvel)
+        uniform_noise(init_qpos, RESET_NOISE, rng)
     }
 
     fn observe(&self, sim: &PlanarSim) -> Vec<f64> {

@@ -1,7 +1,7 @@
 //! `rapier/Walker2d-v0`: Gymnasium's `Walker2d-v5` (walker2d_v5.xml) on rapier2d.
 
-use super::env::{Outcome, PlanarTask};
-use super::hopper::{clipped_obs, leg_hinge, legged_outcome, uniform_noise};
+use super::env::{Outcome, PlanarTask, uniform_noise};
+use super::hopper::{clipped_obs, leg_hinge, legged_outcome};
 use super::model::{Actuator, Link, Material, PlanarModel, capsule_xz};
 use super::sim::PlanarSim;
 use sa_core::rng::Rng;
