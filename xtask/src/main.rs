@@ -10,6 +10,7 @@
 mod bench;
 mod fsutil;
 mod grid;
+mod mujoco_setup;
 mod plot;
 mod presets;
 mod report;
@@ -45,6 +46,8 @@ enum Cmd {
     Plot(PlotArgs),
     /// Build `sa` and measure env-steps/s of whole training runs per algorithm and backend.
     Bench(bench::BenchArgs),
+    /// Install the pinned mujoco and gymnasium wheels into `.mujoco/` and prepare linking.
+    SetupMujoco(mujoco_setup::SetupMujocoArgs),
 }
 
 #[derive(Args)]
@@ -94,6 +97,7 @@ fn main() {
         Cmd::ReproducePaper(args) => reproduce(args),
         Cmd::Plot(args) => plot_existing(args),
         Cmd::Bench(args) => bench::run(args),
+        Cmd::SetupMujoco(args) => mujoco_setup::run(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");

@@ -1,0 +1,150 @@
+//! `cargo xtask setup-mujoco`: install the pinned MuJoCo and Gymnasium wheels into a
+//! project-local directory and prepare the link directory `mujoco-rs` needs.
+//!
+//! Layout under `--dir` (default `<workspace>/.mujoco`):
+//! - `python/`: `pip install --target` of `mujoco==3.17.0` and `gymnasium[mujoco]==1.4.0`
+//!   (the native `libmujoco.so.3.17.0`, its C headers, Gymnasium's MJCF assets and reference envs);
+//! - `lib/libmujoco.so` and `lib/libmujoco.so.3.17.0`: symlinks to the wheel's library (the linker
+//!   needs the unversioned name, the loader the SONAME);
+//! - `env.sh`: the environment variables to build with the `mujoco` feature and to run the
+//!   Python reference (`MUJOCO_DYNAMIC_LINK_DIR`, `SA_MUJOCO_DIR`, `PYTHONPATH`).
+//!
+//! Re-running is cheap: an installation whose versions match is kept.
+
+use std::fs;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+
+use crate::fsutil::write_atomic;
+
+/// The pins (issue 4): `mujoco-rs 7.0.0+mj-3.17.0` checks that the linked library is 3.17.0.
+pub const MUJOCO_VERSION: &str = "3.17.0";
+pub const GYMNASIUM_VERSION: &str = "1.4.0";
+
+#[derive(Args)]
+pub struct SetupMujocoArgs {
+    /// Where to install [default: <workspace>/.mujoco].
+    #[arg(long, value_name = "DIR")]
+    dir: Option<PathBuf>,
+    /// The Python interpreter whose pip installs the wheels.
+    #[arg(long, value_name = "PATH", default_value = "python3")]
+    python: String,
+    /// Reinstall even if the installed versions match.
+    #[arg(long)]
+    force: bool,
+}
+
+/// Version of an installed distribution, from its `*.dist-info` directory name.
+fn installed_version(site: &Path, dist: &str) -> Option<String> {
+    let prefix = format!("{dist}-");
+    fs::read_dir(site).ok()?.flatten().find_map(|e| {
+        let name = e.file_name().to_string_lossy().into_owned();
+        name.strip_prefix(&prefix)
+            .and_then(|rest| rest.strip_suffix(".dist-info"))
+            .map(str::to_owned)
+    })
+}
+
+pub fn run(args: SetupMujocoArgs) -> Result<()> {
+    let dir = match args.dir {
+        Some(d) if d.is_absolute() => d,
+        Some(d) => std::env::current_dir()?.join(d),
+        None => crate::sa_bin::workspace_root().join(".mujoco"),
+    };
+    let site = dir.join("python");
+    let have_mujoco = installed_version(&site, "mujoco");
+    let have_gym = installed_version(&site, "gymnasium");
+    let up_to_date = have_mujoco.as_deref() == Some(MUJOCO_VERSION)
+        && have_gym.as_deref() == Some(GYMNASIUM_VERSION);
+    if up_to_date && !args.force {
+        println!(
+            "setup-mujoco: mujoco {MUJOCO_VERSION} and gymnasium {GYMNASIUM_VERSION} already in {}",
+            site.display()
+        );
+    } else {
+        if site.exists() {
+            fs::remove_dir_all(&site)
+                .with_context(|| format!("cannot remove the old {}", site.display()))?;
+        }
+        fs::create_dir_all(&site).with_context(|| format!("cannot create {}", site.display()))?;
+        let pins = [
+            format!("mujoco=={MUJOCO_VERSION}"),
+            format!("gymnasium[mujoco]=={GYMNASIUM_VERSION}"),
+        ];
+        println!(
+            "setup-mujoco: {} -m pip install --target {} {}",
+            args.python,
+            site.display(),
+            pins.join(" ")
+        );
+        let status = Command::new(&args.python)
+            .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--root-user-action=ignore", "--target"])
+            .arg(&site)
+            .args(&pins)
+            .status()
+            .with_context(|| format!("cannot run `{} -m pip`; is Python 3 with pip installed?", args.python))?;
+        if !status.success() {
+            bail!(
+                "pip could not install {} ({status}); it needs PyPI access and Python 3.10-3.13",
+                pins.join(" ")
+            );
+        }
+    }
+    let so_name = format!("libmujoco.so.{MUJOCO_VERSION}");
+    let so = site.join("mujoco").join(&so_name);
+    if !so.is_file() {
+        bail!(
+            "{} is missing after the install: the mujoco wheel should ship it (re-run with --force)",
+            so.display()
+        );
+    }
+    let lib = dir.join("lib");
+    fs::create_dir_all(&lib).with_context(|| format!("cannot create {}", lib.display()))?;
+    for name in ["libmujoco.so", so_name.as_str()] {
+        let link = lib.join(name);
+        let _ = fs::remove_file(&link);
+        std::os::unix::fs::symlink(&so, &link)
+            .with_context(|| format!("cannot link {} -> {}", link.display(), so.display()))?;
+    }
+    let env_sh = format!(
+        "# Written by `cargo xtask setup-mujoco`.\n\
+         export MUJOCO_DYNAMIC_LINK_DIR={lib}\n\
+         export SA_MUJOCO_DIR={dir}\n\
+         export PYTHONPATH={site}${{PYTHONPATH:+:$PYTHONPATH}}\n",
+        lib = lib.display(),
+        dir = dir.display(),
+        site = site.display(),
+    );
+    write_atomic(&dir.join("env.sh"), env_sh.as_bytes())?;
+    println!("setup-mujoco: library  {}", so.display());
+    println!("setup-mujoco: link dir {} (libmujoco.so, {so_name})", lib.display());
+    println!(
+        "setup-mujoco: MJCF assets {}",
+        site.join("gymnasium/envs/mujoco/assets").display()
+    );
+    println!(
+        "setup-mujoco: wrote {}; `source` it to build with `--features mujoco`",
+        dir.join("env.sh").display()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reads_versions_from_dist_info_names() {
+        let root = std::env::temp_dir().join(format!("sa-mj-setup-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&root);
+        fs::create_dir_all(root.join("mujoco-3.17.0.dist-info")).unwrap();
+        fs::create_dir_all(root.join("gymnasium-1.4.0.dist-info")).unwrap();
+        assert_eq!(installed_version(&root, "mujoco").as_deref(), Some("3.17.0"));
+        assert_eq!(installed_version(&root, "gymnasium").as_deref(), Some("1.4.0"));
+        assert_eq!(installed_version(&root, "numpy"), None);
+        fs::remove_dir_all(&root).unwrap();
+    }
+}
