@@ -113,7 +113,8 @@ pub fn run(args: SetupMujocoArgs) -> Result<()> {
         "# Written by `cargo xtask setup-mujoco`.\n\
          export MUJOCO_DYNAMIC_LINK_DIR={lib}\n\
          export SA_MUJOCO_DIR={dir}\n\
-         export PYTHONPATH={site}${{PYTHONPATH:+:$PYTHONPATH}}\n",
+         export PYTHONPATH={site}${{PYTHONPATH:+:$PYTHONPATH}}\n\
+         export LD_LIBRARY_PATH={lib}${{LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}}\n",
         lib = lib.display(),
         dir = dir.display(),
         site = site.display(),

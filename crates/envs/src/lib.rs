@@ -24,6 +24,8 @@
 mod cartpole;
 mod pendulum;
 pub mod humanoid;
+#[cfg(feature = "mujoco")]
+pub mod mujoco;
 pub mod planar;
 
 pub use cartpole::CartPole;
