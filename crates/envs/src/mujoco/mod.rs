@@ -1,10 +1,17 @@
 //! The MuJoCo backend (feature `mujoco`): Gymnasium's `*-v5` envs on the same libmujoco 3.17.0
 //! and the same MJCF files, read from the installed `gymnasium` package.
 //!
-//! So far: `HalfCheetah-v5`. Set up with `cargo xtask setup-mujoco`, then `source .mujoco/env.sh`.
+//! [`MjEnv`] runs any [`MjTask`]; `tasks.rs` has one per Gymnasium class. Set up with
+//! `cargo xtask setup-mujoco`, then `source .mujoco/env.sh`.
+
+mod tasks;
+
+pub use tasks::{
+    HalfCheetah, Hopper, InvertedDoublePendulum, InvertedPendulum, Reacher, Swimmer, Walker2d,
+};
 
 use mujoco_rs::prelude::*;
-use sa_core::rng::{Rng, seeded, standard_normal, uniform};
+use sa_core::rng::{Rng, seeded};
 use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -41,21 +48,34 @@ pub fn asset(name: &str) -> Result<PathBuf, MujocoError> {
     }
 }
 
-fn load(name: &str) -> Result<Arc<MjModel>, MujocoError> {
-    let path = asset(name)?;
-    MjModel::from_xml(&path)
-        .map(Arc::new)
-        .map_err(|e| MujocoError::Load {
-            path,
-            reason: e.to_string(),
-        })
+/// The simulation state a task reads.
+pub type Data = MjData<Arc<MjModel>>;
+
+/// What one step produced.
+pub struct Outcome {
+    pub reward: f64,
+    pub terminated: bool,
+    pub info: Vec<(&'static str, f64)>,
 }
 
-/// `HalfCheetah-v5` exactly: the same model, `frame_skip` 5, obs `qpos[1:]` + `qvel`, reward
-/// `forward_reward_weight x (x' - x) / dt - 0.1 |a|^2`, reset noise U(+-0.1) on qpos and
-/// 0.1 N(0, 1) on qvel.
-pub struct HalfCheetahV5 {
-    data: MjData<Arc<MjModel>>,
+/// One Gymnasium MuJoCo class.
+pub trait MjTask: Send + Default + 'static {
+    const ID: &'static str;
+    const XML: &'static str;
+    const FRAME_SKIP: usize;
+    const MAX_EPISODE_STEPS: usize;
+    fn obs_dim() -> usize;
+    /// Initial `(qpos, qvel)` from the model's `init_qpos`/`init_qvel`, drawing in Gymnasium's order.
+    fn initial_state(&mut self, init_qpos: &[f64], init_qvel: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>);
+    fn observe(&self, d: &Data) -> Vec<f64>;
+    /// Reward and termination after a step from `qpos_before` with the action as given.
+    fn outcome(&self, qpos_before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome;
+}
+
+/// A Gymnasium `*-v5` env on libmujoco.
+pub struct MjEnv<T: MjTask> {
+    data: Data,
+    task: T,
     init_qpos: Vec<f64>,
     init_qvel: Vec<f64>,
     rng: Rng,
@@ -64,25 +84,26 @@ pub struct HalfCheetahV5 {
     act_space: Space,
 }
 
-const FRAME_SKIP: usize = 5;
-
-impl HalfCheetahV5 {
-    pub const ID: &'static str = "HalfCheetah-v5";
-
+impl<T: MjTask> MjEnv<T> {
     pub fn new() -> Result<Self, MujocoError> {
-        let model = load("half_cheetah.xml")?;
+        let path = asset(T::XML)?;
+        let model = MjModel::from_xml(&path).map(Arc::new).map_err(|e| MujocoError::Load {
+            path,
+            reason: e.to_string(),
+        })?;
         let data = MjData::new(model.clone());
-        let init_qpos = data.qpos().to_vec();
-        let init_qvel = data.qvel().to_vec();
-        let nu = data.ctrl().len();
+        let (low, high): (Vec<f64>, Vec<f64>) =
+            model.actuator_ctrlrange().iter().map(|r| (r[0], r[1])).unzip();
+        let d = T::obs_dim();
         Ok(Self {
+            init_qpos: data.qpos().to_vec(),
+            init_qvel: data.qvel().to_vec(),
             data,
-            init_qpos,
-            init_qvel,
+            task: T::default(),
             rng: seeded(0, 0),
             ready: false,
-            obs_space: BoxSpace::new(vec![f64::NEG_INFINITY; 17], vec![f64::INFINITY; 17]),
-            act_space: Space::Box(BoxSpace::symmetric(nu, 1.0)),
+            obs_space: BoxSpace::new(vec![f64::NEG_INFINITY; d], vec![f64::INFINITY; d]),
+            act_space: Space::Box(BoxSpace::new(low, high)),
         })
     }
 
@@ -93,31 +114,25 @@ impl HalfCheetahV5 {
         self.data.qvel_mut().copy_from_slice(qvel);
         self.data.forward();
         self.ready = true;
-        self.obs()
+        self.task.observe(&self.data)
     }
 
-    pub fn qpos(&self) -> &[f64] {
-        self.data.qpos()
+    pub fn data(&self) -> &Data {
+        &self.data
     }
 
-    pub fn qvel(&self) -> &[f64] {
-        self.data.qvel()
+    pub fn task_mut(&mut self) -> &mut T {
+        &mut self.task
     }
 
     fn dt(&self) -> f64 {
-        self.data.model().opt().timestep * FRAME_SKIP as f64
-    }
-
-    fn obs(&self) -> Vec<f64> {
-        let mut o = self.data.qpos()[1..].to_vec();
-        o.extend_from_slice(self.data.qvel());
-        o
+        self.data.model().opt().timestep * T::FRAME_SKIP as f64
     }
 }
 
-impl Env for HalfCheetahV5 {
+impl<T: MjTask> Env for MjEnv<T> {
     fn id(&self) -> &str {
-        Self::ID
+        T::ID
     }
     fn observation_space(&self) -> &BoxSpace {
         &self.obs_space
@@ -129,47 +144,37 @@ impl Env for HalfCheetahV5 {
         if let Some(s) = seed {
             self.rng = seeded(s, 0);
         }
-        let qpos: Vec<f64> = self
-            .init_qpos
-            .iter()
-            .map(|q| q + uniform(&mut self.rng, -0.1, 0.1))
-            .collect();
-        let qvel: Vec<f64> = self
-            .init_qvel
-            .iter()
-            .map(|v| v + 0.1 * standard_normal(&mut self.rng))
-            .collect();
+        let (qpos, qvel) = self
+            .task
+            .initial_state(&self.init_qpos, &self.init_qvel, &mut self.rng);
         self.set_state(&qpos, &qvel)
     }
     fn step(&mut self, action: &[f64]) -> Result<Step, EnvError> {
         if !self.ready {
-            return Err(EnvError::NotReset(Self::ID.into()));
+            return Err(EnvError::NotReset(T::ID.into()));
         }
-        // Validate (NaN, length); MuJoCo clamps ctrl to ctrlrange itself, as in Gymnasium.
-        check_action(Self::ID, &self.act_space, action)?;
-        let x_before = self.data.qpos()[0];
+        // Validate (NaN, length). MuJoCo clamps ctrl to ctrlrange itself, as under Gymnasium.
+        check_action(T::ID, &self.act_space, action)?;
+        let before = self.data.qpos().to_vec();
         self.data.ctrl_mut().copy_from_slice(action);
-        for _ in 0..FRAME_SKIP {
+        for _ in 0..T::FRAME_SKIP {
             self.data.step();
         }
+        // Gymnasium's do_simulation ends with mj_rnePostConstraint (cacc, cfrc_int, cfrc_ext).
         self.data.rne_post_constraint();
-        let x_after = self.data.qpos()[0];
-        let x_velocity = (x_after - x_before) / self.dt();
-        let ctrl_cost = 0.1 * action.iter().map(|a| a * a).sum::<f64>();
+        let out = self.task.outcome(&before, &self.data, self.dt(), action);
         Ok(Step {
-            obs: self.obs(),
-            reward: x_velocity - ctrl_cost,
-            terminated: false,
+            obs: self.task.observe(&self.data),
+            reward: out.reward,
+            terminated: out.terminated,
             truncated: false,
-            info: vec![
-                ("x_position", x_after),
-                ("x_velocity", x_velocity),
-                ("reward_forward", x_velocity),
-                ("reward_ctrl", -ctrl_cost),
-            ],
+            info: out.info,
         })
     }
     fn max_episode_steps(&self) -> Option<usize> {
-        Some(1000)
+        Some(T::MAX_EPISODE_STEPS)
     }
 }
+
+/// `HalfCheetah-v5`.
+pub type HalfCheetahV5 = MjEnv<HalfCheetah>;
