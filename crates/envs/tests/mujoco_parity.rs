@@ -7,8 +7,8 @@
 use sa_core::Env;
 use sa_core::rng::{seeded, uniform};
 use sa_envs::mujoco::{
-    HalfCheetah, Hopper, InvertedDoublePendulum, InvertedPendulum, MjEnv, MjTask, Reacher, Swimmer,
-    Walker2d, mujoco_dir,
+    Ant, HalfCheetah, Hopper, Humanoid, HumanoidStandup, InvertedDoublePendulum, InvertedPendulum,
+    MjEnv, MjTask, Reacher, Swimmer, Walker2d, mujoco_dir,
 };
 use serde_json::{Value, json};
 use std::io::Write;
@@ -124,4 +124,19 @@ fn inverted_pendulum_v5_matches_gymnasium_step_for_step() {
 #[test]
 fn inverted_double_pendulum_v5_matches_gymnasium_step_for_step() {
     matches_gymnasium::<InvertedDoublePendulum>(3, 300);
+}
+
+#[test]
+fn ant_v5_matches_gymnasium_step_for_step() {
+    matches_gymnasium::<Ant>(3, 300);
+}
+
+#[test]
+fn humanoid_v5_matches_gymnasium_step_for_step() {
+    matches_gymnasium::<Humanoid>(3, 300);
+}
+
+#[test]
+fn humanoid_standup_v5_matches_gymnasium_step_for_step() {
+    matches_gymnasium::<HumanoidStandup>(3, 300);
 }

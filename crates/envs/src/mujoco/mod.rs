@@ -7,7 +7,8 @@
 mod tasks;
 
 pub use tasks::{
-    HalfCheetah, Hopper, InvertedDoublePendulum, InvertedPendulum, Reacher, Swimmer, Walker2d,
+    Ant, HalfCheetah, Hopper, Humanoid, HumanoidStandup, InvertedDoublePendulum, InvertedPendulum,
+    Reacher, Swimmer, Walker2d,
 };
 
 use mujoco_rs::prelude::*;
@@ -68,6 +69,10 @@ pub trait MjTask: Send + Default + 'static {
     /// Initial `(qpos, qvel)` from the model's `init_qpos`/`init_qvel`, drawing in Gymnasium's order.
     fn initial_state(&mut self, init_qpos: &[f64], init_qvel: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>);
     fn observe(&self, d: &Data) -> Vec<f64>;
+    /// Called before the physics of a step (for quantities Gymnasium measures before it).
+    fn before_step(&mut self, d: &Data) {
+        let _ = d;
+    }
     /// Reward and termination after a step from `qpos_before` with the action as given.
     fn outcome(&self, qpos_before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome;
 }
@@ -156,6 +161,7 @@ impl<T: MjTask> Env for MjEnv<T> {
         // Validate (NaN, length). MuJoCo clamps ctrl to ctrlrange itself, as under Gymnasium.
         check_action(T::ID, &self.act_space, action)?;
         let before = self.data.qpos().to_vec();
+        self.task.before_step(&self.data);
         self.data.ctrl_mut().copy_from_slice(action);
         for _ in 0..T::FRAME_SKIP {
             self.data.step();

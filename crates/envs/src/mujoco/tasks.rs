@@ -287,3 +287,185 @@ impl MjTask for InvertedDoublePendulum {
         }
     }
 }
+
+/// `cfrc_ext` (or any per-body 6-vector) without the world body, flattened.
+fn per_body<const N: usize>(rows: &[[f64; N]]) -> Vec<f64> {
+    rows[1..].iter().flat_map(|r| r.iter().copied()).collect()
+}
+
+/// The humanoids' observation: qpos[2:], qvel, cinert[1:], cvel[1:], qfrc_actuator[6:],
+/// cfrc_ext[1:].
+fn humanoid_obs(d: &Data) -> Vec<f64> {
+    concat(&[
+        &d.qpos()[2..],
+        d.qvel(),
+        &per_body(d.cinert()),
+        &per_body(d.cvel()),
+        &d.qfrc_actuator()[6..],
+        &per_body(d.cfrc_ext()),
+    ])
+}
+
+fn sum_sq_rows<const N: usize>(rows: &[[f64; N]]) -> f64 {
+    rows.iter().flat_map(|r| r.iter()).map(|x| x * x).sum()
+}
+
+#[derive(Default)]
+pub struct Ant {
+    /// The torso frame's (x, y) before the step. Gymnasium reads `xpos`, which lags `qpos` by
+    /// one physics step after `mj_step`, so it is not `qpos[0:2]`.
+    xy_before: [f64; 2],
+}
+
+impl Ant {
+    fn contact_forces(d: &Data) -> Vec<[f64; 6]> {
+        d.cfrc_ext().iter().map(|r| r.map(|x| x.clamp(-1.0, 1.0))).collect()
+    }
+}
+
+impl MjTask for Ant {
+    const ID: &'static str = "Ant-v5";
+    const XML: &'static str = "ant.xml";
+    const FRAME_SKIP: usize = 5;
+    const MAX_EPISODE_STEPS: usize = 1000;
+    fn obs_dim() -> usize {
+        105
+    }
+    fn initial_state(&mut self, qpos: &[f64], qvel: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
+        let p = qpos.iter().map(|q| q + uniform(rng, -0.1, 0.1)).collect();
+        let v = qvel.iter().map(|q| q + 0.1 * standard_normal(rng)).collect();
+        (p, v)
+    }
+    fn observe(&self, d: &Data) -> Vec<f64> {
+        concat(&[&d.qpos()[2..], d.qvel(), &per_body(&Self::contact_forces(d))])
+    }
+    fn before_step(&mut self, d: &Data) {
+        let p = d.xpos()[1];
+        self.xy_before = [p[0], p[1]];
+    }
+    fn outcome(&self, _before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
+        // Gymnasium measures the main body's (body 1, the torso) frame position `xpos`.
+        let xy = d.xpos()[1];
+        let (vx, vy) = ((xy[0] - self.xy_before[0]) / dt, (xy[1] - self.xy_before[1]) / dt);
+        let q = d.qpos();
+        let finite = q.iter().chain(d.qvel()).all(|x| x.is_finite());
+        let healthy = finite && 0.2 <= q[2] && q[2] <= 1.0;
+        let survive = if healthy { 1.0 } else { 0.0 };
+        let ctrl = 0.5 * sum_sq(action);
+        let contact = 5e-4 * sum_sq_rows(&Self::contact_forces(d));
+        Outcome {
+            reward: vx + survive - ctrl - contact,
+            terminated: !healthy,
+            info: vec![
+                ("x_position", q[0]),
+                ("y_position", q[1]),
+                ("distance_from_origin", (q[0] * q[0] + q[1] * q[1]).sqrt()),
+                ("x_velocity", vx),
+                ("y_velocity", vy),
+                ("reward_forward", vx),
+                ("reward_ctrl", -ctrl),
+                ("reward_contact", -contact),
+                ("reward_survive", survive),
+            ],
+        }
+    }
+}
+
+/// Gymnasium's `mass_center`: the mass-weighted body centres of mass, (x, y).
+fn mass_center(d: &Data) -> [f64; 2] {
+    let m = d.model().body_mass();
+    let total: f64 = m.iter().sum();
+    let (mut x, mut y) = (0.0, 0.0);
+    for (mi, p) in m.iter().zip(d.xipos()) {
+        x += mi * p[0];
+        y += mi * p[1];
+    }
+    [x / total, y / total]
+}
+
+#[derive(Default)]
+pub struct Humanoid {
+    /// The centre of mass before the step (Gymnasium measures it, not qpos).
+    com_before: [f64; 2],
+}
+
+impl MjTask for Humanoid {
+    const ID: &'static str = "Humanoid-v5";
+    const XML: &'static str = "humanoid.xml";
+    const FRAME_SKIP: usize = 5;
+    const MAX_EPISODE_STEPS: usize = 1000;
+    fn obs_dim() -> usize {
+        348
+    }
+    fn initial_state(&mut self, qpos: &[f64], qvel: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
+        uniform_noise(qpos, qvel, 1e-2, rng)
+    }
+    fn observe(&self, d: &Data) -> Vec<f64> {
+        humanoid_obs(d)
+    }
+    fn before_step(&mut self, d: &Data) {
+        self.com_before = mass_center(d);
+    }
+    fn outcome(&self, _before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
+        let c = mass_center(d);
+        let (vx, vy) = ((c[0] - self.com_before[0]) / dt, (c[1] - self.com_before[1]) / dt);
+        let q = d.qpos();
+        let healthy = 1.0 < q[2] && q[2] < 2.0;
+        let survive = if healthy { 5.0 } else { 0.0 };
+        let forward = 1.25 * vx;
+        let ctrl = 0.1 * sum_sq(action);
+        let contact = (5e-7 * sum_sq_rows(d.cfrc_ext())).min(10.0);
+        Outcome {
+            reward: forward + survive - ctrl - contact,
+            terminated: !healthy,
+            info: vec![
+                ("x_position", q[0]),
+                ("y_position", q[1]),
+                ("distance_from_origin", (q[0] * q[0] + q[1] * q[1]).sqrt()),
+                ("x_velocity", vx),
+                ("y_velocity", vy),
+                ("reward_survive", survive),
+                ("reward_forward", forward),
+                ("reward_ctrl", -ctrl),
+                ("reward_contact", -contact),
+            ],
+        }
+    }
+}
+
+#[derive(Default)]
+pub struct HumanoidStandup;
+
+impl MjTask for HumanoidStandup {
+    const ID: &'static str = "HumanoidStandup-v5";
+    const XML: &'static str = "humanoidstandup.xml";
+    const FRAME_SKIP: usize = 5;
+    const MAX_EPISODE_STEPS: usize = 1000;
+    fn obs_dim() -> usize {
+        348
+    }
+    fn initial_state(&mut self, qpos: &[f64], qvel: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
+        uniform_noise(qpos, qvel, 1e-2, rng)
+    }
+    fn observe(&self, d: &Data) -> Vec<f64> {
+        humanoid_obs(d)
+    }
+    fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, action: &[f64]) -> Outcome {
+        let q = d.qpos();
+        let uph = q[2] / d.model().opt().timestep;
+        let ctrl = 0.1 * sum_sq(action);
+        let impact = (0.5e-6 * sum_sq_rows(d.cfrc_ext())).min(10.0);
+        Outcome {
+            reward: uph - ctrl - impact + 1.0,
+            terminated: false,
+            info: vec![
+                ("x_position", q[0]),
+                ("y_position", q[1]),
+                ("z_distance_from_origin", q[2] - 0.105),
+                ("reward_linup", uph),
+                ("reward_quadctrl", -ctrl),
+                ("reward_impact", -impact),
+            ],
+        }
+    }
+}
