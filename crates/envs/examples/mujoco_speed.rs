@@ -20,7 +20,10 @@ fn main() {
                 steps = 0;
             }
         }
-        println!("HalfCheetah-v5 (ours): {:.0} env-steps/s", n as f64 / t.elapsed().as_secs_f64());
+        println!(
+            "HalfCheetah-v5 (ours): {:.0} env-steps/s",
+            n as f64 / t.elapsed().as_secs_f64()
+        );
     }
     #[cfg(not(feature = "mujoco"))]
     println!("build with --features mujoco");

@@ -22,10 +22,10 @@
 //! ```
 
 mod cartpole;
-mod pendulum;
 pub mod humanoid;
 #[cfg(feature = "mujoco")]
 pub mod mujoco;
+mod pendulum;
 pub mod planar;
 
 pub use cartpole::CartPole;
@@ -38,14 +38,24 @@ use sa_core::{Env, TimeLimit};
 pub struct EnvSpec {
     pub id: &'static str,
     pub description: &'static str,
-    build: fn() -> Box<dyn Env>,
+    build: fn() -> Result<Box<dyn Env>, MakeError>,
 }
 
 impl EnvSpec {
     /// Build the env wrapped in its registered time limit.
-    pub fn make(&self) -> Box<dyn Env> {
+    pub fn make(&self) -> Result<Box<dyn Env>, MakeError> {
         (self.build)()
     }
+}
+
+/// Why `make` gave no env.
+#[derive(Debug, thiserror::Error)]
+pub enum MakeError {
+    #[error(transparent)]
+    Unknown(#[from] UnknownEnv),
+    /// A registered env whose backend is not installed (MuJoCo).
+    #[error("{id} cannot be built: {reason}")]
+    Unavailable { id: String, reason: String },
 }
 
 fn with_limit<E: Env + 'static>(env: E) -> Box<dyn Env> {
@@ -57,49 +67,99 @@ fn with_limit<E: Env + 'static>(env: E) -> Box<dyn Env> {
 
 /// Every environment this crate provides.
 pub fn registry() -> &'static [EnvSpec] {
-    static REGISTRY: [EnvSpec; 8] = [
+    static REGISTRY: std::sync::OnceLock<Vec<EnvSpec>> = std::sync::OnceLock::new();
+    REGISTRY.get_or_init(|| {
+    #[allow(unused_mut)]
+    let mut specs = vec![
         EnvSpec {
             id: "Pendulum-v1",
             description: "classic control, continuous torque, 200-step limit",
-            build: || with_limit(Pendulum::new()),
+            build: || Ok(with_limit(Pendulum::new())),
         },
         EnvSpec {
             id: "CartPole-v1",
             description: "classic control, 2 discrete actions, 500-step limit",
-            build: || with_limit(CartPole::new()),
+            build: || Ok(with_limit(CartPole::new())),
         },
         EnvSpec {
             id: "rapier/HalfCheetah-v0",
             description: "planar runner (rapier2d), 17 obs, 6 actions, 1000-step limit",
-            build: || with_limit(PlanarEnv::<planar::HalfCheetah>::new()),
+            build: || Ok(with_limit(PlanarEnv::<planar::HalfCheetah>::new())),
         },
         EnvSpec {
             id: "rapier/Swimmer-v0",
             description: "3-link swimmer in a viscous fluid (rapier2d), 8 obs, 2 actions, 1000-step limit",
-            build: || with_limit(PlanarEnv::<planar::Swimmer>::new()),
+            build: || Ok(with_limit(PlanarEnv::<planar::Swimmer>::new())),
         },
         EnvSpec {
             id: "rapier/Reacher-v0",
             description: "2-link arm reaching a random target (rapier2d), 10 obs, 2 actions, 50-step limit",
-            build: || with_limit(PlanarEnv::<planar::Reacher>::new()),
+            build: || Ok(with_limit(PlanarEnv::<planar::Reacher>::new())),
         },
         EnvSpec {
             id: "rapier/Hopper-v0",
             description: "one-legged hopper (rapier2d), 11 obs, 3 actions, terminates when unhealthy, 1000-step limit",
-            build: || with_limit(PlanarEnv::<planar::Hopper>::new()),
+            build: || Ok(with_limit(PlanarEnv::<planar::Hopper>::new())),
         },
         EnvSpec {
             id: "rapier/Walker2d-v0",
             description: "planar biped (rapier2d), 17 obs, 6 actions, terminates when unhealthy, 1000-step limit",
-            build: || with_limit(PlanarEnv::<planar::Walker2d>::new()),
+            build: || Ok(with_limit(PlanarEnv::<planar::Walker2d>::new())),
         },
         EnvSpec {
             id: "rapier/HumanoidStandup-v0",
             description: "3-D humanoid standing up from the floor (rapier3d multibody), 348 obs, 17 actions, 1000-step limit",
-            build: || with_limit(humanoid::HumanoidStandup::new()),
+            build: || Ok(with_limit(humanoid::HumanoidStandup::new())),
         },
     ];
-    &REGISTRY
+    #[cfg(feature = "mujoco")]
+    specs.extend(mujoco_specs());
+    specs
+    })
+}
+
+/// Gymnasium's ten MuJoCo `-v5` envs (feature `mujoco`).
+#[cfg(feature = "mujoco")]
+fn mujoco_specs() -> Vec<EnvSpec> {
+    use mujoco::*;
+    fn build<T: MjTask>() -> Result<Box<dyn Env>, MakeError> {
+        MjEnv::<T>::new()
+            .map(with_limit)
+            .map_err(|e| MakeError::Unavailable {
+                id: T::ID.to_string(),
+                reason: e.to_string(),
+            })
+    }
+    macro_rules! spec {
+        ($t:ty, $d:expr) => {
+            EnvSpec {
+                id: <$t as MjTask>::ID,
+                description: $d,
+                build: build::<$t>,
+            }
+        };
+    }
+    vec![
+        spec!(HalfCheetah, "MuJoCo, Gymnasium HalfCheetah-v5 exactly"),
+        spec!(Hopper, "MuJoCo, Gymnasium Hopper-v5 exactly"),
+        spec!(Walker2d, "MuJoCo, Gymnasium Walker2d-v5 exactly"),
+        spec!(Swimmer, "MuJoCo, Gymnasium Swimmer-v5 exactly"),
+        spec!(Reacher, "MuJoCo, Gymnasium Reacher-v5 exactly"),
+        spec!(Ant, "MuJoCo, Gymnasium Ant-v5 exactly"),
+        spec!(Humanoid, "MuJoCo, Gymnasium Humanoid-v5 exactly"),
+        spec!(
+            HumanoidStandup,
+            "MuJoCo, Gymnasium HumanoidStandup-v5 exactly"
+        ),
+        spec!(
+            InvertedPendulum,
+            "MuJoCo, Gymnasium InvertedPendulum-v5 exactly"
+        ),
+        spec!(
+            InvertedDoublePendulum,
+            "MuJoCo, Gymnasium InvertedDoublePendulum-v5 exactly"
+        ),
+    ]
 }
 
 /// An env id that is not registered.
@@ -111,17 +171,17 @@ pub struct UnknownEnv {
 }
 
 /// Build a registered env (with its time limit) by id.
-pub fn make(id: &str) -> Result<Box<dyn Env>, UnknownEnv> {
-    registry()
-        .iter()
-        .find(|s| s.id == id)
-        .map(EnvSpec::make)
-        .ok_or_else(|| UnknownEnv {
+pub fn make(id: &str) -> Result<Box<dyn Env>, MakeError> {
+    match registry().iter().find(|s| s.id == id) {
+        Some(spec) => spec.make(),
+        None => Err(UnknownEnv {
             id: id.to_string(),
             known: registry()
                 .iter()
                 .map(|s| s.id)
                 .collect::<Vec<_>>()
                 .join(", "),
-        })
+        }
+        .into()),
+    }
 }

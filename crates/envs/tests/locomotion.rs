@@ -85,7 +85,9 @@ fn saved_state_resumes_exactly() {
         let mut fresh = sa_envs::make(id).unwrap();
         fresh.load_state(&state).unwrap();
         assert!(run(&mut *fresh) == expected, "{id}: resumed run differs");
-        let err = fresh.load_state(&serde_json::json!({"sim": 1})).unwrap_err();
+        let err = fresh
+            .load_state(&serde_json::json!({"sim": 1}))
+            .unwrap_err();
         assert!(matches!(err, EnvError::BadState { .. }), "{id}: {err}");
     }
 }
@@ -99,7 +101,11 @@ fn stays_finite_and_bounded<T: PlanarTask>(max_speed_bound: f64) {
     let (mut t, mut top) = (0, 0.0f64);
     for _ in 0..100_000 {
         let s = env.step(&random_action(&mut rng, n, 2.0)).unwrap();
-        assert!(s.obs.iter().all(|x| x.is_finite()) && s.reward.is_finite(), "{}: NaN", T::ID);
+        assert!(
+            s.obs.iter().all(|x| x.is_finite()) && s.reward.is_finite(),
+            "{}: NaN",
+            T::ID
+        );
         top = top.max(env.sim().max_speed());
         t += 1;
         if s.terminated || t >= T::MAX_EPISODE_STEPS {
@@ -107,7 +113,11 @@ fn stays_finite_and_bounded<T: PlanarTask>(max_speed_bound: f64) {
             t = 0;
         }
     }
-    assert!(top < max_speed_bound, "{}: a body reached speed {top}", T::ID);
+    assert!(
+        top < max_speed_bound,
+        "{}: a body reached speed {top}",
+        T::ID
+    );
 }
 
 #[test]
@@ -124,7 +134,10 @@ fn random_actions_for_100k_steps_stay_finite_and_bounded() {
     let (mut t, mut top) = (0, 0.0f64);
     for _ in 0..100_000 {
         let s = env.step(&random_action(&mut rng, 17, 0.8)).unwrap();
-        assert!(s.obs.iter().all(|x| x.is_finite()) && s.reward.is_finite(), "humanoid: NaN");
+        assert!(
+            s.obs.iter().all(|x| x.is_finite()) && s.reward.is_finite(),
+            "humanoid: NaN"
+        );
         top = top.max(env.sim().max_speed());
         t += 1;
         if t >= 1000 {
@@ -141,23 +154,42 @@ fn out_of_bound_actions_are_clipped_and_bad_actions_are_errors() {
         let mut a = sa_envs::make(id).unwrap();
         let mut b = sa_envs::make(id).unwrap();
         let n = a.action_space().action_len();
-        assert_eq!(a.step(&vec![0.0; n]).unwrap_err(), EnvError::NotReset(id.into()));
+        assert_eq!(
+            a.step(&vec![0.0; n]).unwrap_err(),
+            EnvError::NotReset(id.into())
+        );
         a.reset(Some(2));
         b.reset(Some(2));
         let bound = match a.action_space() {
             sa_core::Space::Box(b) => b.high[0],
             sa_core::Space::Discrete(_) => unreachable!(),
         };
-        let big: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { 7.0 } else { -3.0 }).collect();
-        let unit: Vec<f64> = (0..n).map(|i| if i % 2 == 0 { bound } else { -bound }).collect();
+        let big: Vec<f64> = (0..n)
+            .map(|i| if i % 2 == 0 { 7.0 } else { -3.0 })
+            .collect();
+        let unit: Vec<f64> = (0..n)
+            .map(|i| if i % 2 == 0 { bound } else { -bound })
+            .collect();
         let (sa, sb) = (a.step(&big).unwrap(), b.step(&unit).unwrap());
         assert_eq!(sa.obs, sb.obs, "{id}");
         // As in Gymnasium, the control cost is charged on the action as given.
-        assert!(sa.reward < sb.reward, "{id}: out-of-bound action not penalised more");
+        assert!(
+            sa.reward < sb.reward,
+            "{id}: out-of-bound action not penalised more"
+        );
         let mut nan = vec![0.0; n];
         nan[n - 1] = f64::NAN;
-        assert!(matches!(a.step(&nan), Err(EnvError::NonFiniteAction { .. })), "{id}");
-        assert!(matches!(a.step(&vec![0.0; n + 1]), Err(EnvError::ActionLength { .. })), "{id}");
+        assert!(
+            matches!(a.step(&nan), Err(EnvError::NonFiniteAction { .. })),
+            "{id}"
+        );
+        assert!(
+            matches!(
+                a.step(&vec![0.0; n + 1]),
+                Err(EnvError::ActionLength { .. })
+            ),
+            "{id}"
+        );
     }
 }
 
@@ -210,7 +242,10 @@ fn generalised_coordinates_round_trip_through_the_bodies() {
     );
     check::<Swimmer>(&[0.5, -0.2, 2.5, 0.8, -1.2], &[0.3, 0.2, -0.4, 1.0, -0.5]);
     check::<Reacher>(&[1.0, -2.0], &[3.0, -1.0]);
-    check::<Hopper>(&[0.1, 1.2, 0.1, -0.5, -0.7, 0.3], &[1.0, 0.2, -0.3, 1.0, 2.0, -1.0]);
+    check::<Hopper>(
+        &[0.1, 1.2, 0.1, -0.5, -0.7, 0.3],
+        &[1.0, 0.2, -0.3, 1.0, 2.0, -1.0],
+    );
     check::<Walker2d>(
         &[0.0, 1.25, -0.1, -0.2, -0.3, 0.1, -0.4, -0.5, 0.2],
         &[0.5, 0.0, 0.2, 1.0, -1.0, 0.5, -0.5, 1.0, 0.0],
@@ -227,10 +262,16 @@ fn generalised_coordinates_round_trip_through_the_bodies() {
     let qvel: Vec<f64> = (0..23).map(|i| 0.1 * ((i % 5) as f64 - 2.0)).collect();
     env.set_state(&qpos, &qvel);
     for (i, (got, want)) in env.sim().qpos().iter().zip(&qpos).enumerate() {
-        assert!((got - want).abs() < 1e-5, "humanoid qpos[{i}]: {got} vs {want}");
+        assert!(
+            (got - want).abs() < 1e-5,
+            "humanoid qpos[{i}]: {got} vs {want}"
+        );
     }
     for (i, (got, want)) in env.sim().qvel().iter().zip(&qvel).enumerate() {
-        assert!((got - want).abs() < 1e-4, "humanoid qvel[{i}]: {got} vs {want}");
+        assert!(
+            (got - want).abs() < 1e-4,
+            "humanoid qvel[{i}]: {got} vs {want}"
+        );
     }
 }
 
@@ -246,7 +287,10 @@ fn humanoid_with_zero_action_stays_on_the_ground() {
         let linup = s.info.iter().find(|(k, _)| *k == "reward_linup").unwrap().1;
         assert!((linup - s.obs[0] / 0.003).abs() < 1e-9);
     }
-    assert!(start > 0.09, "starts lying at torso height 0.105 (+-0.01): {start}");
+    assert!(
+        start > 0.09,
+        "starts lying at torso height 0.105 (+-0.01): {start}"
+    );
     assert!(env.sim().max_speed() < 0.5);
 }
 
@@ -264,10 +308,15 @@ fn cheetah_with_zero_action_settles_and_stays() {
             assert!(v.abs() < 0.02, "still moving at step {t}: {v} m/s");
         }
     }
-    let (lo, hi) = heights.iter().fold((f64::MAX, f64::MIN), |(l, h), &z| (l.min(z), h.max(z)));
+    let (lo, hi) = heights
+        .iter()
+        .fold((f64::MAX, f64::MIN), |(l, h), &z| (l.min(z), h.max(z)));
     assert!(hi - lo < 1e-3, "torso height still changes: {lo}..{hi}");
     let drift = xs.last().unwrap() - xs[0];
-    assert!(drift.abs() < 0.01, "the resting cheetah crept {drift} m in 200 steps");
+    assert!(
+        drift.abs() < 0.01,
+        "the resting cheetah crept {drift} m in 200 steps"
+    );
     // No body moves faster than a slow jitter of its springs.
     assert!(env.sim().max_speed() < 0.5, "{}", env.sim().max_speed());
 }
@@ -286,7 +335,12 @@ fn cheetah_gait(phase: f64, seed: u64) -> (f64, f64) {
             })
             .collect();
         let s = env.step(&a).unwrap();
-        forward += s.info.iter().find(|(k, _)| *k == "reward_forward").unwrap().1;
+        forward += s
+            .info
+            .iter()
+            .find(|(k, _)| *k == "reward_forward")
+            .unwrap()
+            .1;
         x = s.info[0].1;
     }
     (forward, x)
@@ -296,9 +350,15 @@ fn cheetah_gait(phase: f64, seed: u64) -> (f64, f64) {
 fn cheetah_open_loop_gait_runs_forward_and_its_mirror_backward() {
     for seed in 0..3 {
         let (fwd, x) = cheetah_gait(-1.0, seed);
-        assert!(fwd > 0.0 && x > 2.0, "seed {seed}: forward gait: forward reward {fwd}, x {x}");
+        assert!(
+            fwd > 0.0 && x > 2.0,
+            "seed {seed}: forward gait: forward reward {fwd}, x {x}"
+        );
         let (fwd, x) = cheetah_gait(1.0, seed);
-        assert!(fwd < 0.0 && x < -1.0, "seed {seed}: mirrored gait: forward reward {fwd}, x {x}");
+        assert!(
+            fwd < 0.0 && x < -1.0,
+            "seed {seed}: mirrored gait: forward reward {fwd}, x {x}"
+        );
     }
 }
 
@@ -309,7 +369,9 @@ fn swimmer_travelling_wave_swims_forward() {
     let mut ret = 0.0;
     for t in 0..500 {
         let time = t as f64 * 0.04;
-        let s = env.step(&[(3.0 * time).sin(), (3.0 * time - 1.5).sin()]).unwrap();
+        let s = env
+            .step(&[(3.0 * time).sin(), (3.0 * time - 1.5).sin()])
+            .unwrap();
         ret += s.reward;
     }
     let x = env.sim().qpos()[0];
@@ -351,7 +413,12 @@ fn hopper_and_walker_that_fall_terminate() {
     hopper.reset(Some(0));
     assert!(Hopper::is_healthy(hopper.sim()));
     let s = hopper.step(&[0.0; 3]).unwrap();
-    assert!(!s.terminated && s.info.iter().any(|&(k, v)| k == "reward_survive" && v == 1.0));
+    assert!(
+        !s.terminated
+            && s.info
+                .iter()
+                .any(|&(k, v)| k == "reward_survive" && v == 1.0)
+    );
 }
 
 #[test]
@@ -382,5 +449,8 @@ fn humanoid_com_based_observations_hold_the_mass_and_the_weight() {
     let cfrc = &obs[270..348];
     let lift: f64 = (0..13).map(|b| cfrc[6 * b + 5]).sum();
     let weight = mass * 9.81;
-    assert!((lift - weight).abs() < 0.05 * weight, "contact lift {lift} N vs weight {weight} N");
+    assert!(
+        (lift - weight).abs() < 0.05 * weight,
+        "contact lift {lift} N vs weight {weight} N"
+    );
 }

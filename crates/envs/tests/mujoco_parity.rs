@@ -67,25 +67,50 @@ fn matches_gymnasium<T: MjTask>(seeds: u64, steps: usize) {
         let obs0 = env.set_state(&qpos, &qvel);
         assert_eq!(obs0.len(), py["obs0"].as_array().unwrap().len(), "{id}");
         for (a, b) in obs0.iter().zip(py["obs0"].as_array().unwrap()) {
-            assert!(close(*a, b.as_f64().unwrap()), "{id} seed {seed}: obs0 {a} vs {b}");
+            assert!(
+                close(*a, b.as_f64().unwrap()),
+                "{id} seed {seed}: obs0 {a} vs {b}"
+            );
         }
-        for (t, (a, want)) in actions.iter().zip(py["steps"].as_array().unwrap()).enumerate() {
+        for (t, (a, want)) in actions
+            .iter()
+            .zip(py["steps"].as_array().unwrap())
+            .enumerate()
+        {
             let s = env.step(a).unwrap();
             let want_obs = want["obs"].as_array().unwrap();
             assert_eq!(s.obs.len(), want_obs.len(), "{id}");
             for (i, (x, y)) in s.obs.iter().zip(want_obs).enumerate() {
                 let y = y.as_f64().unwrap();
-                assert!(close(*x, y), "{id} seed {seed} step {t} obs[{i}]: {x} vs {y}");
+                assert!(
+                    close(*x, y),
+                    "{id} seed {seed} step {t} obs[{i}]: {x} vs {y}"
+                );
             }
             let r = want["reward"].as_f64().unwrap();
-            assert!(close(s.reward, r), "{id} seed {seed} step {t}: reward {} vs {r}", s.reward);
-            assert_eq!(s.terminated, want["terminated"].as_bool().unwrap(), "{id} step {t}");
-            assert_eq!(s.truncated, want["truncated"].as_bool().unwrap(), "{id} step {t}");
+            assert!(
+                close(s.reward, r),
+                "{id} seed {seed} step {t}: reward {} vs {r}",
+                s.reward
+            );
+            assert_eq!(
+                s.terminated,
+                want["terminated"].as_bool().unwrap(),
+                "{id} step {t}"
+            );
+            assert_eq!(
+                s.truncated,
+                want["truncated"].as_bool().unwrap(),
+                "{id} step {t}"
+            );
             for (k, v) in &s.info {
                 let y = want["info"][*k]
                     .as_f64()
                     .unwrap_or_else(|| panic!("{id}: info {k} missing in Gymnasium's"));
-                assert!(close(*v, y), "{id} seed {seed} step {t} info {k}: {v} vs {y}");
+                assert!(
+                    close(*v, y),
+                    "{id} seed {seed} step {t} info {k}: {v} vs {y}"
+                );
             }
         }
     }

@@ -90,7 +90,7 @@ pub enum ConfigLoadError {
     #[error("unknown algorithm `{0}`; known algorithms: {known}", known = ALGOS.join(", "))]
     UnknownAlgo(String),
     #[error(transparent)]
-    UnknownEnv(#[from] sa_envs::UnknownEnv),
+    UnknownEnv(#[from] sa_envs::MakeError),
 }
 
 fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {

@@ -166,7 +166,13 @@ fn run(cli: Cli) -> Result<()> {
         Command::ListEnvs => {
             println!("{:<26} {:>8} {:<24} description", "id", "obs", "action");
             for spec in sa_envs::registry() {
-                let env = spec.make();
+                let env = match spec.make() {
+                    Ok(env) => env,
+                    Err(e) => {
+                        println!("{:<26} {:>8} {:<24} unavailable: {e}", spec.id, "-", "-");
+                        continue;
+                    }
+                };
                 let act = match env.action_space() {
                     sa_core::Space::Box(b) => {
                         format!("Box({}) [{}, {}]", b.dim(), b.low[0], b.high[0])

@@ -82,10 +82,11 @@ fn mass_props<'a>(geoms: impl IntoIterator<Item = &'a Geom3>) -> MassProperties 
     geoms
         .into_iter()
         .map(|g| match *g {
-            Geom3::Capsule { a, b, radius } => MassProperties::from_capsule(1000.0, v(a), v(b), radius),
-            Geom3::Sphere { c, radius } => {
-                MassProperties::from_ball(1000.0, radius).transform_by(&Pose::from_translation(v(c)))
+            Geom3::Capsule { a, b, radius } => {
+                MassProperties::from_capsule(1000.0, v(a), v(b), radius)
             }
+            Geom3::Sphere { c, radius } => MassProperties::from_ball(1000.0, radius)
+                .transform_by(&Pose::from_translation(v(c))),
         })
         .fold(MassProperties::default(), |acc, m| acc + m)
 }
@@ -128,7 +129,11 @@ impl HumanoidSim {
             .translation(Vector::new(0.0, 0.0, -1.0))
             .friction(1.0)
             .friction_combine_rule(CoefficientCombineRule::Max)
-            .collision_groups(InteractionGroups::new(GROUND, ROBOT, InteractionTestMode::And));
+            .collision_groups(InteractionGroups::new(
+                GROUND,
+                ROBOT,
+                InteractionTestMode::And,
+            ));
         world.insert_collider(ground, None);
 
         let mut world_pose: Vec<Pose> = Vec::new();
@@ -154,14 +159,20 @@ impl HumanoidSim {
             let h = world.insert_body(body);
             let mut collider = |g: &Geom3| {
                 let c = match *g {
-                    Geom3::Capsule { a, b, radius } => ColliderBuilder::capsule_from_endpoints(v(a), v(b), radius),
+                    Geom3::Capsule { a, b, radius } => {
+                        ColliderBuilder::capsule_from_endpoints(v(a), v(b), radius)
+                    }
                     Geom3::Sphere { c, radius } => ColliderBuilder::ball(radius).translation(v(c)),
                 };
                 world.insert_collider(
                     c.density(0.0)
                         .friction(1.0)
                         .friction_combine_rule(CoefficientCombineRule::Max)
-                        .collision_groups(InteractionGroups::new(ROBOT, GROUND, InteractionTestMode::And)),
+                        .collision_groups(InteractionGroups::new(
+                            ROBOT,
+                            GROUND,
+                            InteractionTestMode::And,
+                        )),
                     Some(h),
                 )
             };
@@ -201,7 +212,10 @@ impl HumanoidSim {
                 let joint = RevoluteJointBuilder::new(axis)
                     .local_anchor1(prev_pose.inverse() * anchor_world)
                     .local_anchor2(v(hinge.pos))
-                    .limits([hinge.range_deg[0].to_radians(), hinge.range_deg[1].to_radians()])
+                    .limits([
+                        hinge.range_deg[0].to_radians(),
+                        hinge.range_deg[1].to_radians(),
+                    ])
                     .contacts_enabled(false);
                 // The joint's frame in the parent: rotate the parent's frame to the child's rest
                 // orientation (only lwaist and pelvis have a rest rotation, 0.004 rad).
@@ -250,7 +264,11 @@ impl HumanoidSim {
         self.actuators = ACTUATORS
             .iter()
             .map(|(name, gear)| {
-                let i = self.hinges.iter().position(|h| h.name == *name).expect("actuated hinge exists");
+                let i = self
+                    .hinges
+                    .iter()
+                    .position(|h| h.name == *name)
+                    .expect("actuated hinge exists");
                 (i, *gear)
             })
             .collect();
@@ -270,7 +288,8 @@ impl HumanoidSim {
         let rc = *self.world.bodies[h.child].rotation();
         let rel = h.rest.inverse() * rp.inverse() * rc;
         let s = rel.x * h.axis.x + rel.y * h.axis.y + rel.z * h.axis.z;
-        (2.0 * (s as f64).atan2(rel.w as f64) + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI)
+        (2.0 * (s as f64).atan2(rel.w as f64) + std::f64::consts::PI)
+            .rem_euclid(2.0 * std::f64::consts::PI)
             - std::f64::consts::PI
     }
 
@@ -286,7 +305,9 @@ impl HumanoidSim {
         let t = &self.world.bodies[self.bodies[0]];
         let p = t.translation();
         let q = t.rotation();
-        let mut out = vec![p.x as f64, p.y as f64, p.z as f64, q.w as f64, q.x as f64, q.y as f64, q.z as f64];
+        let mut out = vec![
+            p.x as f64, p.y as f64, p.z as f64, q.w as f64, q.x as f64, q.y as f64, q.z as f64,
+        ];
         out.extend(self.hinges.iter().map(|h| self.hinge_angle(h)));
         out
     }
@@ -297,7 +318,14 @@ impl HumanoidSim {
         let t = &self.world.bodies[self.bodies[0]];
         let lin = t.velocity_at_point(t.translation());
         let ang = t.rotation().inverse() * t.angvel();
-        let mut out = vec![lin.x as f64, lin.y as f64, lin.z as f64, ang.x as f64, ang.y as f64, ang.z as f64];
+        let mut out = vec![
+            lin.x as f64,
+            lin.y as f64,
+            lin.z as f64,
+            ang.x as f64,
+            ang.y as f64,
+            ang.z as f64,
+        ];
         out.extend(self.hinges.iter().map(|h| self.hinge_velocity(h)));
         out
     }
@@ -308,15 +336,28 @@ impl HumanoidSim {
         assert_eq!(qpos.len(), 7 + n, "qpos length");
         assert_eq!(qvel.len(), 6 + n, "qvel length");
         self.rebuild();
-        let rot = Rotation::from_xyzw(qpos[4] as f32, qpos[5] as f32, qpos[6] as f32, qpos[3] as f32).normalize();
-        let pose = Pose::from_parts(Vector::new(qpos[0] as f32, qpos[1] as f32, qpos[2] as f32), rot);
+        let rot = Rotation::from_xyzw(
+            qpos[4] as f32,
+            qpos[5] as f32,
+            qpos[6] as f32,
+            qpos[3] as f32,
+        )
+        .normalize();
+        let pose = Pose::from_parts(
+            Vector::new(qpos[0] as f32, qpos[1] as f32, qpos[2] as f32),
+            rot,
+        );
         let torso = self.bodies[0];
         self.world.bodies[torso].set_position(pose, true);
         let jh = self.any_joint.expect("the humanoid has joints");
         let ang_world = rot * Vector::new(qvel[3] as f32, qvel[4] as f32, qvel[5] as f32);
         let lin_origin = Vector::new(qvel[0] as f32, qvel[1] as f32, qvel[2] as f32);
         let lin_com = lin_origin + ang_world.cross(rot * self.torso_com);
-        let (mb, _) = self.world.multibody_joints.get_mut(jh).expect("built above");
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get_mut(jh)
+            .expect("built above");
         let mut disp = vec![0.0; mb.ndofs()];
         for (k, &dof) in self.hinge_dofs.iter().enumerate() {
             disp[dof] = qpos[7 + k] as f32;
@@ -324,7 +365,11 @@ impl HumanoidSim {
         mb.apply_displacements(&disp);
         mb.forward_kinematics(&self.world.bodies, true);
         mb.update_rigid_bodies(&mut self.world.bodies, true);
-        let (mb, _) = self.world.multibody_joints.get_mut(jh).expect("built above");
+        let (mb, _) = self
+            .world
+            .multibody_joints
+            .get_mut(jh)
+            .expect("built above");
         let mut vel = mb.generalized_velocity_mut();
         vel.fill(0.0);
         for i in 0..3 {
@@ -361,7 +406,11 @@ impl HumanoidSim {
     pub fn step(&mut self, ctrl: &[f64]) {
         assert_eq!(ctrl.len(), self.actuators.len(), "ctrl length");
         for _ in 0..self.frame_skip {
-            for &h in self.bodies.iter().chain(self.hinges.iter().map(|h| &h.child)) {
+            for &h in self
+                .bodies
+                .iter()
+                .chain(self.hinges.iter().map(|h| &h.child))
+            {
                 let b = &mut self.world.bodies[h];
                 b.reset_forces(false);
                 b.reset_torques(false);
@@ -406,7 +455,11 @@ impl HumanoidSim {
                     let p = *self.world.colliders[pair.collider1].position() * pt.local_p1;
                     // The impulse pushes collider 2 along the normal and collider 1 against it.
                     for (col, f) in [(pair.collider1, -n * lambda), (pair.collider2, n * lambda)] {
-                        if let Some(i) = self.obs_bodies.iter().position(|b| b.colliders.contains(&col)) {
+                        if let Some(i) = self
+                            .obs_bodies
+                            .iter()
+                            .position(|b| b.colliders.contains(&col))
+                        {
                             let t = (p - c).cross(f);
                             for k in 0..3 {
                                 out[i][k] += t[k];
@@ -497,7 +550,8 @@ impl HumanoidSim {
             .and_then(|v| v.as_str())
             .ok_or("no `rapier_bincode_hex` string in the saved simulation")?;
         let bytes = crate::planar::sim::hex_decode(hex)?;
-        let s: State = bincode::deserialize(&bytes).map_err(|e| format!("the saved rapier world is corrupt: {e}"))?;
+        let s: State = bincode::deserialize(&bytes)
+            .map_err(|e| format!("the saved rapier world is corrupt: {e}"))?;
         if s.world.bodies.len() != self.world.bodies.len() {
             return Err("the saved world is not this humanoid's".into());
         }

@@ -58,7 +58,10 @@ impl HumanoidStandup {
             init_qpos,
             last_ctrl: vec![0.0; n],
             ready: false,
-            obs_space: BoxSpace::new(vec![f64::NEG_INFINITY; OBS_DIM], vec![f64::INFINITY; OBS_DIM]),
+            obs_space: BoxSpace::new(
+                vec![f64::NEG_INFINITY; OBS_DIM],
+                vec![f64::INFINITY; OBS_DIM],
+            ),
             act_space: Space::Box(BoxSpace::symmetric(n, 0.4)),
         }
     }
@@ -174,7 +177,8 @@ impl Env for HumanoidStandup {
         .map_err(|e| self.bad_state(e.to_string()))
     }
     fn load_state(&mut self, state: &serde_json::Value) -> Result<(), EnvError> {
-        let s: State = serde_json::from_value(state.clone()).map_err(|e| self.bad_state(e.to_string()))?;
+        let s: State =
+            serde_json::from_value(state.clone()).map_err(|e| self.bad_state(e.to_string()))?;
         self.sim.load(&s.sim).map_err(|e| self.bad_state(e))?;
         self.rng = s.rng;
         self.last_ctrl = s.last_ctrl;

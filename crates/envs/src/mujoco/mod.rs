@@ -67,7 +67,12 @@ pub trait MjTask: Send + Default + 'static {
     const MAX_EPISODE_STEPS: usize;
     fn obs_dim() -> usize;
     /// Initial `(qpos, qvel)` from the model's `init_qpos`/`init_qvel`, drawing in Gymnasium's order.
-    fn initial_state(&mut self, init_qpos: &[f64], init_qvel: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>);
+    fn initial_state(
+        &mut self,
+        init_qpos: &[f64],
+        init_qvel: &[f64],
+        rng: &mut Rng,
+    ) -> (Vec<f64>, Vec<f64>);
     fn observe(&self, d: &Data) -> Vec<f64>;
     /// Called before the physics of a step (for quantities Gymnasium measures before it).
     fn before_step(&mut self, d: &Data) {
@@ -92,13 +97,18 @@ pub struct MjEnv<T: MjTask> {
 impl<T: MjTask> MjEnv<T> {
     pub fn new() -> Result<Self, MujocoError> {
         let path = asset(T::XML)?;
-        let model = MjModel::from_xml(&path).map(Arc::new).map_err(|e| MujocoError::Load {
-            path,
-            reason: e.to_string(),
-        })?;
+        let model = MjModel::from_xml(&path)
+            .map(Arc::new)
+            .map_err(|e| MujocoError::Load {
+                path,
+                reason: e.to_string(),
+            })?;
         let data = MjData::new(model.clone());
-        let (low, high): (Vec<f64>, Vec<f64>) =
-            model.actuator_ctrlrange().iter().map(|r| (r[0], r[1])).unzip();
+        let (low, high): (Vec<f64>, Vec<f64>) = model
+            .actuator_ctrlrange()
+            .iter()
+            .map(|r| (r[0], r[1]))
+            .unzip();
         let d = T::obs_dim();
         Ok(Self {
             init_qpos: data.qpos().to_vec(),

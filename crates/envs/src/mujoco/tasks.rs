@@ -10,8 +10,14 @@ fn sum_sq(a: &[f64]) -> f64 {
 
 /// Uniform noise of +-`scale` on qpos and qvel.
 fn uniform_noise(qpos: &[f64], qvel: &[f64], scale: f64, rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
-    let p = qpos.iter().map(|q| q + uniform(rng, -scale, scale)).collect();
-    let v = qvel.iter().map(|q| q + uniform(rng, -scale, scale)).collect();
+    let p = qpos
+        .iter()
+        .map(|q| q + uniform(rng, -scale, scale))
+        .collect();
+    let v = qvel
+        .iter()
+        .map(|q| q + uniform(rng, -scale, scale))
+        .collect();
     (p, v)
 }
 
@@ -43,7 +49,10 @@ impl MjTask for HalfCheetah {
     }
     fn initial_state(&mut self, qpos: &[f64], qvel: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
         let p = qpos.iter().map(|q| q + uniform(rng, -0.1, 0.1)).collect();
-        let v = qvel.iter().map(|q| q + 0.1 * standard_normal(rng)).collect();
+        let v = qvel
+            .iter()
+            .map(|q| q + 0.1 * standard_normal(rng))
+            .collect();
         (p, v)
     }
     fn observe(&self, d: &Data) -> Vec<f64> {
@@ -54,7 +63,12 @@ impl MjTask for HalfCheetah {
         Outcome {
             reward: v - ctrl,
             terminated: false,
-            info: vec![("x_position", x), ("x_velocity", v), ("reward_forward", v), ("reward_ctrl", -ctrl)],
+            info: vec![
+                ("x_position", x),
+                ("x_velocity", v),
+                ("reward_forward", v),
+                ("reward_ctrl", -ctrl),
+            ],
         }
     }
 }
@@ -102,8 +116,12 @@ pub struct Reacher;
 impl Reacher {
     fn tip_minus_target(d: &Data) -> [f64; 3] {
         let m = d.model();
-        let tip = m.name_to_id(MjtObjBase::mjOBJ_BODY, "fingertip").expect("reacher.xml has a fingertip");
-        let target = m.name_to_id(MjtObjBase::mjOBJ_BODY, "target").expect("reacher.xml has a target");
+        let tip = m
+            .name_to_id(MjtObjBase::mjOBJ_BODY, "fingertip")
+            .expect("reacher.xml has a fingertip");
+        let target = m
+            .name_to_id(MjtObjBase::mjOBJ_BODY, "target")
+            .expect("reacher.xml has a target");
         let (a, b) = (d.xipos()[tip], d.xipos()[target]);
         [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
     }
@@ -127,7 +145,10 @@ impl MjTask for Reacher {
         };
         let n = p.len();
         p[n - 2..].copy_from_slice(&goal);
-        let mut v: Vec<f64> = qvel.iter().map(|q| q + uniform(rng, -0.005, 0.005)).collect();
+        let mut v: Vec<f64> = qvel
+            .iter()
+            .map(|q| q + uniform(rng, -0.005, 0.005))
+            .collect();
         let m = v.len();
         v[m - 2..].copy_from_slice(&[0.0, 0.0]);
         (p, v)
@@ -135,7 +156,12 @@ impl MjTask for Reacher {
     fn observe(&self, d: &Data) -> Vec<f64> {
         let q = d.qpos();
         let v = Self::tip_minus_target(d);
-        concat(&[&[q[0].cos(), q[1].cos(), q[0].sin(), q[1].sin()], &q[2..], &d.qvel()[..2], &v[..2]])
+        concat(&[
+            &[q[0].cos(), q[1].cos(), q[0].sin(), q[1].sin()],
+            &q[2..],
+            &d.qvel()[..2],
+            &v[..2],
+        ])
     }
     fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, action: &[f64]) -> Outcome {
         let v = Self::tip_minus_target(d);
@@ -186,7 +212,10 @@ impl MjTask for Hopper {
     }
     fn outcome(&self, before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
         let q = d.qpos();
-        let state_ok = q[2..].iter().chain(d.qvel()).all(|&s| -100.0 < s && s < 100.0);
+        let state_ok = q[2..]
+            .iter()
+            .chain(d.qvel())
+            .all(|&s| -100.0 < s && s < 100.0);
         let healthy = state_ok && q[1] > 0.7 && -0.2 < q[2] && q[2] < 0.2;
         legged(before, d, dt, action, healthy)
     }
@@ -259,14 +288,23 @@ impl MjTask for InvertedDoublePendulum {
     fn initial_state(&mut self, qpos: &[f64], qvel: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
         // Gymnasium draws all of qpos's noise, then qvel's (normal, x 0.1).
         let p = qpos.iter().map(|q| q + uniform(rng, -0.1, 0.1)).collect();
-        let v = qvel.iter().map(|q| q + 0.1 * standard_normal(rng)).collect();
+        let v = qvel
+            .iter()
+            .map(|q| q + 0.1 * standard_normal(rng))
+            .collect();
         (p, v)
     }
     fn observe(&self, d: &Data) -> Vec<f64> {
         let q = d.qpos();
         let sin: Vec<f64> = q[1..].iter().map(|x| x.sin()).collect();
         let cos: Vec<f64> = q[1..].iter().map(|x| x.cos()).collect();
-        concat(&[&q[..1], &sin, &cos, &clipped(d.qvel(), 10.0), &clipped(&d.qfrc_constraint()[..1], 10.0)])
+        concat(&[
+            &q[..1],
+            &sin,
+            &cos,
+            &clipped(d.qvel(), 10.0),
+            &clipped(&d.qfrc_constraint()[..1], 10.0),
+        ])
     }
     fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, _action: &[f64]) -> Outcome {
         let site = d.site_xpos()[0];
@@ -319,7 +357,10 @@ pub struct Ant {
 
 impl Ant {
     fn contact_forces(d: &Data) -> Vec<[f64; 6]> {
-        d.cfrc_ext().iter().map(|r| r.map(|x| x.clamp(-1.0, 1.0))).collect()
+        d.cfrc_ext()
+            .iter()
+            .map(|r| r.map(|x| x.clamp(-1.0, 1.0)))
+            .collect()
     }
 }
 
@@ -333,11 +374,18 @@ impl MjTask for Ant {
     }
     fn initial_state(&mut self, qpos: &[f64], qvel: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
         let p = qpos.iter().map(|q| q + uniform(rng, -0.1, 0.1)).collect();
-        let v = qvel.iter().map(|q| q + 0.1 * standard_normal(rng)).collect();
+        let v = qvel
+            .iter()
+            .map(|q| q + 0.1 * standard_normal(rng))
+            .collect();
         (p, v)
     }
     fn observe(&self, d: &Data) -> Vec<f64> {
-        concat(&[&d.qpos()[2..], d.qvel(), &per_body(&Self::contact_forces(d))])
+        concat(&[
+            &d.qpos()[2..],
+            d.qvel(),
+            &per_body(&Self::contact_forces(d)),
+        ])
     }
     fn before_step(&mut self, d: &Data) {
         let p = d.xpos()[1];
@@ -346,7 +394,10 @@ impl MjTask for Ant {
     fn outcome(&self, _before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
         // Gymnasium measures the main body's (body 1, the torso) frame position `xpos`.
         let xy = d.xpos()[1];
-        let (vx, vy) = ((xy[0] - self.xy_before[0]) / dt, (xy[1] - self.xy_before[1]) / dt);
+        let (vx, vy) = (
+            (xy[0] - self.xy_before[0]) / dt,
+            (xy[1] - self.xy_before[1]) / dt,
+        );
         let q = d.qpos();
         let finite = q.iter().chain(d.qvel()).all(|x| x.is_finite());
         let healthy = finite && 0.2 <= q[2] && q[2] <= 1.0;
@@ -408,7 +459,10 @@ impl MjTask for Humanoid {
     }
     fn outcome(&self, _before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
         let c = mass_center(d);
-        let (vx, vy) = ((c[0] - self.com_before[0]) / dt, (c[1] - self.com_before[1]) / dt);
+        let (vx, vy) = (
+            (c[0] - self.com_before[0]) / dt,
+            (c[1] - self.com_before[1]) / dt,
+        );
         let q = d.qpos();
         let healthy = 1.0 < q[2] && q[2] < 2.0;
         let survive = if healthy { 5.0 } else { 0.0 };

@@ -181,7 +181,12 @@ pub fn sum_sq(a: &[f64]) -> f64 {
 
 /// Uniform reset noise of +-`scale` on every qpos and qvel entry (Swimmer, Hopper, Walker2d).
 pub fn uniform_noise(init_qpos: &[f64], scale: f64, rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
-    let qpos = init_qpos.iter().map(|q| q + uniform(rng, -scale, scale)).collect();
-    let qvel = (0..init_qpos.len()).map(|_| uniform(rng, -scale, scale)).collect();
+    let qpos = init_qpos
+        .iter()
+        .map(|q| q + uniform(rng, -scale, scale))
+        .collect();
+    let qvel = (0..init_qpos.len())
+        .map(|_| uniform(rng, -scale, scale))
+        .collect();
     (qpos, qvel)
 }

@@ -17,7 +17,12 @@ const CTRL_COST: f64 = 1e-3;
 const RESET_NOISE: f64 = 5e-3;
 
 /// A leg joint: MJCF axis `0 -1 0` (so sign +1), armature 1, damping 1.
-pub(crate) fn leg_hinge(anchor: [f64; 2], range_deg: [f64; 2], armature: f64, damping: f64) -> Option<Hinge> {
+pub(crate) fn leg_hinge(
+    anchor: [f64; 2],
+    range_deg: [f64; 2],
+    armature: f64,
+    damping: f64,
+) -> Option<Hinge> {
     Some(Hinge {
         anchor,
         sign: 1.0,
@@ -36,7 +41,12 @@ pub(crate) fn clipped_obs(sim: &PlanarSim) -> Vec<f64> {
 }
 
 /// Forward + healthy - control reward of Hopper and Walker2d.
-pub(crate) fn legged_outcome(before: &[f64], sim: &PlanarSim, action: &[f64], healthy: bool) -> Outcome {
+pub(crate) fn legged_outcome(
+    before: &[f64],
+    sim: &PlanarSim,
+    action: &[f64],
+    healthy: bool,
+) -> Outcome {
     let x = sim.qpos()[0];
     let dt = sim.model().timestep * sim.model().frame_skip as f64;
     let x_velocity = (x - before[0]) / dt;

@@ -134,11 +134,13 @@ impl PlanarSim {
             let h = world.insert_body(body);
             for g in &link.geoms {
                 let builder = match g.shape {
-                    super::model::Shape::Capsule { a, b } => ColliderBuilder::capsule_from_endpoints(
-                        v(sub(a, link.origin)),
-                        v(sub(b, link.origin)),
-                        g.radius as f32,
-                    ),
+                    super::model::Shape::Capsule { a, b } => {
+                        ColliderBuilder::capsule_from_endpoints(
+                            v(sub(a, link.origin)),
+                            v(sub(b, link.origin)),
+                            g.radius as f32,
+                        )
+                    }
                     super::model::Shape::Sphere { c } => {
                         ColliderBuilder::ball(g.radius as f32).translation(v(sub(c, link.origin)))
                     }
@@ -171,11 +173,7 @@ impl PlanarSim {
                 }
                 if hinge.stiffness > 0.0 || hinge.damping > 0.0 {
                     // Passive spring to 0 and damper, solved implicitly like MuJoCo's damping.
-                    joint = joint.motor_position(
-                        0.0,
-                        hinge.stiffness as f32,
-                        hinge.damping as f32,
-                    );
+                    joint = joint.motor_position(0.0, hinge.stiffness as f32, hinge.damping as f32);
                 }
                 joints.push(Some(world.insert_impulse_joint(parent, h, joint)));
             } else {
@@ -213,7 +211,10 @@ impl PlanarSim {
         // right after a teleport, so rotate the local one ourselves.
         let th = b.rotation().angle() as f64;
         let com_off = rot(sub(self.mass[i].com, self.model.links[i].origin), th);
-        (carry([lv.x as f64, lv.y as f64], w, [-com_off[0], -com_off[1]]), w)
+        (
+            carry([lv.x as f64, lv.y as f64], w, [-com_off[0], -com_off[1]]),
+            w,
+        )
     }
 
     /// World position of a point given in link `i`'s rest-frame coordinates (world frame of the
@@ -241,7 +242,11 @@ impl PlanarSim {
             let (o, th) = self.pose(i);
             match (&link.hinge, link.parent) {
                 (None, _) => {
-                    q.extend([o[0], o[1] - self.model.root_z_ref, self.model.root_sign * th]);
+                    q.extend([
+                        o[0],
+                        o[1] - self.model.root_z_ref,
+                        self.model.root_sign * th,
+                    ]);
                 }
                 (Some(h), parent) => {
                     let parent_th = parent.map_or(0.0, |p| self.angles[p]);
@@ -283,7 +288,12 @@ impl PlanarSim {
                 (None, _) => {
                     let o = [qpos[k], qpos[k + 1] + self.model.root_z_ref];
                     let sign = self.model.root_sign;
-                    let s = (o, sign * qpos[k + 2], [qvel[k], qvel[k + 1]], sign * qvel[k + 2]);
+                    let s = (
+                        o,
+                        sign * qpos[k + 2],
+                        [qvel[k], qvel[k + 1]],
+                        sign * qvel[k + 2],
+                    );
                     k += 3;
                     s
                 }
@@ -483,7 +493,10 @@ pub(crate) fn hex_decode(s: &str) -> Result<Vec<u8>, String> {
     let digit = |c: u8| match c {
         b'0'..=b'9' => Ok(c - b'0'),
         b'a'..=b'f' => Ok(c - b'a' + 10),
-        _ => Err(format!("`{}` is not a hex digit in the saved rapier world", c as char)),
+        _ => Err(format!(
+            "`{}` is not a hex digit in the saved rapier world",
+            c as char
+        )),
     };
     s.as_bytes()
         .chunks(2)
@@ -495,5 +508,9 @@ pub(crate) fn hex_decode(s: &str) -> Result<Vec<u8>, String> {
 fn wrap(a: f64) -> f64 {
     let two_pi = 2.0 * std::f64::consts::PI;
     let r = a.rem_euclid(two_pi);
-    if r > std::f64::consts::PI { r - two_pi } else { r }
+    if r > std::f64::consts::PI {
+        r - two_pi
+    } else {
+        r
+    }
 }

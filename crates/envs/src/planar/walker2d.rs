@@ -42,7 +42,10 @@ impl PlanarTask for Walker2d {
             geoms: vec![capsule_xz([0.0, 1.25], up, 0.2, 0.05, mat)],
             hinge: None,
         }];
-        for (thigh, leg, foot) in [("thigh", "leg", "foot"), ("thigh_left", "leg_left", "foot_left")] {
+        for (thigh, leg, foot) in [
+            ("thigh", "leg", "foot"),
+            ("thigh_left", "leg_left", "foot_left"),
+        ] {
             let base = links.len();
             links.push(Link {
                 name: thigh,
