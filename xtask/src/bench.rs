@@ -18,6 +18,7 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::Serialize;
 
+use crate::env_speed::{EnvSpeed, env_speeds, render_env_speed};
 use crate::fsutil::{tail, write_atomic};
 use crate::runs::{self, MetricRow};
 use crate::{absolute, check_names, presets, sa_bin};
@@ -55,7 +56,7 @@ pub struct BenchArgs {
     #[arg(long, value_name = "PATH")]
     sa_bin: Option<PathBuf>,
     /// Random-action steps per env for the env-speed table (`sa env-speed`); 0 skips it.
-    #[arg(long, value_name = "N", default_value = "20000", value_parser = parse_steps_or_zero)]
+    #[arg(long, value_name = "N", default_value = "20000", value_parser = crate::env_speed::parse_steps_or_zero)]
     env_speed_steps: u64,
     /// Envs of the env-speed table, comma-separated, or `all`.
     #[arg(long, value_name = "E1,E2", default_value = "all")]
@@ -63,60 +64,6 @@ pub struct BenchArgs {
     /// Only the env-speed table: no training runs.
     #[arg(long)]
     env_speed_only: bool,
-}
-
-fn parse_steps_or_zero(s: &str) -> Result<u64> {
-    if s.trim() == "0" {
-        Ok(0)
-    } else {
-        presets::parse_steps(s)
-    }
-}
-
-/// One env's random-action speed, as `sa env-speed --json` prints it.
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
-pub struct EnvSpeed {
-    pub env: String,
-    pub steps: u64,
-    pub episodes: u64,
-    pub seconds: f64,
-    pub steps_per_s: f64,
-}
-
-/// Runs `sa env-speed` (one process, one thread) and parses its JSON lines.
-fn env_speeds(sa: &Path, envs: &str, steps: u64) -> Result<Vec<EnvSpeed>> {
-    let out = Command::new(sa)
-        .args(["env-speed", "--env", envs, "--steps", &steps.to_string(), "--json"])
-        .env("RAYON_NUM_THREADS", "1")
-        .stderr(Stdio::inherit())
-        .output()
-        .with_context(|| format!("cannot run {} env-speed", sa.display()))?;
-    if !out.status.success() {
-        bail!("`sa env-speed --env {envs}` failed ({})", out.status);
-    }
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .filter(|l| !l.trim().is_empty())
-        .map(|l| serde_json::from_str(l).with_context(|| format!("bad env-speed line {l:?}")))
-        .collect()
-}
-
-/// The env-speed table.
-pub fn render_env_speed(machine: &Machine, command: &str, rows: &[EnvSpeed]) -> String {
-    let mut md = String::new();
-    md.push_str("## Env-steps per second under random actions (one thread)\n\n");
-    let _ = writeln!(md, "- date (UTC): {}", machine.date_utc);
-    let _ = writeln!(md, "- machine: {}, {} logical CPUs", machine.cpu, machine.logical_cpus);
-    let _ = writeln!(md, "- command: `{command}` (runs `sa env-speed --json`)\n");
-    md.push_str("| env | steps | episodes | seconds | env-steps/s |\n|---|---:|---:|---:|---:|\n");
-    for r in rows {
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {:.2} | {:.0} |",
-            r.env, r.steps, r.episodes, r.seconds, r.steps_per_s
-        );
-    }
-    md
 }
 
 /// What one run's `metrics.csv` says about its speed.
@@ -394,8 +341,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         None => "built by `cargo build -p sa-experiments --bin sa` (the optimised dev profile)"
             .to_owned(),
     };
-    let mut markdown =
-        render_markdown(&machine, &command, &run_command, &sa_desc, &rows, &results);
+    let mut markdown = render_markdown(&machine, &command, &run_command, &sa_desc, &rows, &results);
     if !speed_md.is_empty() {
         markdown.push('\n');
         markdown.push_str(&speed_md);

@@ -8,6 +8,7 @@
 //!   thread each, per algorithm and backend (results/bench/bench.md).
 
 mod bench;
+mod env_speed;
 mod fsutil;
 mod grid;
 mod mujoco_setup;

@@ -81,11 +81,24 @@ pub fn run(args: SetupMujocoArgs) -> Result<()> {
             pins.join(" ")
         );
         let status = Command::new(&args.python)
-            .args(["-m", "pip", "install", "--quiet", "--disable-pip-version-check", "--root-user-action=ignore", "--target"])
+            .args([
+                "-m",
+                "pip",
+                "install",
+                "--quiet",
+                "--disable-pip-version-check",
+                "--root-user-action=ignore",
+                "--target",
+            ])
             .arg(&site)
             .args(&pins)
             .status()
-            .with_context(|| format!("cannot run `{} -m pip`; is Python 3 with pip installed?", args.python))?;
+            .with_context(|| {
+                format!(
+                    "cannot run `{} -m pip`; is Python 3 with pip installed?",
+                    args.python
+                )
+            })?;
         if !status.success() {
             bail!(
                 "pip could not install {} ({status}); it needs PyPI access and Python 3.10-3.13",
@@ -121,7 +134,10 @@ pub fn run(args: SetupMujocoArgs) -> Result<()> {
     );
     write_atomic(&dir.join("env.sh"), env_sh.as_bytes())?;
     println!("setup-mujoco: library  {}", so.display());
-    println!("setup-mujoco: link dir {} (libmujoco.so, {so_name})", lib.display());
+    println!(
+        "setup-mujoco: link dir {} (libmujoco.so, {so_name})",
+        lib.display()
+    );
     println!(
         "setup-mujoco: MJCF assets {}",
         site.join("gymnasium/envs/mujoco/assets").display()
@@ -143,8 +159,14 @@ mod tests {
         let _ = fs::remove_dir_all(&root);
         fs::create_dir_all(root.join("mujoco-3.17.0.dist-info")).unwrap();
         fs::create_dir_all(root.join("gymnasium-1.4.0.dist-info")).unwrap();
-        assert_eq!(installed_version(&root, "mujoco").as_deref(), Some("3.17.0"));
-        assert_eq!(installed_version(&root, "gymnasium").as_deref(), Some("1.4.0"));
+        assert_eq!(
+            installed_version(&root, "mujoco").as_deref(),
+            Some("3.17.0")
+        );
+        assert_eq!(
+            installed_version(&root, "gymnasium").as_deref(),
+            Some("1.4.0")
+        );
         assert_eq!(installed_version(&root, "numpy"), None);
         fs::remove_dir_all(&root).unwrap();
     }

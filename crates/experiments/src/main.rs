@@ -146,19 +146,28 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let steps = parse_steps(&steps)?;
             let ids: Vec<String> = if env == "all" {
-                sa_envs::registry().iter().map(|s| s.id.to_string()).collect()
+                sa_envs::registry()
+                    .iter()
+                    .map(|s| s.id.to_string())
+                    .collect()
             } else {
                 env.split(',').map(|s| s.trim().to_string()).collect()
             };
             if !json {
-                println!("{:<26} {:>10} {:>10} {:>14}", "id", "steps", "episodes", "env-steps/s");
+                println!(
+                    "{:<26} {:>10} {:>10} {:>14}",
+                    "id", "steps", "episodes", "env-steps/s"
+                );
             }
             for id in ids {
                 let r = sa_experiments::env_speed::measure(&id, steps, seed)?;
                 if json {
                     println!("{}", serde_json::to_string(&r)?);
                 } else {
-                    println!("{:<26} {:>10} {:>10} {:>14.0}", r.env, r.steps, r.episodes, r.steps_per_s);
+                    println!(
+                        "{:<26} {:>10} {:>10} {:>14.0}",
+                        r.env, r.steps, r.episodes, r.steps_per_s
+                    );
                 }
             }
             Ok(())

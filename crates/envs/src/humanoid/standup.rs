@@ -26,6 +26,8 @@ pub struct HumanoidStandup {
     rng: Rng,
     init_qpos: Vec<f64>,
     last_ctrl: Vec<f64>,
+    /// Per hinge (qpos order): the index of its actuator (actuator order) and its gear.
+    hinge_actuator: Vec<Option<(usize, f64)>>,
     ready: bool,
     obs_space: BoxSpace,
     act_space: Space,
@@ -52,7 +54,18 @@ impl HumanoidStandup {
         let sim = HumanoidSim::new();
         let init_qpos = sim.qpos();
         let n = sim.num_hinges();
+        let hinge_actuator = sim
+            .hinge_names()
+            .iter()
+            .map(|name| {
+                super::model::ACTUATORS
+                    .iter()
+                    .position(|(n, _)| n == name)
+                    .map(|i| (i, super::model::ACTUATORS[i].1 as f64))
+            })
+            .collect();
         Self {
+            hinge_actuator,
             sim,
             rng: seeded(0, 0),
             init_qpos,
@@ -90,18 +103,10 @@ impl HumanoidStandup {
     }
 
     /// The motors' generalised forces, per hinge in qpos order (not actuator order).
-    fn qfrc_actuator(&self) -> Vec<f64> {
-        self.sim
-            .hinge_names()
+    fn qfrc_actuator(&self) -> impl Iterator<Item = f64> + '_ {
+        self.hinge_actuator
             .iter()
-            .map(|name| {
-                super::model::ACTUATORS
-                    .iter()
-                    .zip(&self.last_ctrl)
-                    .find(|((n, _), _)| n == name)
-                    .map_or(0.0, |((_, gear), u)| *gear as f64 * u)
-            })
-            .collect()
+            .map(|a| a.map_or(0.0, |(i, gear)| gear * self.last_ctrl[i]))
     }
 
     fn bad_state(&self, reason: String) -> EnvError {
