@@ -143,8 +143,10 @@ pub fn run(args: SetupMujocoArgs) -> Result<()> {
         site.join("gymnasium/envs/mujoco/assets").display()
     );
     println!(
-        "setup-mujoco: wrote {}; `source` it to build with `--features mujoco`",
-        dir.join("env.sh").display()
+        "setup-mujoco: wrote {} (for shells and other build tools; cargo in this workspace \
+         needs nothing: .cargo/config.toml points at {})",
+        dir.join("env.sh").display(),
+        lib.display()
     );
     Ok(())
 }

@@ -70,6 +70,43 @@ pub trait Env: Send {
         let _ = state;
         Err(EnvError::StateUnsupported(self.id().to_string()))
     }
+    /// The physical state as MuJoCo's `(qpos, qvel)` (classic control: its state vector split
+    /// into positions and velocities), once reset; `None` where the env has no such state.
+    fn physical_state(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        None
+    }
+    /// Gymnasium's `set_state(qpos, qvel)`: put the system in that state, keeping the episode's
+    /// other state (goal, step count); returns the observation there.
+    fn set_physical_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
+        let _ = (qpos, qvel);
+        Err(EnvError::StateUnsupported(self.id().to_string()))
+    }
+}
+
+/// Check a `(qpos, qvel)` pair for [`Env::set_physical_state`]: the lengths `nq` and `nv`, and
+/// finite entries.
+pub fn check_physical_state(
+    env: &str,
+    qpos: &[f64],
+    qvel: &[f64],
+    nq: usize,
+    nv: usize,
+) -> Result<(), EnvError> {
+    let bad = |reason: String| EnvError::BadState {
+        env: env.to_string(),
+        reason,
+    };
+    if qpos.len() != nq || qvel.len() != nv {
+        return Err(bad(format!(
+            "qpos has {} entries and qvel {}, but this env has nq = {nq} and nv = {nv}",
+            qpos.len(),
+            qvel.len()
+        )));
+    }
+    if let Some(x) = qpos.iter().chain(qvel).find(|x| !x.is_finite()) {
+        return Err(bad(format!("qpos/qvel hold {x}, which is not finite")));
+    }
+    Ok(())
 }
 
 impl<E: Env + ?Sized> Env for Box<E> {
@@ -96,6 +133,12 @@ impl<E: Env + ?Sized> Env for Box<E> {
     }
     fn load_state(&mut self, state: &serde_json::Value) -> Result<(), EnvError> {
         (**self).load_state(state)
+    }
+    fn physical_state(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        (**self).physical_state()
+    }
+    fn set_physical_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
+        (**self).set_physical_state(qpos, qvel)
     }
 }
 

@@ -44,7 +44,7 @@ mod space;
 mod time_limit;
 mod vec_env;
 
-pub use env::{Env, EnvError, Step, check_action};
+pub use env::{Env, EnvError, Step, check_action, check_physical_state};
 pub use normalizer::ObsNormalizer;
 pub use space::{BoxSpace, Space};
 pub use time_limit::TimeLimit;

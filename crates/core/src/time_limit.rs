@@ -3,8 +3,9 @@
 use crate::env::{Env, EnvError, Step};
 use crate::space::{BoxSpace, Space};
 
-/// Sets `truncated = true` on the step that reaches `max_steps`, unless the inner env
-/// terminated on that very step (then only `terminated` is set, as in Gymnasium).
+/// Sets `truncated = true` on every step at or past `max_steps`, as Gymnasium's `TimeLimit`
+/// does, even when the inner env terminated on that very step (then both flags are set;
+/// `terminated` wins for bootstrapping: the agents bootstrap only `truncated && !terminated`).
 pub struct TimeLimit<E> {
     inner: E,
     max_steps: usize,
@@ -55,7 +56,7 @@ impl<E: Env> Env for TimeLimit<E> {
         let mut step = self.inner.step(action)?;
         let elapsed = elapsed + 1;
         self.elapsed = Some(elapsed);
-        if elapsed >= self.max_steps && !step.terminated {
+        if elapsed >= self.max_steps {
             step.truncated = true;
         }
         Ok(step)
@@ -86,5 +87,11 @@ impl<E: Env> Env for TimeLimit<E> {
         self.inner.load_state(inner)?;
         self.elapsed = elapsed;
         Ok(())
+    }
+    fn physical_state(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.inner.physical_state()
+    }
+    fn set_physical_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
+        self.inner.set_physical_state(qpos, qvel)
     }
 }

@@ -60,14 +60,14 @@ fn time_limit_truncates_on_the_limit_step_only() {
 }
 
 #[test]
-fn terminated_beats_truncated_on_the_same_step() {
+fn terminated_and_truncated_are_both_set_on_the_limit_step_as_in_gymnasium() {
     let mut env = TimeLimit::new(Counter::new(), 5);
     env.reset(None);
     for _ in 0..4 {
         env.step(&[1.0]).unwrap();
     }
     let s = env.step(&[1.0]).unwrap();
-    assert!(s.terminated && !s.truncated);
+    assert!(s.terminated && s.truncated);
 }
 
 #[test]

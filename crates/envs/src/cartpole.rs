@@ -1,7 +1,7 @@
 //! Gymnasium's `CartPole-v1` (classic_control/cartpole.py): the discrete-action check env.
 
 use sa_core::rng::{Rng, seeded, uniform};
-use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action};
+use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action, check_physical_state};
 use serde::{Deserialize, Serialize};
 
 const GRAVITY: f64 = 9.8;
@@ -125,5 +125,16 @@ impl Env for CartPole {
         self.state = s.state;
         self.rng = s.rng;
         Ok(())
+    }
+    /// `qpos = [x, theta]`, `qvel = [x_dot, theta_dot]` (Gymnasium's state is
+    /// `[x, x_dot, theta, theta_dot]`).
+    fn physical_state(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.state.map(|s| (vec![s[0], s[2]], vec![s[1], s[3]]))
+    }
+    fn set_physical_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
+        check_physical_state(self.id(), qpos, qvel, 2, 2)?;
+        let s = [qpos[0], qvel[0], qpos[1], qvel[1]];
+        self.state = Some(s);
+        Ok(Self::obs(s))
     }
 }

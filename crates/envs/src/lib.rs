@@ -22,6 +22,7 @@
 //! ```
 
 mod cartpole;
+mod hex;
 pub mod humanoid;
 #[cfg(feature = "mujoco")]
 pub mod mujoco;

@@ -1,7 +1,7 @@
 //! Gymnasium's `Pendulum-v1` (classic_control/pendulum.py), same dynamics, bounds and reward.
 
 use sa_core::rng::{Rng, seeded, uniform};
-use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action};
+use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action, check_physical_state};
 use serde::{Deserialize, Serialize};
 use std::f64::consts::PI;
 
@@ -129,5 +129,14 @@ impl Env for Pendulum {
         self.state = s.state;
         self.rng = s.rng;
         Ok(())
+    }
+    /// `qpos = [theta]`, `qvel = [theta_dot]`.
+    fn physical_state(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.state.map(|[th, thdot]| (vec![th], vec![thdot]))
+    }
+    fn set_physical_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
+        check_physical_state(self.id(), qpos, qvel, 1, 1)?;
+        self.set_state(qpos[0], qvel[0]);
+        Ok(self.obs([qpos[0], qvel[0]]))
     }
 }

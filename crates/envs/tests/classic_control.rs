@@ -89,8 +89,11 @@ fn cartpole_falls_and_terminates() {
 #[test]
 fn registry_lists_sizes_and_unknown_ids_name_the_known_ones() {
     let ids: Vec<&str> = registry().iter().map(|s| s.id).collect();
+    // The pure-Rust envs come first; the `mujoco` feature adds Gymnasium's ten v5 envs after them.
+    let n = if cfg!(feature = "mujoco") { 18 } else { 8 };
+    assert_eq!(ids.len(), n, "{ids:?}");
     assert_eq!(
-        ids,
+        ids[..8],
         [
             "Pendulum-v1",
             "CartPole-v1",

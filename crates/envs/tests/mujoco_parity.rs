@@ -4,8 +4,8 @@
 //! `cargo xtask setup-mujoco`.
 #![cfg(feature = "mujoco")]
 
-use sa_core::Env;
 use sa_core::rng::{seeded, uniform};
+use sa_core::{Env, TimeLimit};
 use sa_envs::mujoco::{
     Ant, HalfCheetah, Hopper, Humanoid, HumanoidStandup, InvertedDoublePendulum, InvertedPendulum,
     MjEnv, MjTask, Reacher, Swimmer, Walker2d, mujoco_dir,
@@ -39,32 +39,50 @@ fn python_replay(req: &Value) -> Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-/// Our env and Gymnasium's from our reset state, `steps` random actions in 1.5x the control
-/// range (so some are out of bounds), for several seeds.
+/// `steps` random actions in 1.5x the control range (so some are out of bounds).
+fn random_actions(env: &impl Env, seed: u64, steps: usize) -> Vec<Vec<f64>> {
+    let (lo, hi) = match env.action_space() {
+        sa_core::Space::Box(b) => (b.low.clone(), b.high.clone()),
+        sa_core::Space::Discrete(_) => unreachable!(),
+    };
+    let mut rng = seeded(seed, 3);
+    (0..steps)
+        .map(|_| {
+            lo.iter()
+                .zip(&hi)
+                .map(|(l, h)| uniform(&mut rng, 1.5 * l, 1.5 * h))
+                .collect()
+        })
+        .collect()
+}
+
+/// Our env and Gymnasium's from our reset state, `steps` random actions, for several seeds.
+/// `wrapped`: both sides with their time limit (ours `TimeLimit`, Gymnasium's `gym.make`
+/// stack), so that `truncated` is compared too.
 fn matches_gymnasium<T: MjTask>(seeds: u64, steps: usize) {
+    compare::<T>(seeds, steps, false);
+}
+
+fn compare<T: MjTask>(seeds: u64, steps: usize, wrapped: bool) {
     for seed in 0..seeds {
-        let mut env = MjEnv::<T>::new().unwrap();
+        let mut env = TimeLimit::new(
+            MjEnv::<T>::new().unwrap(),
+            if wrapped {
+                T::MAX_EPISODE_STEPS
+            } else {
+                usize::MAX
+            },
+        );
         env.reset(Some(seed));
-        let (qpos, qvel) = (env.data().qpos().to_vec(), env.data().qvel().to_vec());
-        let (lo, hi) = match env.action_space() {
-            sa_core::Space::Box(b) => (b.low.clone(), b.high.clone()),
-            sa_core::Space::Discrete(_) => unreachable!(),
-        };
-        let mut rng = seeded(seed, 3);
-        let actions: Vec<Vec<f64>> = (0..steps)
-            .map(|_| {
-                lo.iter()
-                    .zip(&hi)
-                    .map(|(l, h)| uniform(&mut rng, 1.5 * l, 1.5 * h))
-                    .collect()
-            })
-            .collect();
+        let inner = env.inner();
+        let (qpos, qvel) = (inner.data().qpos().to_vec(), inner.data().qvel().to_vec());
+        let actions = random_actions(&env, seed, steps);
         let py = python_replay(&json!({
-            "env": T::ID, "qpos": qpos, "qvel": qvel, "actions": actions,
+            "env": T::ID, "qpos": qpos, "qvel": qvel, "actions": actions, "wrapped": wrapped,
         }));
         assert_eq!(py["steps"].as_array().unwrap().len(), actions.len());
         let id = T::ID;
-        let obs0 = env.set_state(&qpos, &qvel);
+        let obs0 = env.inner_mut().set_state(&qpos, &qvel);
         assert_eq!(obs0.len(), py["obs0"].as_array().unwrap().len(), "{id}");
         for (a, b) in obs0.iter().zip(py["obs0"].as_array().unwrap()) {
             assert!(
@@ -164,4 +182,76 @@ fn humanoid_v5_matches_gymnasium_step_for_step() {
 #[test]
 fn humanoid_standup_v5_matches_gymnasium_step_for_step() {
     matches_gymnasium::<HumanoidStandup>(3, 300);
+}
+
+#[test]
+fn reacher_v5_truncates_at_50_steps_like_gymnasium() {
+    compare::<Reacher>(2, 50, true);
+}
+
+#[test]
+fn half_cheetah_v5_truncates_at_1000_steps_like_gymnasium() {
+    compare::<HalfCheetah>(1, 1000, true);
+}
+
+/// Save mid-episode, keep stepping; load the state into a fresh env and step the same actions:
+/// the two trajectories agree bit for bit (after a JSON text round trip of the state).
+fn resumes_bit_for_bit<T: MjTask>() {
+    let mut env = MjEnv::<T>::new().unwrap();
+    env.reset(Some(7));
+    let actions = random_actions(&env, 7, 60);
+    for a in &actions[..30] {
+        env.step(a).unwrap();
+    }
+    let text = env.save_state().unwrap().to_string();
+    let tail: Vec<_> = actions[30..].iter().map(|a| env.step(a).unwrap()).collect();
+    let mut fresh = MjEnv::<T>::new().unwrap();
+    fresh
+        .load_state(&serde_json::from_str(&text).unwrap())
+        .unwrap();
+    for (t, (a, want)) in actions[30..].iter().zip(&tail).enumerate() {
+        let s = fresh.step(a).unwrap();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&s.obs), bits(&want.obs), "{} step {t}", T::ID);
+        assert_eq!(
+            s.reward.to_bits(),
+            want.reward.to_bits(),
+            "{} step {t}",
+            T::ID
+        );
+        assert_eq!(s.info, want.info, "{} step {t}", T::ID);
+    }
+}
+
+#[test]
+fn every_mujoco_env_resumes_from_a_saved_state_bit_for_bit() {
+    resumes_bit_for_bit::<HalfCheetah>();
+    resumes_bit_for_bit::<Swimmer>();
+    resumes_bit_for_bit::<Reacher>();
+    resumes_bit_for_bit::<Hopper>();
+    resumes_bit_for_bit::<Walker2d>();
+    resumes_bit_for_bit::<InvertedPendulum>();
+    resumes_bit_for_bit::<InvertedDoublePendulum>();
+    resumes_bit_for_bit::<Ant>();
+    resumes_bit_for_bit::<Humanoid>();
+    resumes_bit_for_bit::<HumanoidStandup>();
+}
+
+#[test]
+fn a_state_of_another_env_or_a_corrupt_state_is_a_bad_state_error() {
+    let mut cheetah = MjEnv::<HalfCheetah>::new().unwrap();
+    cheetah.reset(Some(0));
+    let state = cheetah.save_state().unwrap();
+    let mut ant = MjEnv::<Ant>::new().unwrap();
+    let err = ant.load_state(&state).unwrap_err().to_string();
+    assert!(err.contains("Ant-v5"), "{err}");
+    let mut bad = state.clone();
+    bad["mj_state_hex"] = json!("zz");
+    let err = cheetah.load_state(&bad).unwrap_err().to_string();
+    assert!(err.contains("hex"), "{err}");
+    let err = cheetah
+        .load_state(&json!({"x": 1}))
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("HalfCheetah-v5"), "{err}");
 }

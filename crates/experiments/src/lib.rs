@@ -1,4 +1,5 @@
-//! The experiments layer of skill-action: the `sa` command (`train`, `eval`, `list-envs`),
+//! The experiments layer of skill-action: the `sa` command (`train`, `eval`, `list-envs`,
+//! `env-speed`, `env replay`),
 //! its configuration ([`config::TrainConfig`]: defaults, TOML file, `--set key=value`), run
 //! directories with `config.toml`, `metrics.csv`/`metrics.jsonl` and atomic checkpoints, and
 //! resume. Only this crate and `xtask` touch the file system.
@@ -17,4 +18,5 @@ pub mod env_speed;
 pub mod eval;
 pub mod metrics;
 pub mod progress;
+pub mod replay;
 pub mod train;

@@ -62,6 +62,11 @@ enum Command {
     },
     /// List the environments with their observation and action sizes.
     ListEnvs,
+    /// Environment tools.
+    Env {
+        #[command(subcommand)]
+        command: EnvCommand,
+    },
     /// Env-steps per second under random actions, one thread (`--env all` for every env).
     EnvSpeed {
         #[arg(long, default_value = "all")]
@@ -74,6 +79,27 @@ enum Command {
         /// One JSON object per line instead of a table.
         #[arg(long)]
         json: bool,
+    },
+}
+
+#[derive(Subcommand)]
+enum EnvCommand {
+    /// Run an env on given actions from a given state; write observations, rewards, reward
+    /// terms and flags (compare with any other implementation, e.g. Gymnasium's).
+    Replay {
+        /// Environment id (see `sa list-envs`).
+        #[arg(long)]
+        env: String,
+        /// Initial state: JSON {"seed", "qpos", "qvel"} or CSV rows `seed,N` / `qpos,...` /
+        /// `qvel,...` (default: reset with seed 0).
+        #[arg(long)]
+        init_state: Option<PathBuf>,
+        /// Actions: JSON [[...], ...] or CSV, one action per row.
+        #[arg(long)]
+        actions: PathBuf,
+        /// Output file: `.csv` for CSV, anything else JSON.
+        #[arg(long)]
+        out: PathBuf,
     },
 }
 
@@ -170,6 +196,31 @@ fn run(cli: Cli) -> Result<()> {
                     );
                 }
             }
+            Ok(())
+        }
+        Command::Env {
+            command:
+                EnvCommand::Replay {
+                    env,
+                    init_state,
+                    actions,
+                    out,
+                },
+        } => {
+            let r = sa_experiments::replay::run(&env, init_state.as_deref(), &actions, &out)?;
+            let ret: f64 = r.steps.iter().map(|s| s.reward).sum();
+            let end = r
+                .steps
+                .iter()
+                .position(|s| s.terminated || s.truncated)
+                .map(|t| format!(", episode ended at step {}", t + 1))
+                .unwrap_or_default();
+            println!(
+                "{}: replayed {} actions, return {ret:.6}{end}; wrote {}",
+                r.env,
+                r.steps.len(),
+                out.display()
+            );
             Ok(())
         }
         Command::ListEnvs => {

@@ -541,7 +541,7 @@ impl HumanoidSim {
             contact_wrench: &self.contact_wrench,
         })
         .map_err(|e| format!("cannot serialise the rapier world: {e}"))?;
-        Ok(serde_json::json!({ "rapier_bincode_hex": crate::planar::sim::hex_encode(&bytes) }))
+        Ok(serde_json::json!({ "rapier_bincode_hex": crate::hex::encode(&bytes) }))
     }
 
     pub fn load(&mut self, state: &serde_json::Value) -> Result<(), String> {
@@ -549,7 +549,7 @@ impl HumanoidSim {
             .get("rapier_bincode_hex")
             .and_then(|v| v.as_str())
             .ok_or("no `rapier_bincode_hex` string in the saved simulation")?;
-        let bytes = crate::planar::sim::hex_decode(hex)?;
+        let bytes = crate::hex::decode(hex)?;
         let s: State = bincode::deserialize(&bytes)
             .map_err(|e| format!("the saved rapier world is corrupt: {e}"))?;
         if s.world.bodies.len() != self.world.bodies.len() {

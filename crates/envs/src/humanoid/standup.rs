@@ -2,7 +2,7 @@
 
 use super::sim::HumanoidSim;
 use sa_core::rng::{Rng, seeded, uniform};
-use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action};
+use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action, check_physical_state};
 use serde::{Deserialize, Serialize};
 
 const CTRL_COST: f64 = 0.1;
@@ -189,5 +189,13 @@ impl Env for HumanoidStandup {
         self.last_ctrl = s.last_ctrl;
         self.ready = s.ready;
         Ok(())
+    }
+    fn physical_state(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.ready.then(|| (self.sim.qpos(), self.sim.qvel()))
+    }
+    fn set_physical_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
+        let (nq, nv) = (self.sim.qpos().len(), self.sim.qvel().len());
+        check_physical_state(Self::ID, qpos, qvel, nq, nv)?;
+        Ok(self.set_state(qpos, qvel))
     }
 }

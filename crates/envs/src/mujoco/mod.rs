@@ -2,7 +2,7 @@
 //! and the same MJCF files, read from the installed `gymnasium` package.
 //!
 //! [`MjEnv`] runs any [`MjTask`]; `tasks.rs` has one per Gymnasium class. Set up with
-//! `cargo xtask setup-mujoco`, then `source .mujoco/env.sh`.
+//! `cargo xtask setup-mujoco` (`.cargo/config.toml` points the build at its `.mujoco/lib`).
 
 mod tasks;
 
@@ -13,7 +13,8 @@ pub use tasks::{
 
 use mujoco_rs::prelude::*;
 use sa_core::rng::{Rng, seeded};
-use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action};
+use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action, check_physical_state};
+use serde::{Deserialize, Serialize, de::DeserializeOwned};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -21,8 +22,8 @@ use std::sync::Arc;
 #[derive(Debug, thiserror::Error)]
 pub enum MujocoError {
     #[error(
-        "Gymnasium's MJCF file {0} is missing: run `cargo xtask setup-mujoco` (and `source .mujoco/env.sh`, \
-         or set SA_MUJOCO_DIR to its directory)"
+        "Gymnasium's MJCF file {0} is missing: run `cargo xtask setup-mujoco` (or set SA_MUJOCO_DIR \
+         to an installation made by it)"
     )]
     MissingAsset(PathBuf),
     #[error("MuJoCo could not load {path}: {reason}")]
@@ -60,7 +61,7 @@ pub struct Outcome {
 }
 
 /// One Gymnasium MuJoCo class.
-pub trait MjTask: Send + Default + 'static {
+pub trait MjTask: Send + Default + Serialize + DeserializeOwned + 'static {
     const ID: &'static str;
     const XML: &'static str;
     const FRAME_SKIP: usize;
@@ -74,8 +75,10 @@ pub trait MjTask: Send + Default + 'static {
         rng: &mut Rng,
     ) -> (Vec<f64>, Vec<f64>);
     fn observe(&self, d: &Data) -> Vec<f64>;
-    /// Called before the physics of a step (for quantities Gymnasium measures before it).
-    fn before_step(&mut self, d: &Data) {
+    /// Called after `set_state` and after every step: record what the next step compares
+    /// against (Gymnasium reads some quantities, such as `xpos`, before the physics, and they lag
+    /// `qpos` after `mj_step`). What it records is part of the saved state.
+    fn after_physics(&mut self, d: &Data) {
         let _ = d;
     }
     /// Reward and termination after a step from `qpos_before` with the action as given.
@@ -128,6 +131,7 @@ impl<T: MjTask> MjEnv<T> {
         self.data.qpos_mut().copy_from_slice(qpos);
         self.data.qvel_mut().copy_from_slice(qvel);
         self.data.forward();
+        self.task.after_physics(&self.data);
         self.ready = true;
         self.task.observe(&self.data)
     }
@@ -138,6 +142,13 @@ impl<T: MjTask> MjEnv<T> {
 
     pub fn task_mut(&mut self) -> &mut T {
         &mut self.task
+    }
+
+    fn bad_state(reason: impl Into<String>) -> EnvError {
+        EnvError::BadState {
+            env: T::ID.into(),
+            reason: reason.into(),
+        }
     }
 
     fn dt(&self) -> f64 {
@@ -171,7 +182,6 @@ impl<T: MjTask> Env for MjEnv<T> {
         // Validate (NaN, length). MuJoCo clamps ctrl to ctrlrange itself, as under Gymnasium.
         check_action(T::ID, &self.act_space, action)?;
         let before = self.data.qpos().to_vec();
-        self.task.before_step(&self.data);
         self.data.ctrl_mut().copy_from_slice(action);
         for _ in 0..T::FRAME_SKIP {
             self.data.step();
@@ -179,6 +189,7 @@ impl<T: MjTask> Env for MjEnv<T> {
         // Gymnasium's do_simulation ends with mj_rnePostConstraint (cacc, cfrc_int, cfrc_ext).
         self.data.rne_post_constraint();
         let out = self.task.outcome(&before, &self.data, self.dt(), action);
+        self.task.after_physics(&self.data);
         Ok(Step {
             obs: self.task.observe(&self.data),
             reward: out.reward,
@@ -190,6 +201,57 @@ impl<T: MjTask> Env for MjEnv<T> {
     fn max_episode_steps(&self) -> Option<usize> {
         Some(T::MAX_EPISODE_STEPS)
     }
+    /// MuJoCo's whole integration state (`mj_getState(mjSTATE_INTEGRATION)`: time, qpos, qvel,
+    /// act, the solver's warm start, ctrl, applied forces, ...) as exact f64 bits in hex, plus the
+    /// task's record, the RNG and the reset flag.
+    fn save_state(&self) -> Result<serde_json::Value, EnvError> {
+        serde_json::to_value(State {
+            mj_state_hex: crate::hex::encode_f64(&self.data.state(STATE_SPEC)),
+            task: &self.task,
+            rng: &self.rng,
+            ready: self.ready,
+        })
+        .map_err(|e| Self::bad_state(e.to_string()))
+    }
+    fn load_state(&mut self, state: &serde_json::Value) -> Result<(), EnvError> {
+        let s: State<T, Rng, String> =
+            serde_json::from_value(state.clone()).map_err(|e| Self::bad_state(e.to_string()))?;
+        let mj = crate::hex::decode_f64(&s.mj_state_hex).map_err(Self::bad_state)?;
+        let want = self.data.model().state_size(STATE_SPEC);
+        if mj.len() != want {
+            return Err(Self::bad_state(format!(
+                "the saved MuJoCo state has {} numbers, this model's has {want} (a state of another env?)",
+                mj.len()
+            )));
+        }
+        self.data
+            .set_state(&mj, STATE_SPEC)
+            .map_err(|e| Self::bad_state(e.to_string()))?;
+        self.task = s.task;
+        self.rng = s.rng;
+        self.ready = s.ready;
+        Ok(())
+    }
+    fn physical_state(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.ready
+            .then(|| (self.data.qpos().to_vec(), self.data.qvel().to_vec()))
+    }
+    fn set_physical_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
+        let (nq, nv) = (self.data.qpos().len(), self.data.qvel().len());
+        check_physical_state(T::ID, qpos, qvel, nq, nv)?;
+        Ok(self.set_state(qpos, qvel))
+    }
+}
+
+/// What [`MjEnv::save_state`] keeps of MuJoCo's data.
+const STATE_SPEC: u32 = MjtState::mjSTATE_INTEGRATION as u32;
+
+#[derive(Serialize, Deserialize)]
+struct State<T, R, H> {
+    mj_state_hex: H,
+    task: T,
+    rng: R,
+    ready: bool,
 }
 
 /// `HalfCheetah-v5`.

@@ -3,6 +3,7 @@
 use super::{Data, MjTask, Outcome};
 use mujoco_rs::prelude::*;
 use sa_core::rng::{Rng, standard_normal, uniform};
+use serde::{Deserialize, Serialize};
 
 fn sum_sq(a: &[f64]) -> f64 {
     a.iter().map(|x| x * x).sum()
@@ -36,7 +37,7 @@ fn run_forward(before: &[f64], d: &Data, dt: f64, action: &[f64], ctrl_w: f64) -
     (x, v, ctrl_w * sum_sq(action))
 }
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct HalfCheetah;
 
 impl MjTask for HalfCheetah {
@@ -73,7 +74,7 @@ impl MjTask for HalfCheetah {
     }
 }
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct Swimmer;
 
 impl MjTask for Swimmer {
@@ -110,7 +111,7 @@ impl MjTask for Swimmer {
     }
 }
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct Reacher;
 
 impl Reacher {
@@ -193,7 +194,7 @@ fn legged(before: &[f64], d: &Data, dt: f64, action: &[f64], healthy: bool) -> O
     }
 }
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct Hopper;
 
 impl MjTask for Hopper {
@@ -221,7 +222,7 @@ impl MjTask for Hopper {
     }
 }
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct Walker2d;
 
 impl MjTask for Walker2d {
@@ -245,7 +246,7 @@ impl MjTask for Walker2d {
     }
 }
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct InvertedPendulum;
 
 impl MjTask for InvertedPendulum {
@@ -274,7 +275,7 @@ impl MjTask for InvertedPendulum {
     }
 }
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct InvertedDoublePendulum;
 
 impl MjTask for InvertedDoublePendulum {
@@ -348,7 +349,7 @@ fn sum_sq_rows<const N: usize>(rows: &[[f64; N]]) -> f64 {
     rows.iter().flat_map(|r| r.iter()).map(|x| x * x).sum()
 }
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct Ant {
     /// The torso frame's (x, y) before the step. Gymnasium reads `xpos`, which lags `qpos` by
     /// one physics step after `mj_step`, so it is not `qpos[0:2]`.
@@ -387,7 +388,7 @@ impl MjTask for Ant {
             &per_body(&Self::contact_forces(d)),
         ])
     }
-    fn before_step(&mut self, d: &Data) {
+    fn after_physics(&mut self, d: &Data) {
         let p = d.xpos()[1];
         self.xy_before = [p[0], p[1]];
     }
@@ -434,7 +435,7 @@ fn mass_center(d: &Data) -> [f64; 2] {
     [x / total, y / total]
 }
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct Humanoid {
     /// The centre of mass before the step (Gymnasium measures it, not qpos).
     com_before: [f64; 2],
@@ -454,7 +455,7 @@ impl MjTask for Humanoid {
     fn observe(&self, d: &Data) -> Vec<f64> {
         humanoid_obs(d)
     }
-    fn before_step(&mut self, d: &Data) {
+    fn after_physics(&mut self, d: &Data) {
         self.com_before = mass_center(d);
     }
     fn outcome(&self, _before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
@@ -487,7 +488,7 @@ impl MjTask for Humanoid {
     }
 }
 
-#[derive(Default)]
+#[derive(Default, Serialize, Deserialize)]
 pub struct HumanoidStandup;
 
 impl MjTask for HumanoidStandup {

@@ -5,7 +5,7 @@
 use super::model::PlanarModel;
 use super::sim::PlanarSim;
 use sa_core::rng::{Rng, seeded, uniform};
-use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action};
+use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action, check_physical_state};
 use serde::{Serialize, de::DeserializeOwned};
 
 /// What one step produced, before the env wraps it.
@@ -171,6 +171,14 @@ impl<T: PlanarTask> Env for PlanarEnv<T> {
         self.rng = s.rng;
         self.ready = s.ready;
         Ok(())
+    }
+    fn physical_state(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.ready.then(|| (self.sim.qpos(), self.sim.qvel()))
+    }
+    fn set_physical_state(&mut self, qpos: &[f64], qvel: &[f64]) -> Result<Vec<f64>, EnvError> {
+        let n = self.sim.model().nq();
+        check_physical_state(T::ID, qpos, qvel, n, n)?;
+        Ok(self.set_state(qpos, qvel))
     }
 }
 

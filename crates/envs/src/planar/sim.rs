@@ -448,7 +448,7 @@ impl PlanarSim {
             time: self.time,
         })
         .map_err(|e| format!("cannot serialise the rapier world: {e}"))?;
-        Ok(serde_json::json!({ "rapier_bincode_hex": hex_encode(&bytes) }))
+        Ok(serde_json::json!({ "rapier_bincode_hex": crate::hex::encode(&bytes) }))
     }
 
     /// Restore a state written by [`Self::save`] for the same model.
@@ -457,7 +457,7 @@ impl PlanarSim {
             .get("rapier_bincode_hex")
             .and_then(|v| v.as_str())
             .ok_or("no `rapier_bincode_hex` string in the saved simulation")?;
-        let bytes = hex_decode(hex)?;
+        let bytes = crate::hex::decode(hex)?;
         let state: SimState = bincode::deserialize(&bytes)
             .map_err(|e| format!("the saved rapier world is corrupt: {e}"))?;
         if state.world.bodies.len() != self.world.bodies.len()
@@ -474,34 +474,6 @@ impl PlanarSim {
         self.time = state.time;
         Ok(())
     }
-}
-
-pub(crate) fn hex_encode(bytes: &[u8]) -> String {
-    const DIGITS: &[u8; 16] = b"0123456789abcdef";
-    let mut s = String::with_capacity(bytes.len() * 2);
-    for b in bytes {
-        s.push(DIGITS[(b >> 4) as usize] as char);
-        s.push(DIGITS[(b & 15) as usize] as char);
-    }
-    s
-}
-
-pub(crate) fn hex_decode(s: &str) -> Result<Vec<u8>, String> {
-    if s.len() % 2 != 0 {
-        return Err("the saved rapier world has an odd number of hex digits".into());
-    }
-    let digit = |c: u8| match c {
-        b'0'..=b'9' => Ok(c - b'0'),
-        b'a'..=b'f' => Ok(c - b'a' + 10),
-        _ => Err(format!(
-            "`{}` is not a hex digit in the saved rapier world",
-            c as char
-        )),
-    };
-    s.as_bytes()
-        .chunks(2)
-        .map(|p| Ok(digit(p[0])? << 4 | digit(p[1])?))
-        .collect()
 }
 
 /// Wrap an angle difference into `(-pi, pi]`.

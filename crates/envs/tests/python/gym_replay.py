@@ -1,6 +1,8 @@
 """Replay actions in Gymnasium's own MuJoCo env from a given state; print the trajectory as JSON.
 
-stdin: {"env": "HalfCheetah-v5", "qpos": [...], "qvel": [...], "actions": [[...], ...]}
+stdin: {"env": "HalfCheetah-v5", "qpos": [...], "qvel": [...], "actions": [[...], ...],
+        "wrapped": false}
+"wrapped": true steps `gym.make`'s full wrapper stack (TimeLimit included), else the raw env.
 stdout: {"obs0": [...], "steps": [{"obs", "reward", "terminated", "truncated", "info"}, ...]}
 """
 import json
@@ -12,10 +14,12 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 req = json.load(sys.stdin)
-env = gym.make(req["env"]).unwrapped
+env = gym.make(req["env"])
+if not req.get("wrapped", False):
+    env = env.unwrapped
 env.reset(seed=0)
-env.set_state(np.array(req["qpos"]), np.array(req["qvel"]))
-out = {"obs0": env._get_obs().tolist(), "steps": []}
+env.unwrapped.set_state(np.array(req["qpos"]), np.array(req["qvel"]))
+out = {"obs0": env.unwrapped._get_obs().tolist(), "steps": []}
 for a in req["actions"]:
     obs, reward, terminated, truncated, info = env.step(np.array(a))
     out["steps"].append(

@@ -1,0 +1,296 @@
+//! `sa env replay` end to end: real files in, the real `sa` binary, real envs; with the
+//! `mujoco` feature, against Gymnasium's own Python env.
+
+use sa_core::Env;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("sa-replay-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn replay(env: &str, init: Option<&Path>, actions: &Path, out: &Path) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_sa"));
+    cmd.args(["env", "replay", "--env", env, "--actions"])
+        .arg(actions)
+        .arg("--out")
+        .arg(out);
+    if let Some(i) = init {
+        cmd.arg("--init-state").arg(i);
+    }
+    cmd.output().expect("run sa")
+}
+
+fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "sa env replay failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn err(o: &Output) -> String {
+    assert!(!o.status.success(), "sa env replay should have failed");
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+fn write(path: &Path, text: &str) {
+    std::fs::write(path, text).unwrap();
+}
+
+fn read_json(path: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+fn f64s(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn replay_of_pendulum_from_a_given_state_equals_stepping_the_env_directly() {
+    let d = tmp("pendulum");
+    write(&d.join("init.json"), r#"{"qpos": [0.5], "qvel": [-1.25]}"#);
+    let actions: Vec<Vec<f64>> = (0..30)
+        .map(|t| vec![(t as f64 * 0.37).sin() * 3.0])
+        .collect();
+    write(&d.join("a.json"), &json!(actions).to_string());
+    ok(&replay(
+        "Pendulum-v1",
+        Some(&d.join("init.json")),
+        &d.join("a.json"),
+        &d.join("out.json"),
+    ));
+    let out = read_json(&d.join("out.json"));
+
+    let mut env = sa_envs::make("Pendulum-v1").unwrap();
+    env.reset(Some(0));
+    let obs0 = env.set_physical_state(&[0.5], &[-1.25]).unwrap();
+    assert_eq!(f64s(&out["obs0"]), obs0);
+    assert_eq!(f64s(&out["qpos0"]), vec![0.5]);
+    let steps = out["steps"].as_array().unwrap();
+    assert_eq!(steps.len(), 30);
+    for (a, got) in actions.iter().zip(steps) {
+        let s = env.step(a).unwrap();
+        assert_eq!(f64s(&got["obs"]), s.obs);
+        assert_eq!(got["reward"].as_f64().unwrap(), s.reward);
+        assert_eq!(got["terminated"].as_bool().unwrap(), s.terminated);
+        assert_eq!(got["truncated"].as_bool().unwrap(), s.truncated);
+    }
+}
+
+/// The same replay of the rapier cheetah with CSV in and CSV out, and with JSON in and JSON
+/// out: every number agrees exactly (both print f64s so that they read back bit for bit).
+#[test]
+fn csv_and_json_replays_agree_exactly() {
+    let d = tmp("csv");
+    let mut env = sa_envs::make("rapier/HalfCheetah-v0").unwrap();
+    env.reset(Some(3));
+    let (qpos, qvel) = env.physical_state().unwrap();
+    let actions: Vec<Vec<f64>> = (0..40)
+        .map(|t| {
+            (0..6)
+                .map(|j| ((t * 7 + j) as f64 * 0.61).sin() * 1.4)
+                .collect()
+        })
+        .collect();
+    write(
+        &d.join("init.json"),
+        &json!({"seed": 3, "qpos": qpos, "qvel": qvel}).to_string(),
+    );
+    write(
+        &d.join("a.json"),
+        &json!({ "actions": actions }).to_string(),
+    );
+    let row = |name: &str, v: &[f64]| {
+        let cells: Vec<String> = v.iter().map(|x| x.to_string()).collect();
+        format!("{name},{}\n", cells.join(","))
+    };
+    write(
+        &d.join("init.csv"),
+        &format!("seed,3\n{}{}", row("qpos", &qpos), row("qvel", &qvel)),
+    );
+    let mut csv = String::from("a0,a1,a2,a3,a4,a5\n");
+    for a in &actions {
+        let cells: Vec<String> = a.iter().map(|x| x.to_string()).collect();
+        csv.push_str(&(cells.join(",") + "\n"));
+    }
+    write(&d.join("a.csv"), &csv);
+    let env_id = "rapier/HalfCheetah-v0";
+    ok(&replay(
+        env_id,
+        Some(&d.join("init.json")),
+        &d.join("a.json"),
+        &d.join("out.json"),
+    ));
+    ok(&replay(
+        env_id,
+        Some(&d.join("init.csv")),
+        &d.join("a.csv"),
+        &d.join("out.csv"),
+    ));
+
+    let json_out = read_json(&d.join("out.json"));
+    let text = std::fs::read_to_string(d.join("out.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(
+        &header[..5],
+        ["step", "reward", "terminated", "truncated", "obs_0"]
+    );
+    assert!(header.contains(&"reward_forward"), "{header:?}");
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 41);
+    let obs_of =
+        |r: &[&str]| -> Vec<f64> { r[4..4 + 17].iter().map(|x| x.parse().unwrap()).collect() };
+    assert_eq!(obs_of(&rows[0]), f64s(&json_out["obs0"]));
+    for (r, s) in rows[1..].iter().zip(json_out["steps"].as_array().unwrap()) {
+        assert_eq!(obs_of(r), f64s(&s["obs"]));
+        assert_eq!(r[1].parse::<f64>().unwrap(), s["reward"].as_f64().unwrap());
+        assert_eq!(r[2], s["terminated"].to_string());
+        let col = header.iter().position(|h| *h == "reward_forward").unwrap();
+        assert_eq!(
+            r[col].parse::<f64>().unwrap(),
+            s["info"]["reward_forward"].as_f64().unwrap()
+        );
+    }
+}
+
+#[test]
+fn bad_replay_inputs_are_errors_that_name_the_problem() {
+    let d = tmp("bad");
+    write(&d.join("a.json"), "[[0.0], [0.1, 0.2]]");
+    write(
+        &d.join("init.json"),
+        r#"{"qpos": [0.0, 1.0], "qvel": [0.0, 0.0]}"#,
+    );
+    write(&d.join("half.json"), r#"{"qpos": [0.0]}"#);
+    write(&d.join("typo.json"), r#"{"qpso": [0.0]}"#);
+    write(&d.join("a.csv"), "a0\n0.5\nfast\n");
+    let out = d.join("out.json");
+    let e = err(&replay("Pendulum-v9", None, &d.join("a.json"), &out));
+    assert!(
+        e.contains("Pendulum-v9") && e.contains("Pendulum-v1"),
+        "{e}"
+    );
+    let e = err(&replay("Pendulum-v1", None, &d.join("a.json"), &out));
+    assert!(e.contains("action 1") && e.contains("needs 1"), "{e}");
+    let e = err(&replay(
+        "Pendulum-v1",
+        Some(&d.join("init.json")),
+        &d.join("a.json"),
+        &out,
+    ));
+    assert!(e.contains("nq = 1"), "{e}");
+    let e = err(&replay(
+        "Pendulum-v1",
+        Some(&d.join("half.json")),
+        &d.join("a.json"),
+        &out,
+    ));
+    assert!(e.contains("qvel"), "{e}");
+    let e = err(&replay(
+        "Pendulum-v1",
+        Some(&d.join("typo.json")),
+        &d.join("a.json"),
+        &out,
+    ));
+    assert!(e.contains("qpso"), "{e}");
+    let e = err(&replay("Pendulum-v1", None, &d.join("a.csv"), &out));
+    assert!(e.contains("line 3") && e.contains("fast"), "{e}");
+    let e = err(&replay("Pendulum-v1", None, &d.join("missing.json"), &out));
+    assert!(e.contains("missing.json"), "{e}");
+    assert!(!out.exists(), "nothing is written on error");
+}
+
+/// The replay command against Gymnasium's Python env (the parity harness's script), with the
+/// registered time limits on both sides: Reacher-v5 is truncated at step 50 by both.
+#[cfg(feature = "mujoco")]
+#[test]
+fn replay_of_mujoco_envs_matches_gymnasium() {
+    use sa_core::rng::{seeded, uniform};
+    use std::io::Write;
+    for (id, steps) in [
+        ("HalfCheetah-v5", 200),
+        ("Reacher-v5", 60),
+        ("Hopper-v5", 100),
+    ] {
+        let d = tmp(id);
+        let mut env = sa_envs::make(id).unwrap();
+        env.reset(Some(11));
+        let (qpos, qvel) = env.physical_state().unwrap();
+        let n = env.action_space().action_len();
+        let mut rng = seeded(11, 1);
+        let actions: Vec<Vec<f64>> = (0..steps)
+            .map(|_| (0..n).map(|_| uniform(&mut rng, -1.5, 1.5)).collect())
+            .collect();
+        write(
+            &d.join("init.json"),
+            &json!({"qpos": qpos, "qvel": qvel}).to_string(),
+        );
+        write(&d.join("a.json"), &json!(actions).to_string());
+        ok(&replay(
+            id,
+            Some(&d.join("init.json")),
+            &d.join("a.json"),
+            &d.join("out.json"),
+        ));
+        let ours = read_json(&d.join("out.json"));
+
+        let script = concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../envs/tests/python/gym_replay.py"
+        );
+        let mut child = Command::new("python3")
+            .arg(script)
+            .env("PYTHONPATH", sa_envs::mujoco::mujoco_dir().join("python"))
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        let req =
+            json!({"env": id, "qpos": qpos, "qvel": qvel, "actions": actions, "wrapped": true});
+        child
+            .stdin
+            .take()
+            .unwrap()
+            .write_all(req.to_string().as_bytes())
+            .unwrap();
+        let py: Value = serde_json::from_slice(&child.wait_with_output().unwrap().stdout).unwrap();
+
+        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9_f64.max(1e-9 * a.abs().max(b.abs()));
+        let same = |a: &Value, b: &Value| f64s(a).iter().zip(f64s(b)).all(|(x, y)| close(*x, y));
+        assert!(same(&ours["obs0"], &py["obs0"]), "{id} obs0");
+        let (o, p) = (
+            ours["steps"].as_array().unwrap(),
+            py["steps"].as_array().unwrap(),
+        );
+        assert_eq!(o.len(), p.len());
+        for (t, (a, b)) in o.iter().zip(p).enumerate() {
+            assert!(same(&a["obs"], &b["obs"]), "{id} step {t} obs");
+            assert!(
+                close(a["reward"].as_f64().unwrap(), b["reward"].as_f64().unwrap()),
+                "{id} step {t}"
+            );
+            assert_eq!(a["terminated"], b["terminated"], "{id} step {t}");
+            assert_eq!(a["truncated"], b["truncated"], "{id} step {t}");
+            for (k, v) in a["info"].as_object().unwrap() {
+                assert!(
+                    close(v.as_f64().unwrap(), b["info"][k].as_f64().unwrap()),
+                    "{id} {k}"
+                );
+            }
+        }
+        if id == "Reacher-v5" {
+            assert!(!o[48]["truncated"].as_bool().unwrap());
+            assert!(o[49]["truncated"].as_bool().unwrap());
+        }
+    }
+}
