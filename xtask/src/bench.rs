@@ -21,7 +21,7 @@ use serde::Serialize;
 use crate::env_speed::{EnvSpeed, env_speeds, render_env_speed};
 use crate::fsutil::{tail, write_atomic};
 use crate::runs::{self, MetricRow};
-use crate::{absolute, check_names, presets, sa_bin};
+use crate::{absolute, check_names, mujoco_speed, presets, sa_bin};
 
 /// Metric names read from `metrics.csv` (one row per PPO iteration).
 const ROLLOUT_SECONDS: &str = "perf/rollout_seconds";
@@ -61,9 +61,13 @@ pub struct BenchArgs {
     /// Envs of the env-speed table, comma-separated, or `all`.
     #[arg(long, value_name = "E1,E2", default_value = "all")]
     env_speed_envs: String,
-    /// Only the env-speed table: no training runs.
+    /// Only the env-speed tables: no training runs.
     #[arg(long)]
     env_speed_only: bool,
+    /// Build `sa` with the `mujoco` feature and add the MuJoCo table: ours, the physics alone
+    /// and Gymnasium's Python envs (`cargo xtask setup-mujoco` first).
+    #[arg(long)]
+    mujoco: bool,
 }
 
 /// What one run's `metrics.csv` says about its speed.
@@ -232,6 +236,7 @@ struct BenchJson<'a> {
     rows: &'a [Row],
     runs: &'a [RunResult],
     env_speed: &'a [EnvSpeed],
+    mujoco: &'a [mujoco_speed::MujocoSpeed],
 }
 
 pub fn run(args: BenchArgs) -> Result<()> {
@@ -262,7 +267,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
 
     let sa = match &args.sa_bin {
         Some(path) => absolute(path)?,
-        None => sa_bin::build()?,
+        None => sa_bin::build(if args.mujoco { &["mujoco"] } else { &[] })?,
     };
     let machine = machine();
     let command = command_line(&args);
@@ -271,18 +276,27 @@ pub fn run(args: BenchArgs) -> Result<()> {
             "bench: env speed, {} random-action steps per env ({})",
             args.env_speed_steps, args.env_speed_envs
         );
-        env_speeds(&sa, &args.env_speed_envs, args.env_speed_steps)?
+        env_speeds(&sa, &args.env_speed_envs, args.env_speed_steps, false)?
     } else {
         Vec::new()
     };
-    let speed_md = if speeds.is_empty() {
+    let mut speed_md = if speeds.is_empty() {
         String::new()
     } else {
         render_env_speed(&machine, &command, &speeds)
     };
+    let mujoco = if args.mujoco && args.env_speed_steps > 0 {
+        mujoco_speed::measure(&sa, args.env_speed_steps)?
+    } else {
+        Vec::new()
+    };
+    if !mujoco.is_empty() {
+        speed_md.push('\n');
+        speed_md.push_str(&mujoco_speed::render(&machine, &command, &mujoco));
+    }
     if args.env_speed_only {
         let json = serde_json::to_string_pretty(&serde_json::json!({
-            "machine": &machine, "command": &command, "env_speed": &speeds,
+            "machine": &machine, "command": &command, "env_speed": &speeds, "mujoco": &mujoco,
         }))?;
         write_atomic(&out.join("env-speed.md"), speed_md.as_bytes())?;
         write_atomic(&out.join("env-speed.json"), json.as_bytes())?;
@@ -357,6 +371,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         rows: &rows,
         runs: &results,
         env_speed: &speeds,
+        mujoco: &mujoco,
     })
     .context("cannot serialise the benchmark results")?;
     write_atomic(&out.join("bench.md"), markdown.as_bytes())?;
@@ -582,6 +597,9 @@ fn command_line(args: &BenchArgs) -> String {
         format!("--env-speed-steps {}", args.env_speed_steps),
         format!("--env-speed-envs {}", shell_quote(&args.env_speed_envs)),
     ];
+    if args.mujoco {
+        parts.push("--mujoco".to_owned());
+    }
     if args.env_speed_only {
         parts.push("--env-speed-only".to_owned());
     }

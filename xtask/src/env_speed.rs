@@ -18,19 +18,26 @@ pub struct EnvSpeed {
     pub episodes: u64,
     pub seconds: f64,
     pub steps_per_s: f64,
+    /// MuJoCo envs with `--physics`: the physics alone (`frame_skip` x `mj_step`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub physics_steps_per_s: Option<f64>,
 }
 
 /// Runs `sa env-speed` (one process, one thread) and parses its JSON lines.
-pub fn env_speeds(sa: &Path, envs: &str, steps: u64) -> Result<Vec<EnvSpeed>> {
+pub fn env_speeds(sa: &Path, envs: &str, steps: u64, physics: bool) -> Result<Vec<EnvSpeed>> {
+    let mut args = vec![
+        "env-speed".to_owned(),
+        "--env".to_owned(),
+        envs.to_owned(),
+        "--steps".to_owned(),
+        steps.to_string(),
+        "--json".to_owned(),
+    ];
+    if physics {
+        args.push("--physics".to_owned());
+    }
     let out = Command::new(sa)
-        .args([
-            "env-speed",
-            "--env",
-            envs,
-            "--steps",
-            &steps.to_string(),
-            "--json",
-        ])
+        .args(&args)
         .env("RAYON_NUM_THREADS", "1")
         .stderr(Stdio::inherit())
         .output()

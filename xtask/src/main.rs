@@ -12,6 +12,7 @@ mod env_speed;
 mod fsutil;
 mod grid;
 mod mujoco_setup;
+mod mujoco_speed;
 mod plot;
 mod presets;
 mod report;
@@ -173,7 +174,9 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
 
     let sa = match &args.sa_bin {
         Some(path) => absolute(path)?,
-        None => sa_bin::build()?,
+        // Gymnasium's MuJoCo envs (`*-v5`) need `sa` built with the `mujoco` feature.
+        None if envs.iter().any(|e| e.ends_with("-v5")) => sa_bin::build(&["mujoco"])?,
+        None => sa_bin::build(&[])?,
     };
     eprintln!(
         "scale {}: {} runs ({} algos x {} envs x {seeds} seeds, {steps} steps each), {jobs} at a time, output in {}",

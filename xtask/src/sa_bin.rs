@@ -24,12 +24,18 @@ fn target_dir(root: &Path) -> PathBuf {
 /// of the built binary. The workspace's dev profile is optimised (opt-level 2, dependencies 3),
 /// so this shares one build of burn with `cargo test --workspace` instead of compiling a
 /// second, release copy.
-pub fn build() -> Result<PathBuf> {
+/// `features` are `sa-experiments` features (`mujoco` for the MuJoCo envs).
+pub fn build(features: &[&str]) -> Result<PathBuf> {
     let root = workspace_root();
     let cargo = env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    eprintln!("building the training binary: cargo build -p sa-experiments --bin sa");
+    let mut args = vec!["build", "-p", "sa-experiments", "--bin", "sa"];
+    let joined = features.join(",");
+    if !features.is_empty() {
+        args.extend(["--features", &joined]);
+    }
+    eprintln!("building the training binary: cargo {}", args.join(" "));
     let status = Command::new(&cargo)
-        .args(["build", "-p", "sa-experiments", "--bin", "sa"])
+        .args(&args)
         .current_dir(&root)
         .status()
         .with_context(|| format!("cannot start {}", Path::new(&cargo).display()))?;

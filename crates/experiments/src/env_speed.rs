@@ -14,6 +14,10 @@ pub struct EnvSpeed {
     pub episodes: u64,
     pub seconds: f64,
     pub steps_per_s: f64,
+    /// With `--physics`, for MuJoCo envs: env-steps/s of the physics alone (`frame_skip`
+    /// `mj_step`s per env step, random controls, no env logic), measured right after.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub physics_steps_per_s: Option<f64>,
 }
 
 /// Step `id` for `steps` random actions from `reset(seed)`. Time includes resets and the random
@@ -48,5 +52,16 @@ pub fn measure(id: &str, steps: u64, seed: u64) -> Result<EnvSpeed, anyhow::Erro
         episodes,
         seconds,
         steps_per_s: steps as f64 / seconds.max(1e-12),
+        physics_steps_per_s: None,
     })
+}
+
+/// The physics-only rate of a MuJoCo env (`None` for other envs or without the feature).
+pub fn physics(id: &str, steps: u64, seed: u64) -> Result<Option<f64>, anyhow::Error> {
+    #[cfg(feature = "mujoco")]
+    if let Some(r) = sa_envs::mujoco::physics_rate(id, steps, seed) {
+        return Ok(Some(r?));
+    }
+    let _ = (id, steps, seed);
+    Ok(None)
 }

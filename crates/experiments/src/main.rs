@@ -79,6 +79,9 @@ enum Command {
         /// One JSON object per line instead of a table.
         #[arg(long)]
         json: bool,
+        /// Also measure the physics alone (`mj_step` x frame_skip) of MuJoCo envs.
+        #[arg(long)]
+        physics: bool,
     },
 }
 
@@ -169,6 +172,7 @@ fn run(cli: Cli) -> Result<()> {
             steps,
             seed,
             json,
+            physics,
         } => {
             let steps = parse_steps(&steps)?;
             let ids: Vec<String> = if env == "all" {
@@ -186,12 +190,19 @@ fn run(cli: Cli) -> Result<()> {
                 );
             }
             for id in ids {
-                let r = sa_experiments::env_speed::measure(&id, steps, seed)?;
+                let mut r = sa_experiments::env_speed::measure(&id, steps, seed)?;
+                if physics {
+                    r.physics_steps_per_s = sa_experiments::env_speed::physics(&id, steps, seed)?;
+                }
                 if json {
                     println!("{}", serde_json::to_string(&r)?);
                 } else {
+                    let phys = r
+                        .physics_steps_per_s
+                        .map(|p| format!(" {p:>14.0} (physics alone)"))
+                        .unwrap_or_default();
                     println!(
-                        "{:<26} {:>10} {:>10} {:>14.0}",
+                        "{:<26} {:>10} {:>10} {:>14.0}{phys}",
                         r.env, r.steps, r.episodes, r.steps_per_s
                     );
                 }

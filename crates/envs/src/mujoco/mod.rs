@@ -66,6 +66,10 @@ pub trait MjTask: Send + Default + Serialize + DeserializeOwned + 'static {
     const XML: &'static str;
     const FRAME_SKIP: usize;
     const MAX_EPISODE_STEPS: usize;
+    /// Whether the task reads `cfrc_ext` (contact forces), which needs `mj_rnePostConstraint`
+    /// after the step. Gymnasium calls it on every step; it changes nothing else, so tasks that
+    /// do not read it skip it.
+    const READS_CONTACT_FORCES: bool = false;
     fn obs_dim() -> usize;
     /// Initial `(qpos, qvel)` from the model's `init_qpos`/`init_qvel`, drawing in Gymnasium's order.
     fn initial_state(
@@ -136,6 +140,15 @@ impl<T: MjTask> MjEnv<T> {
         self.task.observe(&self.data)
     }
 
+    /// Gymnasium's `do_simulation` alone: set `ctrl`, then `frame_skip` x `mj_step`. No
+    /// observation, reward or `mj_rnePostConstraint` (the physics floor of one env step).
+    pub fn simulate(&mut self, action: &[f64]) {
+        self.data.ctrl_mut().copy_from_slice(action);
+        for _ in 0..T::FRAME_SKIP {
+            self.data.step();
+        }
+    }
+
     pub fn data(&self) -> &Data {
         &self.data
     }
@@ -187,7 +200,9 @@ impl<T: MjTask> Env for MjEnv<T> {
             self.data.step();
         }
         // Gymnasium's do_simulation ends with mj_rnePostConstraint (cacc, cfrc_int, cfrc_ext).
-        self.data.rne_post_constraint();
+        if T::READS_CONTACT_FORCES {
+            self.data.rne_post_constraint();
+        }
         let out = self.task.outcome(&before, &self.data, self.dt(), action);
         self.task.after_physics(&self.data);
         Ok(Step {
@@ -241,6 +256,76 @@ impl<T: MjTask> Env for MjEnv<T> {
         check_physical_state(T::ID, qpos, qvel, nq, nv)?;
         Ok(self.set_state(qpos, qvel))
     }
+}
+
+/// Env-steps/s of the physics alone for the registered MuJoCo env `id` (`None` for other ids):
+/// the ceiling of an env step on this libmujoco. The env first runs `env_steps` uniformly random
+/// actions from `reset(seed)`, resetting when an episode ends (as `sa env-speed` does); then
+/// each episode's actions are replayed from its initial state with [`MjEnv::simulate`] alone
+/// (`ctrl`, `frame_skip` x `mj_step`), and only that replay is timed. Same trajectories, same
+/// resets, no env logic.
+pub fn physics_rate(id: &str, env_steps: u64, seed: u64) -> Option<Result<f64, MujocoError>> {
+    fn rate<T: MjTask>(steps: u64, seed: u64) -> Result<f64, MujocoError> {
+        let mut env = MjEnv::<T>::new()?;
+        let (low, high) = match &env.act_space {
+            Space::Box(b) => (b.low.clone(), b.high.clone()),
+            Space::Discrete(_) => unreachable!("MuJoCo envs have box actions"),
+        };
+        let mut rng = seeded(seed, 99);
+        // (qpos, qvel, actions) of every episode.
+        let mut episodes: Vec<(Vec<f64>, Vec<f64>, Vec<f64>)> = Vec::new();
+        let mut action = vec![0.0; low.len()];
+        let new_episode = |env: &mut MjEnv<T>, seed: Option<u64>| {
+            env.reset(seed);
+            (
+                env.data.qpos().to_vec(),
+                env.data.qvel().to_vec(),
+                Vec::new(),
+            )
+        };
+        let mut current = new_episode(&mut env, Some(seed));
+        for _ in 0..steps {
+            for (i, a) in action.iter_mut().enumerate() {
+                *a = sa_core::rng::uniform(&mut rng, low[i], high[i]);
+            }
+            current.2.extend_from_slice(&action);
+            let s = env.step(&action).map_err(|e| MujocoError::Load {
+                path: T::XML.into(),
+                reason: e.to_string(),
+            })?;
+            if s.terminated || current.2.len() / low.len() >= T::MAX_EPISODE_STEPS {
+                episodes.push(std::mem::replace(&mut current, new_episode(&mut env, None)));
+            }
+        }
+        episodes.push(current);
+        let mut seconds = 0.0;
+        for (qpos, qvel, actions) in &episodes {
+            env.set_state(qpos, qvel);
+            let start = std::time::Instant::now();
+            for a in actions.chunks_exact(low.len()) {
+                env.simulate(a);
+            }
+            seconds += start.elapsed().as_secs_f64();
+        }
+        Ok(steps as f64 / f64::max(seconds, 1e-12))
+    }
+    type Rate = fn(u64, u64) -> Result<f64, MujocoError>;
+    let table: [(&str, Rate); 10] = [
+        (HalfCheetah::ID, rate::<HalfCheetah>),
+        (Hopper::ID, rate::<Hopper>),
+        (Walker2d::ID, rate::<Walker2d>),
+        (Swimmer::ID, rate::<Swimmer>),
+        (Reacher::ID, rate::<Reacher>),
+        (Ant::ID, rate::<Ant>),
+        (Humanoid::ID, rate::<Humanoid>),
+        (HumanoidStandup::ID, rate::<HumanoidStandup>),
+        (InvertedPendulum::ID, rate::<InvertedPendulum>),
+        (InvertedDoublePendulum::ID, rate::<InvertedDoublePendulum>),
+    ];
+    table
+        .iter()
+        .find(|(k, _)| *k == id)
+        .map(|(_, f)| f(env_steps, seed))
 }
 
 /// What [`MjEnv::save_state`] keeps of MuJoCo's data.

@@ -367,6 +367,7 @@ impl Ant {
 
 impl MjTask for Ant {
     const ID: &'static str = "Ant-v5";
+    const READS_CONTACT_FORCES: bool = true;
     const XML: &'static str = "ant.xml";
     const FRAME_SKIP: usize = 5;
     const MAX_EPISODE_STEPS: usize = 1000;
@@ -443,6 +444,7 @@ pub struct Humanoid {
 
 impl MjTask for Humanoid {
     const ID: &'static str = "Humanoid-v5";
+    const READS_CONTACT_FORCES: bool = true;
     const XML: &'static str = "humanoid.xml";
     const FRAME_SKIP: usize = 5;
     const MAX_EPISODE_STEPS: usize = 1000;
@@ -493,6 +495,7 @@ pub struct HumanoidStandup;
 
 impl MjTask for HumanoidStandup {
     const ID: &'static str = "HumanoidStandup-v5";
+    const READS_CONTACT_FORCES: bool = true;
     const XML: &'static str = "humanoidstandup.xml";
     const FRAME_SKIP: usize = 5;
     const MAX_EPISODE_STEPS: usize = 1000;
