@@ -113,7 +113,7 @@ pub fn render(machine: &Machine, command: &str, rows: &[MujocoSpeed]) -> String 
     let _ = writeln!(
         md,
         "- command: `{command}`; ours = `sa env-speed --physics` (registered env, TimeLimit, resets), \
-         physics = `frame_skip` x `mj_step` with random controls and nothing else, Gymnasium = \
+         physics = the same episodes replayed through `frame_skip` x `mj_step` alone, Gymnasium = \
          `gym.make(id)` stepped by `xtask/python/gym_env_speed.py` (mujoco 3.17.0, gymnasium 1.4.0)\n"
     );
     md.push_str(
