@@ -1,5 +1,7 @@
 //! The baselines of the Skill-Action paper, each as the DAC code base runs it
-//! (reference.md §2). For now: flat [`PpoAgent`] (§2.1), the first baseline.
+//! (reference.md §2): flat [`PpoAgent`] (§2.1), and on the shared option network (§2.0)
+//! [`DacAgent`] (DAC+PPO, §2.2), [`AhpAgent`] (AHP+PPO, §2.3), [`PpocAgent`] (PPOC, §2.4) and
+//! [`OcAgent`] (OC, §2.5). Each algorithm reads top to bottom in its own file.
 //!
 //! ```
 //! use burn::tensor::Device;
@@ -14,6 +16,16 @@
 //! assert_eq!(actions.len(), 2);
 //! ```
 
+mod ahp;
+mod dac;
+mod oc;
+pub mod options;
 mod ppo;
+mod ppoc;
 
+pub use ahp::{AhpAgent, ahp_log_joint};
+pub use dac::{DacAgent, DacTargets, dac_targets};
+pub use oc::{OcAgent, copies_target, epsilon_greedy};
+pub use options::{OptionNet, OptionsConfig};
 pub use ppo::{ActorCritic, FlatPpoConfig, PpoAgent};
+pub use ppoc::PpocAgent;

@@ -9,14 +9,27 @@ use sa_ppo::Agent;
 pub fn make_agent(cfg: &TrainConfig, obs_dim: usize, action_space: &Space) -> Box<dyn Agent> {
     let device = cfg.backend.device();
     let mut rng = seeded(cfg.seed, 3);
+    let (space, opt, ppo) = (action_space.clone(), cfg.options.clone(), cfg.ppo.clone());
     match cfg.algo.as_str() {
         "ppo" => Box::new(sa_baselines::PpoAgent::new(
             obs_dim,
-            action_space.clone(),
+            space,
             cfg.flat_ppo.clone(),
-            cfg.ppo.clone(),
+            ppo,
             &mut rng,
             &device,
+        )),
+        "dac" => Box::new(sa_baselines::DacAgent::new(
+            obs_dim, space, opt, ppo, &mut rng, &device,
+        )),
+        "ahp" => Box::new(sa_baselines::AhpAgent::new(
+            obs_dim, space, opt, ppo, &mut rng, &device,
+        )),
+        "ppoc" => Box::new(sa_baselines::PpocAgent::new(
+            obs_dim, space, opt, ppo, &mut rng, &device,
+        )),
+        "oc" => Box::new(sa_baselines::OcAgent::new(
+            obs_dim, space, opt, ppo, &mut rng, &device,
         )),
         // `validate` admits only known algorithms; "sa" is the default.
         _ => Box::new(skill_action::SaAgent::new(

@@ -1,12 +1,15 @@
 //! The training configuration: defaults, a TOML file, `--set key=value` overrides, validation.
 
-use sa_baselines::FlatPpoConfig;
+use sa_baselines::{FlatPpoConfig, OptionsConfig};
 use sa_ppo::{ConfigError, PpoConfig};
 use serde::{Deserialize, Serialize};
 use skill_action::SaConfig;
 
 /// The algorithms `train --algo` knows.
-pub const ALGOS: &[&str] = &["sa", "ppo"];
+pub const ALGOS: &[&str] = &["sa", "ppo", "dac", "ahp", "ppoc", "oc"];
+
+/// The option baselines (continuous actions only, reference.md §2.0).
+pub const OPTION_ALGOS: &[&str] = &["dac", "ahp", "ppoc", "oc"];
 
 /// CPU backends, chosen at run time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -51,6 +54,26 @@ pub struct TrainConfig {
     pub ppo: PpoConfig,
     pub sa: SaConfig,
     pub flat_ppo: FlatPpoConfig,
+    /// Settings of the option baselines (dac, ahp, ppoc, oc).
+    #[serde(default)]
+    pub options: OptionsConfig,
+}
+
+impl TrainConfig {
+    /// The defaults for `algo`: reference.md §2.6. OC runs 4 workers x 5-step rollouts; the
+    /// others 1 x 2048.
+    pub fn defaults_for(algo: &str) -> Self {
+        let mut cfg = Self {
+            algo: algo.to_string(),
+            ..Self::default()
+        };
+        if algo == "oc" {
+            cfg.ppo.num_envs = 4;
+            cfg.ppo.rollout_length = 5;
+            cfg.ppo.minibatch_size = 20; // one gradient step on the whole 4 x 5 batch
+        }
+        cfg
+    }
 }
 
 impl Default for TrainConfig {
@@ -65,6 +88,7 @@ impl Default for TrainConfig {
             ppo: PpoConfig::default(),
             sa: SaConfig::default(),
             flat_ppo: FlatPpoConfig::default(),
+            options: OptionsConfig::default(),
         }
     }
 }
@@ -250,7 +274,21 @@ impl TrainConfig {
         if !ALGOS.contains(&self.algo.as_str()) {
             return Err(ConfigLoadError::UnknownAlgo(self.algo.clone()));
         }
-        sa_envs::make(&self.env)?;
+        let env = sa_envs::make(&self.env)?;
+        if OPTION_ALGOS.contains(&self.algo.as_str()) && env.action_space().is_discrete() {
+            return Err(ConfigError::new(
+                "algo",
+                &self.algo,
+                &format!(
+                    "the option baselines need a continuous (Box) action space and {} is discrete; use sa or ppo there",
+                    self.env
+                ),
+            )
+            .into());
+        }
+        if let Err(e) = self.options.validate("options.") {
+            return Err(ConfigError::new("options", "", &e).into());
+        }
         if self.total_steps == 0 {
             return Err(ConfigError::new("total_steps", 0, "must be at least 1").into());
         }

@@ -21,7 +21,7 @@ struct Cli {
 enum Command {
     /// Train an agent; writes a run directory (config, metrics, checkpoints).
     Train {
-        /// Algorithm: sa | ppo.
+        /// Algorithm: sa | ppo | dac | ahp | ppoc | oc.
         #[arg(long, default_value = "sa")]
         algo: String,
         /// Environment id (see `sa list-envs`).
@@ -130,10 +130,9 @@ fn run(cli: Cli) -> Result<()> {
             resume,
         } => {
             let mut base = TrainConfig {
-                algo: algo.clone(),
                 env: env.clone(),
                 seed,
-                ..TrainConfig::default()
+                ..TrainConfig::defaults_for(&algo)
             };
             if let Some(s) = &steps {
                 base.total_steps = parse_steps(s)?;

@@ -1,0 +1,293 @@
+//! AHP+PPO (reference.md §2.3; DAC's `AHP_PPO_agent.py`): the option framework as one
+//! augmented MDP whose action is `(b, o, a)`: stop or continue, the option, the primitive
+//! action, learned with one PPO objective on their joint probability. Its value is
+//! `V(s_t, o_{t-1}) = U(s_t)[o_{t-1}]` (`U(s_t)[M]` at an episode start).
+
+use crate::options::{
+    Core, OptionNet, OptionsConfig, delegate_to_core, next_values, option_metrics, pick,
+    sample_actions, sample_options,
+};
+use burn::tensor::{Device, Tensor};
+use sa_core::Space;
+use sa_core::nn::{tensor2, to_vec};
+use sa_core::rng::{Rng, uniform};
+use sa_ppo::util::{MeanMetrics, bootstrap_states, float1, float2, int1};
+use sa_ppo::{
+    Agent, GaeInput, Metrics, PpoConfig, UpdateError, ValueTarget, clipped_surrogate, gae,
+    minibatches, normalize,
+};
+
+/// `log p(b, o, a | s, o_prev)` of the augmented action, `[B]`:
+///
+/// `p = [b ? beta : 1 - beta] * [b ? pi_Omega(o | s) : 1[o = o_prev]] * pi_o(a | s)`
+///
+/// with `beta = beta_{o_prev}(s)`. `stop`, `start`: 1.0 or 0.0 per row. At an episode start
+/// `b = 1` is forced, so by default the beta factor is left out there (probability 1); under
+/// `dac_compat` it is multiplied in and the result is `log(p + 1e-5)`, as the DAC code does.
+pub fn ahp_log_joint(
+    stop: Tensor<1>,
+    start: Tensor<1>,
+    beta: Tensor<1>,
+    log_master_o: Tensor<1>,
+    log_pi_a: Tensor<1>,
+    dac_compat: bool,
+) -> Tensor<1> {
+    let not_stop = stop.clone().neg() + 1.0;
+    if dac_compat {
+        let f_beta = stop.clone() * beta.clone() + not_stop.clone() * (beta.neg() + 1.0);
+        let f_master = stop * log_master_o.exp() + not_stop;
+        return (f_beta * f_master * log_pi_a.exp() + 1e-5).log();
+    }
+    let log_beta = stop.clone() * beta.clone().clamp_min(1e-30).log()
+        + not_stop * (beta.neg() + 1.0).clamp_min(1e-30).log();
+    (start.neg() + 1.0) * log_beta + stop * log_master_o + log_pi_a
+}
+
+/// What AHP stores per step besides the shared rollout.
+#[derive(Default)]
+struct Stored {
+    /// `b_t` (1.0 = the previous option stopped; forced at starts).
+    stop: Vec<f32>,
+    log_p: Vec<f32>,
+    /// `V(s_t, o_{t-1}) = U(s_t)[o_{t-1}]`.
+    value: Vec<f32>,
+}
+
+/// The AHP+PPO agent.
+pub struct AhpAgent {
+    core: Core,
+    stored: Stored,
+}
+
+/// Float 0/1 rows for `start` (previous option `M`).
+fn starts(prev: &[i64], m: usize) -> Vec<f32> {
+    prev.iter()
+        .map(|p| if *p as usize >= m { 1.0 } else { 0.0 })
+        .collect()
+}
+
+/// Where to read `beta`: the previous option (the current one under `dac_compat`, its quirk),
+/// 0 at starts (masked out or, under `dac_compat`, the current option).
+fn beta_index(prev: &[i64], option: &[i64], m: usize, compat: bool) -> Vec<i64> {
+    prev.iter()
+        .zip(option)
+        .map(|(p, o)| if compat || *p as usize >= m { *o } else { *p })
+        .collect()
+}
+
+impl AhpAgent {
+    pub fn new(
+        obs_dim: usize,
+        action_space: Space,
+        opt: OptionsConfig,
+        ppo: PpoConfig,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Self {
+        Self {
+            core: Core::new(obs_dim, action_space, opt, ppo, rng, device),
+            stored: Stored::default(),
+        }
+    }
+
+    pub fn net(&self) -> &OptionNet {
+        self.core.net()
+    }
+
+    /// Returns (stops, options, raw actions, joint log p, values).
+    #[allow(clippy::type_complexity)]
+    fn policy_step(
+        &mut self,
+        obs: &[f32],
+        rng: &mut Rng,
+        deterministic: bool,
+    ) -> (Vec<f32>, Vec<usize>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let (s, m) = (self.core.obs_dim, self.core.m());
+        let n = obs.len() / s;
+        self.core.track.ensure(m, n);
+        let prev = self.core.track.prev_i64();
+        let compat = self.core.opt.dac_compat;
+        let actor = self.core.actor();
+        let dev = actor.q_out.weight.val().device();
+        let out = actor.forward(tensor2(obs.to_vec(), n, s, &dev));
+        let (beta, master) = (
+            to_vec(out.beta.clone()),
+            to_vec(out.log_master.clone().exp()),
+        );
+        let candidates = sample_options(&master, m, rng, deterministic);
+        let mut stops = Vec::with_capacity(n);
+        let mut options = Vec::with_capacity(n);
+        for i in 0..n {
+            let p = prev[i] as usize;
+            let stop = p >= m || {
+                let b = beta[i * m + p];
+                if deterministic {
+                    b > 0.5
+                } else {
+                    uniform(rng, 0.0, 1.0) < b as f64
+                }
+            };
+            stops.push(if stop { 1.0 } else { 0.0 });
+            options.push(if stop { candidates[i] } else { p });
+        }
+        let o_i64: Vec<i64> = options.iter().map(|o| *o as i64).collect();
+        let o_t = int1(o_i64.clone(), &dev);
+        let raw = sample_actions(
+            &to_vec(out.mean_of(o_t.clone())),
+            &to_vec(out.std.clone()),
+            &options,
+            rng,
+            deterministic,
+        );
+        let aw = raw.len() / n.max(1);
+        let log_p = ahp_log_joint(
+            float1(stops.clone(), &dev),
+            float1(starts(&prev, m), &dev),
+            pick(
+                out.beta.clone(),
+                int1(beta_index(&prev, &o_i64, m, compat), &dev),
+            ),
+            pick(out.log_master.clone(), o_t.clone()),
+            out.log_pi(float2(raw.clone(), aw, &dev), o_t),
+            compat,
+        );
+        let u_idx = int1(prev.clone(), &dev); // M at starts: U's extra entry
+        let value = to_vec(pick(out.u, u_idx));
+        (stops, options, raw, to_vec(log_p), value)
+    }
+}
+
+impl Agent for AhpAgent {
+    delegate_to_core!("ahp");
+
+    fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f64> {
+        let (stops, options, raw, log_p, value) = self.policy_step(obs, rng, false);
+        self.stored.stop.extend(stops);
+        self.stored.log_p.extend(log_p);
+        self.stored.value.extend(value);
+        self.core.push_step(obs, &options, &raw)
+    }
+
+    fn update(&mut self, next_obs: &[f32], rng: &mut Rng) -> Result<Metrics, UpdateError> {
+        let buf = std::mem::take(&mut self.core.buf);
+        let st = std::mem::take(&mut self.stored);
+        let (s, m) = (self.core.obs_dim, self.core.m());
+        let n = self.core.track.prev.len();
+        let len = buf.reward.len();
+        let aw = buf.action.len() / len.max(1);
+        let actor = self.core.actor();
+        let (ppo, compat) = (self.core.ppo.clone(), self.core.opt.dac_compat);
+
+        // Bootstrap V(s', o_t) = U(s')[o_t]; GAE (§1.4) on V(s_t, o_{t-1}).
+        let (boot_obs, boot_at) = bootstrap_states(
+            &buf.final_obs,
+            &buf.terminated,
+            &buf.truncated,
+            next_obs,
+            n,
+            s,
+        );
+        let boot = if boot_at.is_empty() {
+            Vec::new()
+        } else {
+            let dev = actor.q_out.weight.val().device();
+            let u = actor.forward(float2(boot_obs, s, &dev)).u;
+            to_vec(pick(
+                u,
+                int1(boot_at.iter().map(|i| buf.option[*i]).collect(), &dev),
+            ))
+        };
+        let (terminated, done) = buf.flags(&ppo);
+        let out = gae(&GaeInput {
+            num_envs: n,
+            rewards: &buf.reward,
+            values: &st.value,
+            next_values: &next_values(&st.value, n, &boot_at, &boot),
+            terminated: &terminated,
+            done: &done,
+            gamma: ppo.gamma as f32,
+            lambda: ppo.gae_lambda as f32,
+        });
+        let mut adv = out.advantages;
+        if ppo.normalize_advantages {
+            normalize(&mut adv);
+        }
+        let returns = match ppo.value_target {
+            ValueTarget::LambdaReturn => out.lambda_returns,
+            ValueTarget::DiscountedReturn => out.discounted_returns,
+        };
+
+        let d = &self.core.device.clone();
+        let obs_t = float2(buf.obs, s, d);
+        let act_t = float2(buf.action, aw, d);
+        let opt_t = int1(buf.option.clone(), d);
+        let u_idx_t = int1(buf.prev.clone(), d);
+        let beta_idx_t = int1(beta_index(&buf.prev, &buf.option, m, compat), d);
+        let (stop_t, start_t) = (float1(st.stop, d), float1(starts(&buf.prev, m), d));
+        let (old_t, adv_t, ret_t) = (float1(st.log_p, d), float1(adv, d), float1(returns, d));
+        let mut net = self.core.net.take().expect("network present");
+        let mut stats = MeanMetrics::default();
+        let mut grad_norms = Vec::new();
+        let update = self.core.track.updates;
+        let mut failure = None;
+        'epochs: for epoch in 0..ppo.epochs {
+            for idx in minibatches(rng, len, ppo.minibatch_size) {
+                let ix = int1(idx.iter().map(|i| *i as i64).collect(), d);
+                let sel = |t: &Tensor<1>| t.clone().select(0, ix.clone());
+                let o_t = opt_t.clone().select(0, ix.clone());
+                let out = net.forward(obs_t.clone().select(0, ix.clone()));
+                // One PPO objective on the joint (b, o, a) with the stored b_t, o_{t-1}, o_t, a_t.
+                let log_p = ahp_log_joint(
+                    sel(&stop_t),
+                    sel(&start_t),
+                    pick(out.beta.clone(), beta_idx_t.clone().select(0, ix.clone())),
+                    pick(out.log_master.clone(), o_t.clone()),
+                    out.log_pi(act_t.clone().select(0, ix.clone()), o_t),
+                    compat,
+                );
+                let pg = clipped_surrogate(log_p, sel(&old_t), sel(&adv_t), ppo.clip);
+                let v = pick(out.u, u_idx_t.clone().select(0, ix.clone()));
+                let value = (v - sel(&ret_t)).square().mean().mul_scalar(0.5);
+                let loss = pg.loss.clone() + value.clone().mul_scalar(ppo.value_coef);
+                let (next, grad_norm) = self.core.adam.step(net, loss.backward());
+                net = next;
+                stats.add(vec![
+                    ("losses/loss", loss.detach()),
+                    ("losses/policy_loss", pg.loss.detach()),
+                    ("losses/value_loss", value.detach()),
+                    ("losses/approx_kl", pg.approx_kl),
+                    ("losses/clipfrac", pg.clipfrac),
+                ]);
+                grad_norms.push(grad_norm);
+                if !grad_norm.is_finite() {
+                    failure = Some(UpdateError::NonFinite {
+                        update,
+                        epoch,
+                        value: grad_norm,
+                    });
+                    break 'epochs;
+                }
+            }
+            if let Err(e) = stats.check(update, epoch) {
+                failure = Some(e);
+                break;
+            }
+        }
+        self.core.net = Some(net);
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        self.core.actor = None;
+        let mut metrics = stats.into_metrics(update, ppo.epochs)?;
+        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
+        metrics.push(("losses/grad_norm".into(), gn));
+        metrics.extend(option_metrics(&buf.prev, &buf.option, m));
+        self.core.track.updates += 1;
+        Ok(metrics)
+    }
+
+    fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {
+        let (_, options, raw, ..) = self.policy_step(obs, rng, deterministic);
+        self.core.eval_step(&options, &raw)
+    }
+}

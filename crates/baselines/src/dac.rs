@@ -1,0 +1,408 @@
+//! DAC+PPO (reference.md §2.2; DAC's `ASquaredC_PPO_agent.py`): the option framework as two
+//! augmented MDPs on one option network, each learned with PPO.
+//!
+//! - high MDP: state `(s_t, o_{t-1})`, action `o_t ~ pi_hat(. | s_t, o_{t-1})`, value
+//!   `v_hat_t = sum_o pi_hat(o) Q_Omega(s_t, o)`;
+//! - low MDP: state `(s_t, o_t)`, action `a_t ~ pi_{o_t}(. | s_t)`, value `v_bar_t = Q_Omega(s_t, o_t)`.
+//!
+//! Each iteration optimises the two, one after the other in random order, `dac_epochs` (5)
+//! epochs each, with their own advantages. The value targets are as after the reference's fix
+//! `a32cecf`: the high MDP regresses on returns bootstrapped from `v_hat`, the low MDP on returns
+//! bootstrapped from `v_bar` (before it, the two were swapped; [`dac_targets`] guards this).
+
+use crate::options::{
+    Core, OptionNet, OptionsConfig, continuation, delegate_to_core, next_values, option_metrics,
+    pick, sample_actions, sample_options, stored_log,
+};
+use burn::tensor::{Device, Tensor};
+use sa_core::Space;
+use sa_core::nn::{tensor2, to_vec};
+use sa_core::rng::{Rng, uniform};
+use sa_ppo::util::{MeanMetrics, bootstrap_states, float1, float2, int1};
+use sa_ppo::{
+    Agent, GaeInput, Metrics, PpoConfig, UpdateError, ValueTarget, clipped_surrogate, gae,
+    minibatches, normalize,
+};
+
+/// Advantages and value targets of both augmented MDPs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DacTargets {
+    /// High MDP (the option is the action): `A^hat`, from `v_hat`.
+    pub adv_hat: Vec<f32>,
+    pub ret_hat: Vec<f32>,
+    /// Low MDP (the primitive action is the action): `A^bar`, from `v_bar`.
+    pub adv_bar: Vec<f32>,
+    pub ret_bar: Vec<f32>,
+}
+
+/// GAE (§1.4) twice: with `v_hat` for the high MDP and with `v_bar` for the low MDP.
+#[allow(clippy::too_many_arguments)]
+pub fn dac_targets(
+    num_envs: usize,
+    rewards: &[f32],
+    (v_hat, next_hat): (&[f32], &[f32]),
+    (v_bar, next_bar): (&[f32], &[f32]),
+    terminated: &[bool],
+    done: &[bool],
+    ppo: &PpoConfig,
+) -> DacTargets {
+    let run = |values: &[f32], next: &[f32]| {
+        let out = gae(&GaeInput {
+            num_envs,
+            rewards,
+            values,
+            next_values: next,
+            terminated,
+            done,
+            gamma: ppo.gamma as f32,
+            lambda: ppo.gae_lambda as f32,
+        });
+        let ret = match ppo.value_target {
+            ValueTarget::LambdaReturn => out.lambda_returns,
+            ValueTarget::DiscountedReturn => out.discounted_returns,
+        };
+        (out.advantages, ret)
+    };
+    let (adv_hat, ret_hat) = run(v_hat, next_hat);
+    let (adv_bar, ret_bar) = run(v_bar, next_bar);
+    DacTargets {
+        adv_hat,
+        ret_hat,
+        adv_bar,
+        ret_bar,
+    }
+}
+
+/// What DAC stores per step besides the shared rollout.
+#[derive(Default)]
+struct Stored {
+    /// `log pi_hat(o_t | s_t, o_{t-1})` (`log(p + 1e-5)` under `dac_compat`).
+    log_pi_hat: Vec<f32>,
+    /// `log pi_{o_t}(a_t | s_t)`.
+    log_pi: Vec<f32>,
+    /// The whole `pi_hat` vector, `[len, M]` (the high MDP's value weights).
+    pi_hat: Vec<f32>,
+    v_hat: Vec<f32>,
+    v_bar: Vec<f32>,
+}
+
+/// The DAC+PPO agent.
+pub struct DacAgent {
+    core: Core,
+    stored: Stored,
+}
+
+impl DacAgent {
+    pub fn new(
+        obs_dim: usize,
+        action_space: Space,
+        opt: OptionsConfig,
+        ppo: PpoConfig,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Self {
+        Self {
+            core: Core::new(obs_dim, action_space, opt, ppo, rng, device),
+            stored: Stored::default(),
+        }
+    }
+
+    pub fn net(&self) -> &OptionNet {
+        self.core.net()
+    }
+
+    /// Options from `pi_hat`, actions from the chosen options; returns (options, raw actions,
+    /// `pi_hat` rows, `Q` rows, `log pi_{o}(a)`).
+    #[allow(clippy::type_complexity)]
+    fn policy_step(
+        &mut self,
+        obs: &[f32],
+        rng: &mut Rng,
+        deterministic: bool,
+    ) -> (Vec<usize>, Vec<f32>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let (s, m) = (self.core.obs_dim, self.core.m());
+        let n = obs.len() / s;
+        self.core.track.ensure(m, n);
+        let prev = self.core.track.prev_i64();
+        let compat = self.core.opt.dac_compat;
+        let actor = self.core.actor();
+        let dev = actor.q_out.weight.val().device();
+        let out = actor.forward(tensor2(obs.to_vec(), n, s, &dev));
+        let pi_hat = to_vec(continuation(
+            out.log_master.clone().exp(),
+            out.beta.clone(),
+            &prev,
+            compat,
+            &dev,
+        ));
+        let options = sample_options(&pi_hat, m, rng, deterministic);
+        let o_t = int1(options.iter().map(|o| *o as i64).collect(), &dev);
+        let means = to_vec(out.mean_of(o_t.clone()));
+        let raw = sample_actions(
+            &means,
+            &to_vec(out.std.clone()),
+            &options,
+            rng,
+            deterministic,
+        );
+        let aw = raw.len() / n.max(1);
+        let log_pi = to_vec(out.log_pi(float2(raw.clone(), aw, &dev), o_t));
+        (options, raw, pi_hat, to_vec(out.q), log_pi)
+    }
+
+    /// `v_hat` at states `obs` after options `prev`, and `v_bar` at a fresh `o ~ pi_hat` there.
+    fn bootstrap(
+        &self,
+        actor: &OptionNet,
+        obs: Vec<f32>,
+        prev: &[i64],
+        rng: &mut Rng,
+    ) -> (Vec<f32>, Vec<f32>) {
+        if prev.is_empty() {
+            return (Vec::new(), Vec::new());
+        }
+        let m = self.core.m();
+        let dev = actor.q_out.weight.val().device();
+        let out = actor.forward(float2(obs, self.core.obs_dim, &dev));
+        let pi_hat = continuation(
+            out.log_master.exp(),
+            out.beta,
+            prev,
+            self.core.opt.dac_compat,
+            &dev,
+        );
+        let v_hat = to_vec(
+            (pi_hat.clone() * out.q.clone())
+                .sum_dim(1)
+                .reshape([prev.len()]),
+        );
+        let fresh = sample_options(&to_vec(pi_hat), m, rng, false);
+        let q = to_vec(out.q);
+        let v_bar = fresh
+            .iter()
+            .enumerate()
+            .map(|(i, o)| q[i * m + o])
+            .collect();
+        (v_hat, v_bar)
+    }
+}
+
+impl Agent for DacAgent {
+    delegate_to_core!("dac");
+
+    fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f64> {
+        let (m, compat) = (self.core.m(), self.core.opt.dac_compat);
+        let (options, raw, pi_hat, q, log_pi) = self.policy_step(obs, rng, false);
+        for (i, &o) in options.iter().enumerate() {
+            let row = &pi_hat[i * m..(i + 1) * m];
+            let qrow = &q[i * m..(i + 1) * m];
+            self.stored
+                .log_pi_hat
+                .push(stored_log(row[o].max(1e-30).ln(), compat));
+            self.stored.log_pi.push(stored_log(log_pi[i], compat));
+            self.stored.pi_hat.extend_from_slice(row);
+            self.stored
+                .v_hat
+                .push(row.iter().zip(qrow).map(|(p, q)| p * q).sum());
+            self.stored.v_bar.push(qrow[o]);
+        }
+        self.core.push_step(obs, &options, &raw)
+    }
+
+    fn update(&mut self, next_obs: &[f32], rng: &mut Rng) -> Result<Metrics, UpdateError> {
+        let buf = std::mem::take(&mut self.core.buf);
+        let st = std::mem::take(&mut self.stored);
+        let (s, m) = (self.core.obs_dim, self.core.m());
+        let n = self.core.track.prev.len();
+        let len = buf.reward.len();
+        let aw = buf.action.len() / len.max(1);
+        let actor = self.core.actor();
+        let ppo = self.core.ppo.clone();
+        let opt = self.core.opt.clone();
+
+        // Bootstrap: v_hat(s', o_t) and v_bar(s', o' ~ pi_hat(. | s', o_t)).
+        let (boot_obs, boot_at) = bootstrap_states(
+            &buf.final_obs,
+            &buf.terminated,
+            &buf.truncated,
+            next_obs,
+            n,
+            s,
+        );
+        let boot_prev: Vec<i64> = boot_at.iter().map(|i| buf.option[*i]).collect();
+        let (boot_hat, boot_bar) = self.bootstrap(&actor, boot_obs, &boot_prev, rng);
+        let (terminated, done) = buf.flags(&ppo);
+        let mut t = dac_targets(
+            n,
+            &buf.reward,
+            (&st.v_hat, &next_values(&st.v_hat, n, &boot_at, &boot_hat)),
+            (&st.v_bar, &next_values(&st.v_bar, n, &boot_at, &boot_bar)),
+            &terminated,
+            &done,
+            &ppo,
+        );
+        if ppo.normalize_advantages {
+            normalize(&mut t.adv_hat);
+            normalize(&mut t.adv_bar);
+        }
+
+        let d = &self.core.device.clone();
+        let obs_t = float2(buf.obs, s, d);
+        let act_t = float2(buf.action, aw, d);
+        let opt_t = int1(buf.option.clone(), d);
+        let pi_hat_old = float2(st.pi_hat, m, d);
+        let (log_hat_old, log_pi_old) = (float1(st.log_pi_hat, d), float1(st.log_pi, d));
+        let (adv_hat, ret_hat) = (float1(t.adv_hat, d), float1(t.ret_hat, d));
+        let (adv_bar, ret_bar) = (float1(t.adv_bar, d), float1(t.ret_bar, d));
+        let compat = opt.dac_compat;
+        let log_of = |p: Tensor<1>| {
+            if compat {
+                (p + 1e-5).log()
+            } else {
+                p.clamp_min(1e-30).log()
+            }
+        };
+
+        let mut net = self.core.net.take().expect("network present");
+        let (mut high, mut low) = (MeanMetrics::default(), MeanMetrics::default());
+        let mut grad_norms = Vec::new();
+        let update = self.core.track.updates;
+        let high_first = uniform(rng, 0.0, 1.0) < 0.5; // the two MDPs in random order
+        let mut failure = None;
+        'phases: for phase_high in [high_first, !high_first] {
+            for epoch in 0..opt.dac_epochs {
+                for idx in minibatches(rng, len, ppo.minibatch_size) {
+                    let prev_mb: Vec<i64> = idx.iter().map(|i| buf.prev[*i]).collect();
+                    let ix = int1(idx.iter().map(|i| *i as i64).collect(), d);
+                    let obs = obs_t.clone().select(0, ix.clone());
+                    let o_t = opt_t.clone().select(0, ix.clone());
+                    let out = net.forward(obs);
+                    let loss = if phase_high {
+                        // High MDP: PPO on pi_hat(o_t | s_t, o_{t-1}) with A^hat, entropy of pi_hat,
+                        // value sum_o pi_hat_old(o) Q(s_t, o) against R^hat.
+                        let pi_hat = continuation(
+                            out.log_master.clone().exp(),
+                            out.beta.clone(),
+                            &prev_mb,
+                            compat,
+                            d,
+                        );
+                        let pg = clipped_surrogate(
+                            log_of(pick(pi_hat.clone(), o_t)),
+                            log_hat_old.clone().select(0, ix.clone()),
+                            adv_hat.clone().select(0, ix.clone()),
+                            ppo.clip,
+                        );
+                        let logs = if compat {
+                            (pi_hat.clone() + 1e-5).log()
+                        } else {
+                            pi_hat.clone().clamp_min(1e-30).log()
+                        };
+                        let entropy = (pi_hat * logs).sum_dim(1).neg().mean();
+                        let b = idx.len();
+                        let v_hat = (pi_hat_old.clone().select(0, ix.clone()) * out.q)
+                            .sum_dim(1)
+                            .reshape([b]);
+                        let value = (v_hat - ret_hat.clone().select(0, ix))
+                            .square()
+                            .mean()
+                            .mul_scalar(0.5);
+                        let total = pg.loss.clone() + value.clone().mul_scalar(ppo.value_coef)
+                            - entropy.clone().mul_scalar(opt.dac_entropy_coef);
+                        high.add(vec![
+                            ("losses/loss", total.clone().detach()),
+                            ("losses/high_policy_loss", pg.loss.detach()),
+                            ("losses/high_value_loss", value.detach()),
+                            ("losses/option_entropy", entropy.detach()),
+                            ("losses/high_approx_kl", pg.approx_kl),
+                            ("losses/high_clipfrac", pg.clipfrac),
+                        ]);
+                        total
+                    } else {
+                        // Low MDP: PPO on pi_{o_t}(a_t | s_t) with A^bar, no entropy, value
+                        // Q(s_t, o_t) against R^bar.
+                        let log_pi = out.log_pi(act_t.clone().select(0, ix.clone()), o_t.clone());
+                        let log_pi = if compat {
+                            (log_pi.exp() + 1e-5).log()
+                        } else {
+                            log_pi
+                        };
+                        let pg = clipped_surrogate(
+                            log_pi,
+                            log_pi_old.clone().select(0, ix.clone()),
+                            adv_bar.clone().select(0, ix.clone()),
+                            ppo.clip,
+                        );
+                        let v_bar = pick(out.q, o_t);
+                        let value = (v_bar - ret_bar.clone().select(0, ix))
+                            .square()
+                            .mean()
+                            .mul_scalar(0.5);
+                        let total = pg.loss.clone() + value.clone().mul_scalar(ppo.value_coef);
+                        low.add(vec![
+                            ("losses/loss", total.clone().detach()),
+                            ("losses/low_policy_loss", pg.loss.detach()),
+                            ("losses/low_value_loss", value.detach()),
+                            ("losses/approx_kl", pg.approx_kl),
+                            ("losses/clipfrac", pg.clipfrac),
+                        ]);
+                        total
+                    };
+                    let (next, grad_norm) = self.core.adam.step(net, loss.backward());
+                    net = next;
+                    grad_norms.push(grad_norm);
+                    if !grad_norm.is_finite() {
+                        failure = Some(UpdateError::NonFinite {
+                            update,
+                            epoch,
+                            value: grad_norm,
+                        });
+                        break 'phases;
+                    }
+                }
+                let stats = if phase_high { &high } else { &low };
+                if let Err(e) = stats.check(update, epoch) {
+                    failure = Some(e);
+                    break 'phases;
+                }
+            }
+        }
+        self.core.net = Some(net);
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        self.core.actor = None;
+        let mut metrics = Metrics::new();
+        let (mh, ml) = (high.into_metrics(update, 0)?, low.into_metrics(update, 0)?);
+        let get = |ms: &Metrics, k: &str| {
+            ms.iter()
+                .find(|(n, _)| n == k)
+                .map(|(_, v)| *v)
+                .unwrap_or(0.0)
+        };
+        metrics.push((
+            "losses/loss".into(),
+            get(&mh, "losses/loss") + get(&ml, "losses/loss"),
+        ));
+        metrics.push((
+            "losses/policy_loss".into(),
+            get(&mh, "losses/high_policy_loss") + get(&ml, "losses/low_policy_loss"),
+        ));
+        metrics.push((
+            "losses/value_loss".into(),
+            get(&mh, "losses/high_value_loss") + get(&ml, "losses/low_value_loss"),
+        ));
+        metrics.extend(mh.into_iter().filter(|(k, _)| k != "losses/loss"));
+        metrics.extend(ml.into_iter().filter(|(k, _)| k != "losses/loss"));
+        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
+        metrics.push(("losses/grad_norm".into(), gn));
+        metrics.extend(option_metrics(&buf.prev, &buf.option, m));
+        self.core.track.updates += 1;
+        Ok(metrics)
+    }
+
+    fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {
+        let (options, raw, ..) = self.policy_step(obs, rng, deterministic);
+        self.core.eval_step(&options, &raw)
+    }
+}

@@ -1,0 +1,43 @@
+//! The option-continuation distribution `pi_hat(o | s, o_prev)` (reference.md §2.0 and
+//! "Decisions"): keep the previous option unless it terminates, then pick from a master policy.
+
+use burn::tensor::{Device, Tensor, TensorData};
+
+/// `pi_hat(. | s, o_prev)`, `[B, M]`, from the master policy's probabilities `master [B, M]` and
+/// the terminations `beta [B, M]` (`beta[b, o] = beta_o(s_b)`); `prev[b] = M` marks an episode
+/// start, where `pi_hat = master`. Otherwise, by default (exact, sums to 1):
+///
+/// `pi_hat(o) = (1 - beta_{o_prev}(s)) 1[o = o_prev] + beta_{o_prev}(s) master(o)`
+///
+/// `dac_compat` reproduces the DAC code's element-wise form `(1 - beta_o) 1[o = o_prev] +
+/// beta_o master(o)`, which does not sum to 1.
+pub fn continuation(
+    master: Tensor<2>,
+    beta: Tensor<2>,
+    prev: &[i64],
+    dac_compat: bool,
+    device: &Device,
+) -> Tensor<2> {
+    let [b, m] = master.dims();
+    let mut onehot = vec![0f32; b * m];
+    let mut start = vec![0f32; b];
+    let mut prev_idx = vec![0i64; b];
+    for (i, &p) in prev.iter().enumerate() {
+        if p as usize >= m {
+            start[i] = 1.0;
+        } else {
+            onehot[i * m + p as usize] = 1.0;
+            prev_idx[i] = p;
+        }
+    }
+    let onehot: Tensor<2> = Tensor::from_data(TensorData::new(onehot, [b, m]), device);
+    let start: Tensor<2> = Tensor::from_data(TensorData::new(start, [b, 1]), device);
+    let beta_used = if dac_compat {
+        beta
+    } else {
+        let idx = Tensor::from_data(TensorData::new(prev_idx, [b, 1]), device);
+        beta.gather(1, idx).expand([b, m]) // beta_{o_prev}(s) in every column
+    };
+    let keep = (beta_used.clone().neg() + 1.0) * onehot + beta_used * master.clone();
+    start.clone() * master + (start.neg() + 1.0) * keep
+}

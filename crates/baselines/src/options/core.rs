@@ -1,0 +1,156 @@
+//! The state every option agent carries: the network and its inference copy, Adam, the
+//! settings, the per-env previous option and the rollout buffer, with the `Agent` methods that
+//! do not depend on the algorithm.
+
+use super::{OptionNet, OptionsConfig, Rollout, Track, box_space};
+use burn::module::Module;
+use burn::tensor::Device;
+use sa_core::Space;
+use sa_core::rng::Rng;
+use sa_ppo::{
+    Adam, AgentState, Outcome, PpoConfig, check_snapshot, env_actions, load_snapshot, snapshot,
+};
+
+pub struct Core {
+    pub net: Option<OptionNet>,
+    pub actor: Option<OptionNet>,
+    pub adam: Adam,
+    pub opt: OptionsConfig,
+    pub ppo: PpoConfig,
+    pub obs_dim: usize,
+    pub action_space: Space,
+    /// The autodiff training device.
+    pub device: Device,
+    pub track: Track,
+    pub buf: Rollout,
+}
+
+impl Core {
+    pub fn new(
+        obs_dim: usize,
+        action_space: Space,
+        opt: OptionsConfig,
+        ppo: PpoConfig,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Self {
+        let device = device.clone().autodiff();
+        let a = box_space(&action_space).dim();
+        let net = OptionNet::new(obs_dim, a, opt.num_options, &opt.hidden, rng, &device);
+        Self {
+            net: Some(net),
+            actor: None,
+            adam: Adam::new(ppo.adam()),
+            track: Track::new(opt.num_options, ppo.num_envs),
+            opt,
+            ppo,
+            obs_dim,
+            action_space,
+            device,
+            buf: Rollout::default(),
+        }
+    }
+
+    pub fn m(&self) -> usize {
+        self.opt.num_options
+    }
+
+    pub fn net(&self) -> &OptionNet {
+        self.net
+            .as_ref()
+            .expect("option agent: network present between updates")
+    }
+
+    /// The inference (`valid()`) copy the rollout acts with, made once per update.
+    pub fn actor(&mut self) -> OptionNet {
+        if self.actor.is_none() {
+            self.actor = Some(self.net().valid());
+        }
+        self.actor.clone().expect("actor just set")
+    }
+
+    /// Store one step's observations, options and raw actions (the previous options too) and
+    /// make the options current; returns the env actions.
+    pub fn push_step(&mut self, obs: &[f32], options: &[usize], raw: &[f32]) -> Vec<f64> {
+        for (i, &o) in options.iter().enumerate() {
+            self.buf.prev.push(self.track.prev[i] as i64);
+            self.buf.option.push(o as i64);
+            self.track.prev[i] = o;
+        }
+        self.buf.obs.extend_from_slice(obs);
+        self.buf.action.extend_from_slice(raw);
+        env_actions(raw, &self.action_space, self.ppo.action_scaling)
+    }
+
+    /// Evaluation: make the options current (nothing stored); returns the env actions.
+    pub fn eval_step(&mut self, options: &[usize], raw: &[f32]) -> Vec<f64> {
+        for (i, &o) in options.iter().enumerate() {
+            self.track.prev[i] = o;
+        }
+        env_actions(raw, &self.action_space, self.ppo.action_scaling)
+    }
+
+    pub fn rollout_full(&self) -> bool {
+        self.buf.steps >= self.ppo.rollout_length
+    }
+
+    /// Store an outcome; an ended episode's previous option becomes "start".
+    pub fn record(&mut self, o: &Outcome) {
+        for i in self.buf.record(o, &self.ppo) {
+            self.episode_end(i);
+        }
+    }
+
+    pub fn episode_end(&mut self, env_index: usize) {
+        let m = self.m();
+        if let Some(p) = self.track.prev.get_mut(env_index) {
+            *p = m;
+        }
+    }
+
+    pub fn state(&self) -> AgentState {
+        AgentState {
+            params: snapshot(self.net()),
+            adam: self.adam.state(),
+            extra: serde_json::to_value(&self.track).unwrap_or_default(),
+        }
+    }
+
+    /// Check first, so that a mismatched state leaves the agent as it was.
+    pub fn load_state(&mut self, state: &AgentState, algo: &str) -> Result<(), String> {
+        check_snapshot(self.net(), &state.params).map_err(|e| e.to_string())?;
+        let track: Track = serde_json::from_value(state.extra.clone())
+            .map_err(|e| format!("{algo} agent state: {e}"))?;
+        let net = self.net.take().expect("network present");
+        self.net = Some(load_snapshot(net, &state.params).map_err(|e| e.to_string())?);
+        self.track = track;
+        self.adam = Adam::from_state(self.ppo.adam(), state.adam.clone());
+        self.actor = None;
+        Ok(())
+    }
+}
+
+/// The `Agent` methods an option agent hands to its [`Core`] unchanged.
+macro_rules! delegate_to_core {
+    ($algo:literal) => {
+        fn algo(&self) -> &'static str {
+            $algo
+        }
+        fn record(&mut self, o: &sa_ppo::Outcome) {
+            self.core.record(o);
+        }
+        fn rollout_full(&self) -> bool {
+            self.core.rollout_full()
+        }
+        fn episode_end(&mut self, env_index: usize) {
+            self.core.episode_end(env_index);
+        }
+        fn state(&self) -> sa_ppo::AgentState {
+            self.core.state()
+        }
+        fn load_state(&mut self, state: &sa_ppo::AgentState) -> Result<(), String> {
+            self.core.load_state(state, $algo)
+        }
+    };
+}
+pub(crate) use delegate_to_core;

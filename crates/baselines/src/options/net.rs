@@ -1,0 +1,241 @@
+//! The shared option network of the DAC code base, `OptionGaussianActorCriticNet`
+//! (reference.md §2.0): a master policy `pi_Omega(o|s)`, one critic body with a `Q_Omega(s, .)`
+//! head and a `U(s, .)` head (M + 1 entries, AHP only), and per option its own policy MLP with
+//! a `tanh` mean, its own state-independent `std = softplus(param)` and its own termination MLP
+//! `beta_o(s) = sigmoid(.)`. All bodies are `FCBody(S -> 64 -> 64, tanh)`, orthogonal init, output
+//! layers scaled by 1e-3.
+//!
+//! The M option MLPs are separate networks, stored stacked (`[M, in, out]` weights) so that all
+//! M run in one batched matmul per layer instead of M small ones.
+
+use burn::module::{Module, Param};
+use burn::nn::Linear;
+use burn::tensor::activation::{log_softmax, sigmoid, softplus};
+use burn::tensor::{Device, Int, Tensor, TensorData};
+use sa_core::nn::{Activation, Init, Mlp, linear, orthogonal};
+use sa_core::rng::Rng;
+
+/// `ln(sqrt(2 pi))`.
+const LN_SQRT_2PI: f32 = 0.918_938_5;
+
+/// M separate MLPs with the same shape, evaluated together: `[B, in] -> [M, B, out]`, tanh
+/// after every layer (DAC's `FCBody`).
+#[derive(Module, Debug)]
+pub struct StackedMlp {
+    pub weights: Vec<Param<Tensor<3>>>,
+    pub biases: Vec<Param<Tensor<3>>>,
+    #[module(skip)]
+    pub tanh_last: bool,
+}
+
+impl StackedMlp {
+    /// `sizes = [d_in, h1, ...]`; every layer orthogonal with `gain` (the last with `last_gain`).
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        m: usize,
+        sizes: &[usize],
+        gain: f64,
+        last_gain: f64,
+        tanh_last: bool,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Self {
+        let (mut weights, mut biases) = (Vec::new(), Vec::new());
+        let layers = sizes.len() - 1;
+        for (l, w) in sizes.windows(2).enumerate() {
+            let (d_in, d_out) = (w[0], w[1]);
+            let g = if l + 1 == layers { last_gain } else { gain };
+            let mut data = vec![0f32; m * d_in * d_out];
+            for o in 0..m {
+                // PyTorch's orthogonal_ on the [out, in] weight, stored as [in, out].
+                let wt = orthogonal(d_out, d_in, rng);
+                for r in 0..d_out {
+                    for c in 0..d_in {
+                        data[o * d_in * d_out + c * d_out + r] = (g * wt[r * d_in + c]) as f32;
+                    }
+                }
+            }
+            weights.push(Param::from_data(
+                TensorData::new(data, [m, d_in, d_out]),
+                device,
+            ));
+            biases.push(Param::from_data(
+                TensorData::new(vec![0f32; m * d_out], [m, 1, d_out]),
+                device,
+            ));
+        }
+        Self {
+            weights,
+            biases,
+            tanh_last,
+        }
+    }
+
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<3> {
+        let m = self.weights[0].shape()[0];
+        let mut h: Tensor<3> = x.unsqueeze_dim::<3>(0).repeat_dim(0, m);
+        let n = self.weights.len();
+        for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
+            h = h.matmul(w.val()) + b.val();
+            if l + 1 < n || self.tanh_last {
+                h = h.tanh();
+            }
+        }
+        h
+    }
+}
+
+/// The option network.
+#[derive(Module, Debug)]
+pub struct OptionNet {
+    pub master_body: Mlp,
+    pub master_out: Linear,
+    pub critic_body: Mlp,
+    pub q_out: Linear,
+    pub u_out: Linear,
+    /// Per option: body + mean head (`[M, B, A]` before tanh).
+    pub pi: StackedMlp,
+    /// Per option `std = softplus(std_param)`, `[M, A]`, zeros at init (std 0.693).
+    pub std_param: Param<Tensor<2>>,
+    /// Per option: body + termination head (`[M, B, 1]` before sigmoid).
+    pub beta: StackedMlp,
+}
+
+/// Everything the algorithms read from one forward pass over `B` states.
+pub struct OptionOut {
+    /// `log pi_Omega(. | s)`, `[B, M]`.
+    pub log_master: Tensor<2>,
+    /// `Q_Omega(s, .)`, `[B, M]`.
+    pub q: Tensor<2>,
+    /// `U(s, .)`, `[B, M + 1]` (the last entry: the value at an episode start).
+    pub u: Tensor<2>,
+    /// Option means, `[B, M, A]`.
+    pub mean: Tensor<3>,
+    /// Option stds, `[M, A]`.
+    pub std: Tensor<2>,
+    /// `beta_o(s)`, `[B, M]`.
+    pub beta: Tensor<2>,
+}
+
+impl OptionNet {
+    pub fn new(
+        obs_dim: usize,
+        action_dim: usize,
+        num_options: usize,
+        hidden: &[usize],
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Self {
+        let (m, hidden_init, out_init) = (
+            num_options,
+            Init::Orthogonal { gain: 1.0 },
+            Init::Orthogonal { gain: 1e-3 },
+        );
+        let mut sizes = vec![obs_dim];
+        sizes.extend(hidden);
+        let h = *sizes.last().unwrap_or(&obs_dim);
+        let master_body = Mlp::new(&sizes, Activation::Tanh, hidden_init, rng, device);
+        let master_out = linear(h, m, out_init, rng, device);
+        let critic_body = Mlp::new(&sizes, Activation::Tanh, hidden_init, rng, device);
+        let q_out = linear(h, m, out_init, rng, device);
+        let u_out = linear(h, m + 1, out_init, rng, device);
+        let mut head = sizes.clone();
+        head.push(action_dim);
+        let pi = StackedMlp::new(m, &head, 1.0, 1e-3, false, rng, device);
+        let std_param = Param::from_data(
+            TensorData::new(vec![0f32; m * action_dim], [m, action_dim]),
+            device,
+        );
+        let mut beta_sizes = sizes;
+        beta_sizes.push(1);
+        let beta = StackedMlp::new(m, &beta_sizes, 1.0, 1e-3, false, rng, device);
+        Self {
+            master_body,
+            master_out,
+            critic_body,
+            q_out,
+            u_out,
+            pi,
+            std_param,
+            beta,
+        }
+    }
+
+    pub fn num_options(&self) -> usize {
+        self.q_out.weight.shape()[1]
+    }
+
+    pub fn forward(&self, obs: Tensor<2>) -> OptionOut {
+        let [b, _] = obs.dims();
+        let m = self.num_options();
+        let log_master = log_softmax(
+            self.master_out
+                .forward(self.master_body.forward(obs.clone())),
+            1,
+        );
+        let c = self.critic_body.forward(obs.clone());
+        let q = self.q_out.forward(c.clone());
+        let u = self.u_out.forward(c);
+        let mean = self.pi.forward(obs.clone()).tanh().swap_dims(0, 1); // [B, M, A]
+        let std = softplus(self.std_param.val(), 1.0);
+        let beta = sigmoid(self.beta.forward(obs))
+            .reshape([m, b])
+            .swap_dims(0, 1);
+        OptionOut {
+            log_master,
+            q,
+            u,
+            mean,
+            std,
+            beta,
+        }
+    }
+}
+
+impl OptionOut {
+    pub fn batch(&self) -> usize {
+        self.q.dims()[0]
+    }
+
+    /// `log pi_o(a | s)` of `actions [B, A]` under every option: `[B, M]` (exact densities,
+    /// summed over action dimensions).
+    pub fn log_pi_all(&self, actions: Tensor<2>) -> Tensor<2> {
+        let [b, m, a] = self.mean.dims();
+        let std = self.std.clone().unsqueeze_dim::<3>(0).expand([b, m, a]);
+        let z = (actions.unsqueeze_dim::<3>(1).expand([b, m, a]) - self.mean.clone()) / std.clone();
+        (z.square().mul_scalar(-0.5) - std.log() - LN_SQRT_2PI)
+            .sum_dim(2)
+            .reshape([b, m])
+    }
+
+    /// `log pi_{o_t}(a_t | s_t)` at the given options: `[B]`.
+    pub fn log_pi(&self, actions: Tensor<2>, options: Tensor<1, Int>) -> Tensor<1> {
+        let b = self.batch();
+        self.log_pi_all(actions)
+            .gather(1, options.reshape([b, 1]))
+            .reshape([b])
+    }
+
+    /// Entropy of each option's Gaussian (state-independent std): `[M]`.
+    pub fn entropy_per_option(&self) -> Tensor<1> {
+        let [m, _] = self.std.dims();
+        (self.std.clone().log() + (0.5 + LN_SQRT_2PI))
+            .sum_dim(1)
+            .reshape([m])
+    }
+
+    /// The mean `[B, A]` of the given options.
+    pub fn mean_of(&self, options: Tensor<1, Int>) -> Tensor<2> {
+        let [b, _, a] = self.mean.dims();
+        self.mean
+            .clone()
+            .gather(1, options.reshape([b, 1, 1]).expand([b, 1, a]))
+            .reshape([b, a])
+    }
+}
+
+/// Rows of a `[B, K]` tensor at per-row column indices: `[B]`.
+pub fn pick(t: Tensor<2>, idx: Tensor<1, Int>) -> Tensor<1> {
+    let [b, _] = t.dims();
+    t.gather(1, idx.reshape([b, 1])).reshape([b])
+}

@@ -1,0 +1,264 @@
+//! PPOC (reference.md §2.4; DAC's `PPOC_agent.py`): option-critic with PPO inside the
+//! options. Options come from `pi_hat(. | s, o_prev)`; the critic is `Q_Omega(s, o)`. Per
+//! minibatch the loss is the sum of the intra-option PPO clip objective, the termination
+//! gradient with the regulariser xi, the critic's squared error, and the master policy's plain
+//! policy gradient with an entropy bonus.
+
+use crate::options::{
+    Core, OptionNet, OptionsConfig, continuation, delegate_to_core, next_values, option_metrics,
+    pick, sample_actions, sample_options, stored_log,
+};
+use burn::tensor::{Device, Tensor};
+use sa_core::Space;
+use sa_core::nn::{tensor2, to_vec};
+use sa_core::rng::Rng;
+use sa_ppo::util::{MeanMetrics, bootstrap_states, float1, float2, int1};
+use sa_ppo::{
+    Agent, GaeInput, Metrics, PpoConfig, UpdateError, ValueTarget, clipped_surrogate, gae,
+    minibatches, normalize,
+};
+
+/// What PPOC stores per step besides the shared rollout.
+#[derive(Default)]
+struct Stored {
+    /// `log pi_{o_t}(a_t | s_t)` (`log(p + 1e-5)` under `dac_compat`).
+    log_pi: Vec<f32>,
+    /// `Q_Omega(s_t, o_t)`.
+    q_o: Vec<f32>,
+}
+
+/// The PPOC agent.
+pub struct PpocAgent {
+    core: Core,
+    stored: Stored,
+}
+
+impl PpocAgent {
+    pub fn new(
+        obs_dim: usize,
+        action_space: Space,
+        opt: OptionsConfig,
+        ppo: PpoConfig,
+        rng: &mut Rng,
+        device: &Device,
+    ) -> Self {
+        Self {
+            core: Core::new(obs_dim, action_space, opt, ppo, rng, device),
+            stored: Stored::default(),
+        }
+    }
+
+    pub fn net(&self) -> &OptionNet {
+        self.core.net()
+    }
+
+    /// Returns (options, raw actions, `log pi_o(a)`, `Q(s, o)`).
+    fn policy_step(
+        &mut self,
+        obs: &[f32],
+        rng: &mut Rng,
+        deterministic: bool,
+    ) -> (Vec<usize>, Vec<f32>, Vec<f32>, Vec<f32>) {
+        let (s, m) = (self.core.obs_dim, self.core.m());
+        let n = obs.len() / s;
+        self.core.track.ensure(m, n);
+        let prev = self.core.track.prev_i64();
+        let compat = self.core.opt.dac_compat;
+        let actor = self.core.actor();
+        let dev = actor.q_out.weight.val().device();
+        let out = actor.forward(tensor2(obs.to_vec(), n, s, &dev));
+        let pi_hat = continuation(
+            out.log_master.clone().exp(),
+            out.beta.clone(),
+            &prev,
+            compat,
+            &dev,
+        );
+        let options = sample_options(&to_vec(pi_hat), m, rng, deterministic);
+        let o_t = int1(options.iter().map(|o| *o as i64).collect(), &dev);
+        let raw = sample_actions(
+            &to_vec(out.mean_of(o_t.clone())),
+            &to_vec(out.std.clone()),
+            &options,
+            rng,
+            deterministic,
+        );
+        let aw = raw.len() / n.max(1);
+        let log_pi = to_vec(out.log_pi(float2(raw.clone(), aw, &dev), o_t.clone()));
+        let q_o = to_vec(pick(out.q, o_t));
+        (options, raw, log_pi, q_o)
+    }
+}
+
+impl Agent for PpocAgent {
+    delegate_to_core!("ppoc");
+
+    fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f64> {
+        let compat = self.core.opt.dac_compat;
+        let (options, raw, log_pi, q_o) = self.policy_step(obs, rng, false);
+        self.stored
+            .log_pi
+            .extend(log_pi.into_iter().map(|l| stored_log(l, compat)));
+        self.stored.q_o.extend(q_o);
+        self.core.push_step(obs, &options, &raw)
+    }
+
+    fn update(&mut self, next_obs: &[f32], rng: &mut Rng) -> Result<Metrics, UpdateError> {
+        let buf = std::mem::take(&mut self.core.buf);
+        let st = std::mem::take(&mut self.stored);
+        let (s, m) = (self.core.obs_dim, self.core.m());
+        let n = self.core.track.prev.len();
+        let len = buf.reward.len();
+        let aw = buf.action.len() / len.max(1);
+        let actor = self.core.actor();
+        let (ppo, opt) = (self.core.ppo.clone(), self.core.opt.clone());
+
+        // Bootstrap Q(s', o') with a fresh o' ~ pi_hat(. | s', o_t); GAE (§1.4) on Q(s_t, o_t).
+        let (boot_obs, boot_at) = bootstrap_states(
+            &buf.final_obs,
+            &buf.terminated,
+            &buf.truncated,
+            next_obs,
+            n,
+            s,
+        );
+        let boot = if boot_at.is_empty() {
+            Vec::new()
+        } else {
+            let dev = actor.q_out.weight.val().device();
+            let out = actor.forward(float2(boot_obs, s, &dev));
+            let prev: Vec<i64> = boot_at.iter().map(|i| buf.option[*i]).collect();
+            let pi_hat = continuation(out.log_master.exp(), out.beta, &prev, opt.dac_compat, &dev);
+            let fresh = sample_options(&to_vec(pi_hat), m, rng, false);
+            to_vec(pick(
+                out.q,
+                int1(fresh.iter().map(|o| *o as i64).collect(), &dev),
+            ))
+        };
+        let (terminated, done) = buf.flags(&ppo);
+        let out = gae(&GaeInput {
+            num_envs: n,
+            rewards: &buf.reward,
+            values: &st.q_o,
+            next_values: &next_values(&st.q_o, n, &boot_at, &boot),
+            terminated: &terminated,
+            done: &done,
+            gamma: ppo.gamma as f32,
+            lambda: ppo.gae_lambda as f32,
+        });
+        let mut adv = out.advantages;
+        if ppo.normalize_advantages {
+            normalize(&mut adv);
+        }
+        let returns = match ppo.value_target {
+            ValueTarget::LambdaReturn => out.lambda_returns,
+            ValueTarget::DiscountedReturn => out.discounted_returns,
+        };
+
+        let d = &self.core.device.clone();
+        let obs_t = float2(buf.obs, s, d);
+        let act_t = float2(buf.action, aw, d);
+        let opt_t = int1(buf.option.clone(), d);
+        // o_{t-1} as an index (0 at starts, where the termination term is masked out).
+        let not_start: Vec<f32> = buf
+            .prev
+            .iter()
+            .map(|p| if (*p as usize) < m { 1.0 } else { 0.0 })
+            .collect();
+        let prev_t = int1(
+            buf.prev
+                .iter()
+                .map(|p| if (*p as usize) < m { *p } else { 0 })
+                .collect(),
+            d,
+        );
+        let not_start_t = float1(not_start, d);
+        let (old_t, adv_t, ret_t) = (float1(st.log_pi, d), float1(adv, d), float1(returns, d));
+        let mut net = self.core.net.take().expect("network present");
+        let mut stats = MeanMetrics::default();
+        let mut grad_norms = Vec::new();
+        let update = self.core.track.updates;
+        let mut failure = None;
+        'epochs: for epoch in 0..ppo.epochs {
+            for idx in minibatches(rng, len, ppo.minibatch_size) {
+                let ix = int1(idx.iter().map(|i| *i as i64).collect(), d);
+                let sel = |t: &Tensor<1>| t.clone().select(0, ix.clone());
+                let o_t = opt_t.clone().select(0, ix.clone());
+                let o_prev = prev_t.clone().select(0, ix.clone());
+                let out = net.forward(obs_t.clone().select(0, ix.clone()));
+                let adv = sel(&adv_t);
+
+                // 1. Intra-option PPO clip on pi_{o_t}(a_t | s_t).
+                let log_pi = out.log_pi(act_t.clone().select(0, ix.clone()), o_t.clone());
+                let log_pi = if opt.dac_compat {
+                    (log_pi.exp() + 1e-5).log()
+                } else {
+                    log_pi
+                };
+                let pg = clipped_surrogate(log_pi, sel(&old_t), adv.clone(), ppo.clip);
+                // 2. Termination: beta_{o_{t-1}}(s_t) [Q(s_t, o_{t-1}) - V(s_t) + xi], bracket detached,
+                //    V(s_t) = sum_o pi_Omega(o | s_t) Q(s_t, o).
+                let master = out.log_master.clone().exp();
+                let b = idx.len();
+                let v = (master.clone() * out.q.clone()).sum_dim(1).reshape([b]);
+                let adv_beta = (pick(out.q.clone(), o_prev.clone()) - v + opt.xi).detach();
+                let termination =
+                    (pick(out.beta.clone(), o_prev) * adv_beta * sel(&not_start_t)).mean();
+                // 3. Critic 1/2 (Q(s_t, o_t) - R_t)^2.
+                let value = (pick(out.q.clone(), o_t.clone()) - sel(&ret_t))
+                    .square()
+                    .mean()
+                    .mul_scalar(0.5);
+                // 4. Master policy: plain policy gradient with A_t on every step, entropy bonus.
+                let master_pg = (pick(out.log_master.clone(), o_t) * adv).mean().neg();
+                let master_entropy = (master * out.log_master).sum_dim(1).neg().mean();
+                let loss = pg.loss.clone()
+                    + termination.clone()
+                    + value.clone().mul_scalar(ppo.value_coef)
+                    + master_pg.clone()
+                    - master_entropy.clone().mul_scalar(opt.ppoc_entropy_coef);
+                let (next, grad_norm) = self.core.adam.step(net, loss.backward());
+                net = next;
+                stats.add(vec![
+                    ("losses/loss", loss.detach()),
+                    ("losses/policy_loss", pg.loss.detach()),
+                    ("losses/termination_loss", termination.detach()),
+                    ("losses/value_loss", value.detach()),
+                    ("losses/master_policy_loss", master_pg.detach()),
+                    ("losses/option_entropy", master_entropy.detach()),
+                    ("losses/approx_kl", pg.approx_kl),
+                    ("losses/clipfrac", pg.clipfrac),
+                ]);
+                grad_norms.push(grad_norm);
+                if !grad_norm.is_finite() {
+                    failure = Some(UpdateError::NonFinite {
+                        update,
+                        epoch,
+                        value: grad_norm,
+                    });
+                    break 'epochs;
+                }
+            }
+            if let Err(e) = stats.check(update, epoch) {
+                failure = Some(e);
+                break;
+            }
+        }
+        self.core.net = Some(net);
+        if let Some(e) = failure {
+            return Err(e);
+        }
+        self.core.actor = None;
+        let mut metrics = stats.into_metrics(update, ppo.epochs)?;
+        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
+        metrics.push(("losses/grad_norm".into(), gn));
+        metrics.extend(option_metrics(&buf.prev, &buf.option, m));
+        self.core.track.updates += 1;
+        Ok(metrics)
+    }
+
+    fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {
+        let (options, raw, ..) = self.policy_step(obs, rng, deterministic);
+        self.core.eval_step(&options, &raw)
+    }
+}
