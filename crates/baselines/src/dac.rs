@@ -11,8 +11,8 @@
 //! bootstrapped from `v_bar` (before it, the two were swapped; [`dac_targets`] guards this).
 
 use crate::options::{
-    Core, OptionNet, OptionsConfig, continuation, delegate_to_core, next_values, option_metrics,
-    pick, sample_actions, sample_options, stored_log,
+    Core, OptionNet, OptionsConfig, continuation, delegate_to_core, log_pi_all, next_values,
+    option_metrics, pick, sample_actions, sample_options, stored_log,
 };
 use burn::tensor::{Device, Tensor};
 use sa_core::Space;
@@ -276,13 +276,14 @@ impl Agent for DacAgent {
                     let ix = int1(idx.iter().map(|i| *i as i64).collect(), d);
                     let obs = obs_t.clone().select(0, ix.clone());
                     let o_t = opt_t.clone().select(0, ix.clone());
-                    let out = net.forward(obs);
+                    // Each MDP evaluates only the parts of the network its loss reads.
                     let loss = if phase_high {
                         // High MDP: PPO on pi_hat(o_t | s_t, o_{t-1}) with A^hat, entropy of pi_hat,
                         // value sum_o pi_hat_old(o) Q(s_t, o) against R^hat.
+                        let q = net.q(obs.clone());
                         let pi_hat = continuation(
-                            out.log_master.clone().exp(),
-                            out.beta.clone(),
+                            net.log_master(obs.clone()).exp(),
+                            net.betas(obs),
                             &prev_mb,
                             compat,
                             d,
@@ -300,7 +301,7 @@ impl Agent for DacAgent {
                         };
                         let entropy = (pi_hat * logs).sum_dim(1).neg().mean();
                         let b = idx.len();
-                        let v_hat = (pi_hat_old.clone().select(0, ix.clone()) * out.q)
+                        let v_hat = (pi_hat_old.clone().select(0, ix.clone()) * q)
                             .sum_dim(1)
                             .reshape([b]);
                         let value = (v_hat - ret_hat.clone().select(0, ix))
@@ -321,7 +322,14 @@ impl Agent for DacAgent {
                     } else {
                         // Low MDP: PPO on pi_{o_t}(a_t | s_t) with A^bar, no entropy, value
                         // Q(s_t, o_t) against R^bar.
-                        let log_pi = out.log_pi(act_t.clone().select(0, ix.clone()), o_t.clone());
+                        let log_pi = pick(
+                            log_pi_all(
+                                net.means(obs.clone()),
+                                net.std(),
+                                act_t.clone().select(0, ix.clone()),
+                            ),
+                            o_t.clone(),
+                        );
                         let log_pi = if compat {
                             (log_pi.exp() + 1e-5).log()
                         } else {
@@ -333,7 +341,7 @@ impl Agent for DacAgent {
                             adv_bar.clone().select(0, ix.clone()),
                             ppo.clip,
                         );
-                        let v_bar = pick(out.q, o_t);
+                        let v_bar = pick(net.q(obs), o_t);
                         let value = (v_bar - ret_bar.clone().select(0, ix))
                             .square()
                             .mean()

@@ -9,7 +9,7 @@ mod net;
 pub use continuation::continuation;
 pub use core::Core;
 pub(crate) use core::delegate_to_core;
-pub use net::{OptionNet, OptionOut, StackedMlp, pick};
+pub use net::{OptionNet, OptionOut, StackedMlp, log_pi_all, pick};
 
 use sa_core::distributions::DiagGaussian;
 use sa_core::rng::Rng;

@@ -165,22 +165,43 @@ impl OptionNet {
         self.q_out.weight.shape()[1]
     }
 
-    pub fn forward(&self, obs: Tensor<2>) -> OptionOut {
+    /// `log pi_Omega(. | s)`, `[B, M]`.
+    pub fn log_master(&self, obs: Tensor<2>) -> Tensor<2> {
+        log_softmax(self.master_out.forward(self.master_body.forward(obs)), 1)
+    }
+
+    /// `Q_Omega(s, .)`, `[B, M]`.
+    pub fn q(&self, obs: Tensor<2>) -> Tensor<2> {
+        self.q_out.forward(self.critic_body.forward(obs))
+    }
+
+    /// Option means `[B, M, A]`.
+    pub fn means(&self, obs: Tensor<2>) -> Tensor<3> {
+        self.pi.forward(obs).tanh().swap_dims(0, 1)
+    }
+
+    /// Option stds `[M, A]`.
+    pub fn std(&self) -> Tensor<2> {
+        softplus(self.std_param.val(), 1.0)
+    }
+
+    /// `beta_o(s)`, `[B, M]`.
+    pub fn betas(&self, obs: Tensor<2>) -> Tensor<2> {
         let [b, _] = obs.dims();
-        let m = self.num_options();
-        let log_master = log_softmax(
-            self.master_out
-                .forward(self.master_body.forward(obs.clone())),
-            1,
-        );
+        sigmoid(self.beta.forward(obs))
+            .reshape([self.num_options(), b])
+            .swap_dims(0, 1)
+    }
+
+    /// Every output (rollouts, and the losses that read most of them).
+    pub fn forward(&self, obs: Tensor<2>) -> OptionOut {
+        let log_master = self.log_master(obs.clone());
         let c = self.critic_body.forward(obs.clone());
         let q = self.q_out.forward(c.clone());
         let u = self.u_out.forward(c);
-        let mean = self.pi.forward(obs.clone()).tanh().swap_dims(0, 1); // [B, M, A]
-        let std = softplus(self.std_param.val(), 1.0);
-        let beta = sigmoid(self.beta.forward(obs))
-            .reshape([m, b])
-            .swap_dims(0, 1);
+        let mean = self.means(obs.clone());
+        let std = self.std();
+        let beta = self.betas(obs);
         OptionOut {
             log_master,
             q,
@@ -200,20 +221,12 @@ impl OptionOut {
     /// `log pi_o(a | s)` of `actions [B, A]` under every option: `[B, M]` (exact densities,
     /// summed over action dimensions).
     pub fn log_pi_all(&self, actions: Tensor<2>) -> Tensor<2> {
-        let [b, m, a] = self.mean.dims();
-        let std = self.std.clone().unsqueeze_dim::<3>(0).expand([b, m, a]);
-        let z = (actions.unsqueeze_dim::<3>(1).expand([b, m, a]) - self.mean.clone()) / std.clone();
-        (z.square().mul_scalar(-0.5) - std.log() - LN_SQRT_2PI)
-            .sum_dim(2)
-            .reshape([b, m])
+        log_pi_all(self.mean.clone(), self.std.clone(), actions)
     }
 
     /// `log pi_{o_t}(a_t | s_t)` at the given options: `[B]`.
     pub fn log_pi(&self, actions: Tensor<2>, options: Tensor<1, Int>) -> Tensor<1> {
-        let b = self.batch();
-        self.log_pi_all(actions)
-            .gather(1, options.reshape([b, 1]))
-            .reshape([b])
+        pick(self.log_pi_all(actions), options)
     }
 
     /// Entropy of each option's Gaussian (state-independent std): `[M]`.
@@ -232,6 +245,17 @@ impl OptionOut {
             .gather(1, options.reshape([b, 1, 1]).expand([b, 1, a]))
             .reshape([b, a])
     }
+}
+
+/// `log pi_o(a | s)` of `actions [B, A]` under every option, from the option means `[B, M, A]`
+/// and stds `[M, A]`: `[B, M]`.
+pub fn log_pi_all(mean: Tensor<3>, std: Tensor<2>, actions: Tensor<2>) -> Tensor<2> {
+    let [b, m, a] = mean.dims();
+    let std = std.unsqueeze_dim::<3>(0).expand([b, m, a]);
+    let z = (actions.unsqueeze_dim::<3>(1).expand([b, m, a]) - mean) / std.clone();
+    (z.square().mul_scalar(-0.5) - std.log() - LN_SQRT_2PI)
+        .sum_dim(2)
+        .reshape([b, m])
 }
 
 /// Rows of a `[B, K]` tensor at per-row column indices: `[B]`.
