@@ -352,8 +352,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
     );
     let sa_desc = match &args.sa_bin {
         Some(_) => format!("`{}` (given by --sa-bin)", sa.display()),
-        None => "built by `cargo build -p sa-experiments --bin sa` (the optimised dev profile)"
-            .to_owned(),
+        None => format!(
+            "built by `cargo build -p sa-experiments --bin sa{}` (the optimised dev profile)",
+            if args.mujoco {
+                " --features mujoco"
+            } else {
+                ""
+            }
+        ),
     };
     let mut markdown = render_markdown(&machine, &command, &run_command, &sa_desc, &rows, &results);
     if !speed_md.is_empty() {

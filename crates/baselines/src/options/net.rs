@@ -72,8 +72,8 @@ impl StackedMlp {
     }
 
     pub fn forward(&self, x: Tensor<2>) -> Tensor<3> {
-        let m = self.weights[0].shape()[0];
-        let mut h: Tensor<3> = x.unsqueeze_dim::<3>(0).repeat_dim(0, m);
+        // [1, B, in] against [M, in, out]: burn broadcasts the batch dimension of size 1.
+        let mut h: Tensor<3> = x.unsqueeze_dim::<3>(0);
         let n = self.weights.len();
         for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
             h = h.matmul(w.val()) + b.val();
