@@ -135,7 +135,7 @@ impl ActionDecoder {
             Some(p) => {
                 let a = p.shape()[0];
                 let std = softplus(p.val(), 1.0).reshape([1, a]);
-                ActionDist::Gaussian(DiagGaussianTensor::new(out.tanh(), std))
+                ActionDist::Gaussian(DiagGaussianTensor::new(sa_core::nn::tanh(out), std))
             }
             None => ActionDist::Categorical(CategoricalTensor::from_logits(out)),
         }

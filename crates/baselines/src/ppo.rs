@@ -107,7 +107,7 @@ impl ActorCritic {
             Some(p) => {
                 let a = p.shape()[0];
                 let std = softplus(p.val(), 1.0).reshape([1, a]);
-                Dist::Gaussian(DiagGaussianTensor::new(out.tanh(), std))
+                Dist::Gaussian(DiagGaussianTensor::new(sa_core::nn::tanh(out), std))
             }
             None => Dist::Categorical(CategoricalTensor::from_logits(out)),
         }

@@ -78,7 +78,7 @@ impl StackedMlp {
         for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
             h = h.matmul(w.val()) + b.val();
             if l + 1 < n || self.tanh_last {
-                h = h.tanh();
+                h = sa_core::nn::tanh(h);
             }
         }
         h
@@ -177,7 +177,7 @@ impl OptionNet {
 
     /// Option means `[B, M, A]`.
     pub fn means(&self, obs: Tensor<2>) -> Tensor<3> {
-        self.pi.forward(obs).tanh().swap_dims(0, 1)
+        sa_core::nn::tanh(self.pi.forward(obs)).swap_dims(0, 1)
     }
 
     /// Option stds `[M, A]`.
