@@ -4,7 +4,7 @@
 //! `V(s_t, o_{t-1}) = U(s_t)[o_{t-1}]` (`U(s_t)[M]` at an episode start).
 
 use crate::options::{
-    Core, OptionNet, OptionsConfig, delegate_to_core, next_values, option_metrics, pick,
+    Core, OptionNet, OptionsConfig, advantages_and_returns, delegate_to_core, next_values, pick,
     sample_actions, sample_options,
 };
 use burn::tensor::{Device, Tensor};
@@ -12,10 +12,7 @@ use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
 use sa_core::rng::{Rng, uniform};
 use sa_ppo::util::{MeanMetrics, bootstrap_states, float1, float2, int1};
-use sa_ppo::{
-    Agent, GaeInput, Metrics, PpoConfig, UpdateError, ValueTarget, clipped_surrogate, gae,
-    minibatches, normalize,
-};
+use sa_ppo::{Agent, Metrics, PpoConfig, UpdateError, clipped_surrogate, minibatches};
 
 /// `log p(b, o, a | s, o_prev)` of the augmented action, `[B]`:
 ///
@@ -198,24 +195,13 @@ impl Agent for AhpAgent {
             ))
         };
         let (terminated, done) = buf.flags(&ppo);
-        let out = gae(&GaeInput {
-            num_envs: n,
-            rewards: &buf.reward,
-            values: &st.value,
-            next_values: &next_values(&st.value, n, &boot_at, &boot),
-            terminated: &terminated,
-            done: &done,
-            gamma: ppo.gamma as f32,
-            lambda: ppo.gae_lambda as f32,
-        });
-        let mut adv = out.advantages;
-        if ppo.normalize_advantages {
-            normalize(&mut adv);
-        }
-        let returns = match ppo.value_target {
-            ValueTarget::LambdaReturn => out.lambda_returns,
-            ValueTarget::DiscountedReturn => out.discounted_returns,
-        };
+        let (adv, returns) = advantages_and_returns(
+            n,
+            &buf.reward,
+            (&st.value, &next_values(&st.value, n, &boot_at, &boot)),
+            (&terminated, &done),
+            &ppo,
+        );
 
         let d = &self.core.device.clone();
         let obs_t = float2(buf.obs, s, d);
@@ -277,13 +263,10 @@ impl Agent for AhpAgent {
         if let Some(e) = failure {
             return Err(e);
         }
-        self.core.actor = None;
-        let mut metrics = stats.into_metrics(update, ppo.epochs)?;
-        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
-        metrics.push(("losses/grad_norm".into(), gn));
-        metrics.extend(option_metrics(&buf.prev, &buf.option, m));
-        self.core.track.updates += 1;
-        Ok(metrics)
+        let metrics = stats.into_metrics(update, ppo.epochs)?;
+        Ok(self
+            .core
+            .finish_update(metrics, &grad_norms, &buf.prev, &buf.option))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

@@ -11,18 +11,15 @@
 //! bootstrapped from `v_bar` (before it, the two were swapped; [`dac_targets`] guards this).
 
 use crate::options::{
-    Core, OptionNet, OptionsConfig, continuation, delegate_to_core, log_pi_all, next_values,
-    option_metrics, pick, sample_actions, sample_options, stored_log,
+    Core, OptionNet, OptionsConfig, advantages_and_returns, continuation, delegate_to_core,
+    log_pi_all, next_values, pick, sample_actions, sample_options, stored_log,
 };
 use burn::tensor::{Device, Tensor};
 use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
 use sa_core::rng::{Rng, uniform};
 use sa_ppo::util::{MeanMetrics, bootstrap_states, float1, float2, int1};
-use sa_ppo::{
-    Agent, GaeInput, Metrics, PpoConfig, UpdateError, ValueTarget, clipped_surrogate, gae,
-    minibatches, normalize,
-};
+use sa_ppo::{Agent, Metrics, PpoConfig, UpdateError, clipped_surrogate, minibatches, normalize};
 
 /// Advantages and value targets of both augmented MDPs.
 #[derive(Debug, Clone, PartialEq)]
@@ -46,22 +43,13 @@ pub fn dac_targets(
     done: &[bool],
     ppo: &PpoConfig,
 ) -> DacTargets {
+    // Normalisation is the caller's (the update normalises, the regression test reads raw values).
+    let raw = PpoConfig {
+        normalize_advantages: false,
+        ..ppo.clone()
+    };
     let run = |values: &[f32], next: &[f32]| {
-        let out = gae(&GaeInput {
-            num_envs,
-            rewards,
-            values,
-            next_values: next,
-            terminated,
-            done,
-            gamma: ppo.gamma as f32,
-            lambda: ppo.gae_lambda as f32,
-        });
-        let ret = match ppo.value_target {
-            ValueTarget::LambdaReturn => out.lambda_returns,
-            ValueTarget::DiscountedReturn => out.discounted_returns,
-        };
-        (out.advantages, ret)
+        advantages_and_returns(num_envs, rewards, (values, next), (terminated, done), &raw)
     };
     let (adv_hat, ret_hat) = run(v_hat, next_hat);
     let (adv_bar, ret_bar) = run(v_bar, next_bar);
@@ -379,7 +367,6 @@ impl Agent for DacAgent {
         if let Some(e) = failure {
             return Err(e);
         }
-        self.core.actor = None;
         let mut metrics = Metrics::new();
         let (mh, ml) = (high.into_metrics(update, 0)?, low.into_metrics(update, 0)?);
         let get = |ms: &Metrics, k: &str| {
@@ -402,11 +389,9 @@ impl Agent for DacAgent {
         ));
         metrics.extend(mh.into_iter().filter(|(k, _)| k != "losses/loss"));
         metrics.extend(ml.into_iter().filter(|(k, _)| k != "losses/loss"));
-        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
-        metrics.push(("losses/grad_norm".into(), gn));
-        metrics.extend(option_metrics(&buf.prev, &buf.option, m));
-        self.core.track.updates += 1;
-        Ok(metrics)
+        Ok(self
+            .core
+            .finish_update(metrics, &grad_norms, &buf.prev, &buf.option))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

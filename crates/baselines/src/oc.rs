@@ -5,8 +5,7 @@
 //! iterations (env steps per worker).
 
 use crate::options::{
-    Core, OptionNet, OptionsConfig, continuation, next_values, option_metrics, pick,
-    sample_actions, sample_options,
+    Core, OptionNet, OptionsConfig, continuation, next_values, pick, sample_actions, sample_options,
 };
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -244,12 +243,10 @@ impl Agent for OcAgent {
                 value: grad_norm,
             });
         }
-        self.core.actor = None;
-        let mut metrics = stats.into_metrics(update, 0)?;
-        metrics.push(("losses/grad_norm".into(), grad_norm));
-        metrics.extend(option_metrics(&buf.prev, &buf.option, m));
-        self.core.track.updates += 1;
-        Ok(metrics)
+        let metrics = stats.into_metrics(update, 0)?;
+        Ok(self
+            .core
+            .finish_update(metrics, &[grad_norm], &buf.prev, &buf.option))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

@@ -2,13 +2,14 @@
 //! settings, the per-env previous option and the rollout buffer, with the `Agent` methods that
 //! do not depend on the algorithm.
 
-use super::{OptionNet, OptionsConfig, Rollout, Track, box_space};
+use super::{OptionNet, OptionsConfig, Rollout, Track, box_space, option_metrics};
 use burn::module::Module;
 use burn::tensor::Device;
 use sa_core::Space;
 use sa_core::rng::Rng;
 use sa_ppo::{
-    Adam, AgentState, Outcome, PpoConfig, check_snapshot, env_actions, load_snapshot, snapshot,
+    Adam, AgentState, Metrics, Outcome, PpoConfig, check_snapshot, env_actions, load_snapshot,
+    snapshot,
 };
 
 pub struct Core {
@@ -92,6 +93,23 @@ impl Core {
 
     pub fn rollout_full(&self) -> bool {
         self.buf.steps >= self.ppo.rollout_length
+    }
+
+    /// The end of a successful update: the mean gradient norm and the option usage join the
+    /// loss metrics, the rollout copy of the network is dropped, the update is counted.
+    pub fn finish_update(
+        &mut self,
+        mut metrics: Metrics,
+        grad_norms: &[f64],
+        prev: &[i64],
+        option: &[i64],
+    ) -> Metrics {
+        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
+        metrics.push(("losses/grad_norm".into(), gn));
+        metrics.extend(option_metrics(prev, option, self.m()));
+        self.actor = None;
+        self.track.updates += 1;
+        metrics
     }
 
     /// Store an outcome; an ended episode's previous option becomes "start".

@@ -15,7 +15,7 @@ use sa_core::distributions::DiagGaussian;
 use sa_core::rng::Rng;
 use sa_core::{BoxSpace, Space};
 use sa_ppo::util::sample_classes;
-use sa_ppo::{Outcome, PpoConfig};
+use sa_ppo::{GaeInput, Outcome, PpoConfig, ValueTarget, gae, normalize};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the option baselines (reference.md §2.6; the shared PPO ones are in
@@ -267,4 +267,34 @@ pub fn option_metrics(prev: &[i64], option: &[i64], m: usize) -> Vec<(String, f6
         ));
     }
     out
+}
+
+/// GAE (§1.4) over a rollout: the advantages (normalised if `ppo.normalize_advantages`) and the
+/// value target `ppo.value_target` selects.
+pub fn advantages_and_returns(
+    num_envs: usize,
+    rewards: &[f32],
+    (values, next): (&[f32], &[f32]),
+    (terminated, done): (&[bool], &[bool]),
+    ppo: &PpoConfig,
+) -> (Vec<f32>, Vec<f32>) {
+    let out = gae(&GaeInput {
+        num_envs,
+        rewards,
+        values,
+        next_values: next,
+        terminated,
+        done,
+        gamma: ppo.gamma as f32,
+        lambda: ppo.gae_lambda as f32,
+    });
+    let mut adv = out.advantages;
+    if ppo.normalize_advantages {
+        normalize(&mut adv);
+    }
+    let ret = match ppo.value_target {
+        ValueTarget::LambdaReturn => out.lambda_returns,
+        ValueTarget::DiscountedReturn => out.discounted_returns,
+    };
+    (adv, ret)
 }
