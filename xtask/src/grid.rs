@@ -18,6 +18,10 @@ use crate::runs::{self, RunSpec};
 
 /// Lines of a failed run's log shown on the terminal.
 const LOG_TAIL_LINES: usize = 20;
+/// How often the progress is refreshed.
+const TICK: Duration = Duration::from_millis(1000);
+/// How often a progress line is printed when stderr is not a terminal (logs, CI).
+const LINE_EVERY: Duration = Duration::from_secs(60);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -35,6 +39,8 @@ struct ManifestEntry {
     env: String,
     seed: u64,
     state: RunState,
+    /// Environment steps of the run so far (from its `status.json`, updated while it runs).
+    global_step: u64,
 }
 
 #[derive(Debug, Serialize)]
@@ -94,12 +100,14 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
             } else {
                 RunState::Pending
             };
+            let global_step = runs::status_step(&runs_dir.join(&name)).unwrap_or(0);
             ManifestEntry {
                 name,
                 algo: s.algo.clone(),
                 env: s.env.clone(),
                 seed: s.seed,
                 state,
+                global_step,
             }
         })
         .collect();
@@ -117,11 +125,18 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
     write_manifest(&manifest_path, cfg, &entries)?;
 
     let total = todo.len();
+    // Steps this invocation has to run: what each pending run lacks.
+    let start_steps: Vec<u64> = entries.iter().map(|e| e.global_step).collect();
+    let todo_steps: u64 = todo
+        .iter()
+        .map(|&i| cfg.steps.saturating_sub(start_steps[i]))
+        .sum();
     let progress = Progress::new(total as u64);
     let start = Instant::now();
     let mut env_steps = 0u64;
     let mut failed = Vec::new();
     let mut manifest_error: Option<anyhow::Error> = None;
+    let mut last_line = Instant::now();
 
     let queue = Mutex::new(todo);
     let (tx, rx) = mpsc::channel::<Event>();
@@ -148,18 +163,24 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
         drop(tx);
 
         let mut done = 0;
-        for event in rx {
+        loop {
+            let event = match rx.recv_timeout(TICK) {
+                Ok(event) => Some(event),
+                Err(mpsc::RecvTimeoutError::Timeout) => None,
+                Err(mpsc::RecvTimeoutError::Disconnected) => break,
+            };
             match event {
-                Event::Started(i) => {
+                None => {}
+                Some(Event::Started(i)) => {
                     entries[i].state = RunState::Running;
-                    progress.message(&format!("running {}", entries[i].name));
                 }
-                Event::Done(i, result, took) => {
+                Some(Event::Done(i, result, took)) => {
                     done += 1;
                     let name = entries[i].name.clone();
                     match result {
                         Ok(steps) => {
                             entries[i].state = RunState::Finished;
+                            entries[i].global_step = cfg.steps.max(entries[i].global_step);
                             env_steps += steps;
                             let rate = steps as f64 / took.as_secs_f64().max(1e-9);
                             progress.line(&format!(
@@ -183,6 +204,24 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                         manifest_error.get_or_insert(e);
                     }
                 }
+            }
+            // Live progress: the running runs' steps from their status files.
+            for e in entries.iter_mut().filter(|e| e.state == RunState::Running) {
+                if let Some(step) = runs::status_step(&runs_dir.join(&e.name)) {
+                    e.global_step = step;
+                }
+            }
+            let steps_now: u64 = entries
+                .iter()
+                .zip(&start_steps)
+                .filter(|(e, _)| e.state != RunState::Pending)
+                .map(|(e, &s0)| e.global_step.saturating_sub(s0))
+                .sum();
+            let status = progress_text(steps_now, todo_steps, start.elapsed(), &entries);
+            progress.message(&status);
+            if !progress.is_bar() && last_line.elapsed() >= LINE_EVERY {
+                progress.line(&format!("[{done}/{total}] {status}"));
+                last_line = Instant::now();
             }
         }
     });
@@ -218,6 +257,40 @@ fn write_manifest(path: &Path, cfg: &GridConfig, entries: &[ManifestEntry]) -> R
     };
     let json = serde_json::to_string_pretty(&manifest).context("cannot serialise the manifest")?;
     write_atomic(path, json.as_bytes())
+}
+
+/// "12,345 env-steps/s, ETA 3m 20s, running: a, b".
+fn progress_text(done: u64, todo: u64, elapsed: Duration, entries: &[ManifestEntry]) -> String {
+    let secs = elapsed.as_secs_f64();
+    let rate = if secs > 0.0 { done as f64 / secs } else { 0.0 };
+    let eta = if rate > 0.0 && done > 0 {
+        format_duration(todo.saturating_sub(done) as f64 / rate)
+    } else {
+        "?".to_owned()
+    };
+    let running: Vec<&str> = entries
+        .iter()
+        .filter(|e| e.state == RunState::Running)
+        .map(|e| e.name.as_str())
+        .collect();
+    format!(
+        "{rate:.0} env-steps/s, {done}/{todo} steps, ETA {eta}; running: {}",
+        if running.is_empty() {
+            "-".to_owned()
+        } else {
+            running.join(", ")
+        }
+    )
+}
+
+/// `75` -> "1m 15s", `3700` -> "1h 01m".
+pub fn format_duration(secs: f64) -> String {
+    let s = secs.max(0.0).round() as u64;
+    match s {
+        0..60 => format!("{s}s"),
+        60..3600 => format!("{}m {:02}s", s / 60, s % 60),
+        _ => format!("{}h {:02}m", s / 3600, (s % 3600) / 60),
+    }
 }
 
 /// Runs one training run to completion; returns the environment steps it ran.
@@ -308,6 +381,10 @@ impl Progress {
         if let Some(bar) = &self.bar {
             bar.set_message(text.to_owned());
         }
+    }
+
+    fn is_bar(&self) -> bool {
+        self.bar.is_some()
     }
 
     fn inc(&self) {

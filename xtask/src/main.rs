@@ -4,6 +4,10 @@
 //!   training runs, write the report (report.md, summary.json, figures).
 //! - `cargo xtask plot --runs DIR --out DIR`: the report alone, from
 //!   existing run directories.
+//! - `cargo xtask analyze --checkpoint PATH --out DIR`: the skill analysis of
+//!   an SA checkpoint (paper §4.2-4.3): figures and `analysis.md`.
+//! - `cargo xtask paper-table --reference FILE.csv`: regenerate
+//!   `xtask/paper_1m.csv`, the paper's numbers at 1M steps.
 //! - `cargo xtask bench`: env-steps per second of whole training runs, one
 //!   thread each, per algorithm and backend (results/bench/bench.md).
 
@@ -15,9 +19,11 @@ mod mujoco_setup;
 mod mujoco_speed;
 mod plot;
 mod presets;
+mod reference;
 mod report;
 mod runs;
 mod sa_bin;
+mod skills;
 mod stats;
 
 use std::collections::BTreeSet;
@@ -27,8 +33,10 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
-use crate::report::{Request, Settings, Timing};
-use crate::runs::RunSpec;
+use crate::presets::Suite;
+use crate::reference::{PaperNumber, Reference};
+use crate::report::{Request, Settings, SkillSection, Timing};
+use crate::runs::{RunSpec, file_safe};
 
 #[derive(Parser)]
 #[command(
@@ -50,6 +58,41 @@ enum Cmd {
     Bench(bench::BenchArgs),
     /// Install the pinned mujoco and gymnasium wheels into `.mujoco/` and prepare linking.
     SetupMujoco(mujoco_setup::SetupMujocoArgs),
+    /// The skill analysis of an SA checkpoint: skill timelines, W_S heatmap, perturbation
+    /// analysis (and durations over training when the run's metrics.csv is beside it).
+    Analyze(AnalyzeArgs),
+    /// Regenerate xtask/paper_1m.csv (the paper's numbers at 1M steps) from a reference CSV.
+    PaperTable(PaperTableArgs),
+}
+
+#[derive(Args)]
+struct AnalyzeArgs {
+    /// An SA checkpoint, e.g. RUN/checkpoints/latest.ckpt.
+    #[arg(long, value_name = "PATH")]
+    checkpoint: PathBuf,
+    /// Where to write skills.json, the figures and analysis.md.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Independent episodes for the skill timelines.
+    #[arg(long, default_value_t = 4)]
+    episodes: usize,
+    /// Use this training binary instead of building `sa` with cargo.
+    #[arg(long, value_name = "PATH")]
+    sa_bin: Option<PathBuf>,
+}
+
+#[derive(Args)]
+struct PaperTableArgs {
+    /// The SA authors' curves (columns env, algorithm, variant, run, step, return_last20_mean,
+    /// episodes), e.g. ../shared/reference/sa_paper_mujoco_curves.csv.
+    #[arg(long, value_name = "FILE.csv")]
+    reference: PathBuf,
+    /// The step of the table.
+    #[arg(long, default_value = "1e6", value_parser = presets::parse_steps)]
+    step: u64,
+    /// Output [default: xtask/paper_1m.csv].
+    #[arg(long, value_name = "FILE.csv")]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -57,6 +100,10 @@ struct ReproduceArgs {
     /// Preset from xtask/presets.toml (smoke, quick, pendulum, paper).
     #[arg(long, default_value = "smoke")]
     scale: String,
+    /// Environment suite: rapier (embedded, no system libraries) or mujoco (Gymnasium v5;
+    /// `cargo xtask setup-mujoco` first).
+    #[arg(long, value_enum, default_value = "rapier")]
+    suite: Suite,
     /// Algorithms, comma-separated (overrides the preset).
     #[arg(long, value_name = "A,B")]
     algos: Option<String>,
@@ -72,12 +119,19 @@ struct ReproduceArgs {
     /// Runs in parallel [default: number of cores].
     #[arg(long, value_name = "N")]
     jobs: Option<usize>,
-    /// Output directory [default: <workspace>/results/<scale>].
+    /// Output directory [default: <workspace>/results/<scale>-<suite>].
     #[arg(long, value_name = "DIR")]
     out: Option<PathBuf>,
     /// Use this training binary instead of building `sa` with cargo.
     #[arg(long, value_name = "PATH")]
     sa_bin: Option<PathBuf>,
+    /// Published curves to draw dashed beside ours, from a CSV with the columns env, algorithm,
+    /// variant, run, step, return_last20_mean, episodes.
+    #[arg(long, value_name = "FILE.csv")]
+    reference: Option<PathBuf>,
+    /// Skip the skill analysis of one SA run per env.
+    #[arg(long)]
+    no_skill_analysis: bool,
 }
 
 #[derive(Args)]
@@ -91,6 +145,9 @@ struct PlotArgs {
     /// Steps per run, for the grid spacing [default: the last logged step].
     #[arg(long, value_name = "N", value_parser = presets::parse_steps)]
     steps: Option<u64>,
+    /// Published curves to draw dashed beside ours (see reproduce-paper --reference).
+    #[arg(long, value_name = "FILE.csv")]
+    reference: Option<PathBuf>,
 }
 
 fn main() {
@@ -100,6 +157,8 @@ fn main() {
         Cmd::Plot(args) => plot_existing(args),
         Cmd::Bench(args) => bench::run(args),
         Cmd::SetupMujoco(args) => mujoco_setup::run(args),
+        Cmd::Analyze(args) => analyze(args),
+        Cmd::PaperTable(args) => paper_table(args),
     };
     if let Err(e) = result {
         eprintln!("error: {e:#}");
@@ -128,11 +187,11 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     let algos = args
         .algos
         .as_deref()
-        .map_or(preset.algos, presets::parse_list);
+        .map_or_else(|| preset.algos.clone(), presets::parse_list);
     let envs = args
         .envs
         .as_deref()
-        .map_or(preset.envs, presets::parse_list);
+        .map_or_else(|| preset.envs(args.suite).to_vec(), presets::parse_list);
     let seeds = args.seeds.unwrap_or(preset.seeds);
     let steps = args.steps.unwrap_or(preset.steps);
     let preset_sets = preset.sets.clone();
@@ -149,8 +208,14 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     }
     let out = match &args.out {
         Some(dir) => absolute(dir)?,
-        None => sa_bin::workspace_root().join("results").join(&args.scale),
+        None => sa_bin::workspace_root().join("results").join(format!(
+            "{}-{}",
+            args.scale,
+            args.suite.name()
+        )),
     };
+    let reference = args.reference.as_deref().map(Reference::load).transpose()?;
+    let (paper, paper_source) = paper_numbers(reference.as_ref())?;
     fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
 
     let specs: Vec<RunSpec> = envs
@@ -179,8 +244,9 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         None => sa_bin::build(&[])?,
     };
     eprintln!(
-        "scale {}: {} runs ({} algos x {} envs x {seeds} seeds, {steps} steps each), {jobs} at a time, output in {}",
+        "scale {} on the {} suite: {} runs ({} algos x {} envs x {seeds} seeds, {steps} steps each), {jobs} at a time, output in {}",
         args.scale,
+        args.suite.name(),
         specs.len(),
         algos.len(),
         envs.len(),
@@ -207,8 +273,14 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     );
 
     let runs_dir = grid::runs_dir(&out);
+    let skills = if args.no_skill_analysis {
+        Vec::new()
+    } else {
+        analyse_sa_runs(&sa, &runs_dir, &outcome.finished, &out)
+    };
     let settings = Settings {
         scale: args.scale.clone(),
+        suite: Some(args.suite.name().to_owned()),
         algos,
         envs,
         seeds: (1..=seeds).collect(),
@@ -230,6 +302,10 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             env_steps: outcome.env_steps,
         }),
         out_dir: &out,
+        reference: reference.as_ref(),
+        paper: &paper,
+        paper_source,
+        skills: &skills,
     })?;
     print_summary(&summary, &out);
 
@@ -247,6 +323,9 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
 fn plot_existing(args: PlotArgs) -> Result<()> {
     let runs_dir = absolute(&args.runs)?;
     let out = absolute(&args.out)?;
+    // A bad reference file is refused before anything is read or drawn.
+    let reference = args.reference.as_deref().map(Reference::load).transpose()?;
+    let (paper, paper_source) = paper_numbers(reference.as_ref())?;
     let entries = fs::read_dir(&runs_dir)
         .with_context(|| format!("cannot read the runs directory {}", runs_dir.display()))?;
     let mut specs = Vec::new();
@@ -256,13 +335,16 @@ fn plot_existing(args: PlotArgs) -> Result<()> {
         if !path.is_dir() {
             continue;
         }
-        let Some(spec) = path
-            .file_name()
-            .and_then(|n| n.to_str())
-            .and_then(RunSpec::parse_name)
-        else {
+        let Some(dir_name) = path.file_name().and_then(|n| n.to_str()) else {
             continue;
         };
+        let Some(parsed) = RunSpec::parse_name(dir_name) else {
+            continue;
+        };
+        // The config has the env id as given (`rapier/HalfCheetah-v0`, not `rapier-...`).
+        let spec = runs::spec_from_config(&path)
+            .filter(|s| s.name() == dir_name)
+            .unwrap_or(parsed);
         if !runs::metrics_path(&path).is_file() {
             eprintln!("warning: {} has no metrics.csv; skipped", path.display());
             continue;
@@ -303,9 +385,12 @@ fn plot_existing(args: PlotArgs) -> Result<()> {
         v
     };
     let seeds: BTreeSet<u64> = specs.iter().map(|s| s.seed).collect();
+    let mut algos = uniq(|s| s.algo.clone());
+    algos.sort_by_key(|a| report::algo_rank(a));
     let settings = Settings {
         scale: "plot (existing runs)".into(),
-        algos: uniq(|s| s.algo.clone()),
+        suite: None,
+        algos,
         envs: uniq(|s| s.env.clone()),
         seeds: seeds.into_iter().collect(),
         steps,
@@ -321,8 +406,189 @@ fn plot_existing(args: PlotArgs) -> Result<()> {
         failed: &[],
         timing: None,
         out_dir: &out,
+        reference: reference.as_ref(),
+        paper: &paper,
+        paper_source,
+        skills: &existing_skills(&runs_dir, &specs, &out),
     })?;
     print_summary(&summary, &out);
+    Ok(())
+}
+
+/// The paper's numbers at 1M: from `reference` when given, else the embedded table.
+fn paper_numbers(reference: Option<&Reference>) -> Result<(Vec<PaperNumber>, String)> {
+    Ok(match reference {
+        Some(r) => (
+            reference::paper_table(r, 1e6),
+            format!("computed from `{}` at 1M steps", r.source),
+        ),
+        None => (
+            reference::embedded_paper_table()?,
+            "`xtask/paper_1m.csv`, computed from the authors' logs by `cargo xtask paper-table`"
+                .to_owned(),
+        ),
+    })
+}
+
+/// The skill analysis of one SA run per env (the lowest seed that finished), into
+/// `OUT/skills/<env>/`. A failure is reported and leaves that env out; it never stops the grid.
+fn analyse_sa_runs(
+    sa: &Path,
+    runs_dir: &Path,
+    finished: &[RunSpec],
+    out: &Path,
+) -> Vec<SkillSection> {
+    let mut chosen: Vec<&RunSpec> = Vec::new();
+    for run in finished.iter().filter(|r| r.algo == "sa") {
+        match chosen.iter_mut().find(|c| c.env == run.env) {
+            Some(c) if run.seed < c.seed => *c = run,
+            Some(_) => {}
+            None => chosen.push(run),
+        }
+    }
+    let mut sections = Vec::new();
+    for run in chosen {
+        let run_dir = runs_dir.join(run.name());
+        let rel = format!("skills/{}", file_safe(&run.env));
+        let dir = out.join(&rel);
+        eprintln!("skill analysis of {} into {}", run.name(), dir.display());
+        let result = skills::run_sa_analyze(sa, &run_dir.join("checkpoints/latest.ckpt"), &dir, 4)
+            .and_then(|()| draw_analysis(&dir, Some(&runs::metrics_path(&run_dir))));
+        match result {
+            Ok(drawn) => sections.push(section(run, &rel, drawn)),
+            Err(e) => eprintln!(
+                "warning: the skill analysis of {} failed: {e:#}",
+                run.name()
+            ),
+        }
+    }
+    sections
+}
+
+/// For `plot`: the analyses already under `OUT/skills/<env>/` (from an earlier reproduce-paper).
+fn existing_skills(runs_dir: &Path, specs: &[RunSpec], out: &Path) -> Vec<SkillSection> {
+    let mut sections = Vec::new();
+    let mut seen = BTreeSet::new();
+    for run in specs.iter().filter(|r| r.algo == "sa") {
+        let rel = format!("skills/{}", file_safe(&run.env));
+        let dir = out.join(&rel);
+        if !seen.insert(rel.clone()) || !dir.join("skills.json").is_file() {
+            continue;
+        }
+        let metrics = runs::metrics_path(&runs_dir.join(run.name()));
+        match draw_analysis(&dir, metrics.is_file().then_some(metrics.as_path())) {
+            Ok(drawn) => sections.push(section(run, &rel, drawn)),
+            Err(e) => eprintln!("warning: cannot redraw {}: {e:#}", dir.display()),
+        }
+    }
+    sections
+}
+
+/// The report shows the durations, timelines, W_S and the perturbation figure of the most
+/// used skill; `analysis.md` beside them has every figure.
+fn section(run: &RunSpec, rel: &str, drawn: skills::Drawn) -> SkillSection {
+    let mut notes = drawn.notes;
+    notes.push(format!(
+        "every figure, the perturbation of each skill included: [`{rel}/analysis.md`]({rel}/analysis.md)"
+    ));
+    SkillSection {
+        env: run.env.clone(),
+        run: run.name(),
+        figures: drawn
+            .figures
+            .into_iter()
+            .filter(|(_, file)| {
+                !file.starts_with("perturbation_") || Some(file) == drawn.main_perturbation.as_ref()
+            })
+            .map(|(caption, file)| (caption, format!("{rel}/{file}")))
+            .collect(),
+        notes,
+    }
+}
+
+/// Draws the figures of `dir/skills.json` and writes `dir/analysis.md`.
+fn draw_analysis(dir: &Path, metrics: Option<&Path>) -> Result<skills::Drawn> {
+    let data = skills::load(&dir.join("skills.json"))?;
+    let drawn = skills::draw_all(&data, metrics, dir)?;
+    let mut md = format!(
+        "# Skill analysis: {} at step {}
+
+",
+        data.env, data.global_step
+    );
+    for note in &drawn.notes {
+        md.push_str(&format!(
+            "- {note}
+"
+        ));
+    }
+    md.push('\n');
+    for (caption, file) in &drawn.figures {
+        md.push_str(&format!("![{caption}]({file})\n\n*{caption}*\n\n"));
+    }
+    fsutil::write_atomic(&dir.join("analysis.md"), md.as_bytes())?;
+    Ok(drawn)
+}
+
+fn analyze(args: AnalyzeArgs) -> Result<()> {
+    let checkpoint = absolute(&args.checkpoint)?;
+    let out = absolute(&args.out)?;
+    if !checkpoint.is_file() {
+        bail!("no checkpoint at {}", checkpoint.display());
+    }
+    let sa = match &args.sa_bin {
+        Some(path) => absolute(path)?,
+        None => sa_bin::build(&sa_features_for_checkpoint(&checkpoint))?,
+    };
+    skills::run_sa_analyze(&sa, &checkpoint, &out, args.episodes)?;
+    // RUN/checkpoints/latest.ckpt -> RUN/metrics.csv, for the durations over training.
+    let metrics = checkpoint
+        .parent()
+        .and_then(Path::parent)
+        .map(runs::metrics_path)
+        .filter(|p| p.is_file());
+    let drawn = draw_analysis(&out, metrics.as_deref())?;
+    for note in &drawn.notes {
+        println!("{note}");
+    }
+    println!("analysis: {}", out.join("analysis.md").display());
+    Ok(())
+}
+
+/// `mujoco` when the checkpoint's run directory holds a `-v5` env's config.
+fn sa_features_for_checkpoint(checkpoint: &Path) -> Vec<&'static str> {
+    let config = checkpoint
+        .parent()
+        .and_then(Path::parent)
+        .map(|run| run.join("config.toml"));
+    let text = config
+        .and_then(|c| fs::read_to_string(c).ok())
+        .unwrap_or_default();
+    if text
+        .lines()
+        .any(|l| l.starts_with("env =") && l.contains("-v5"))
+    {
+        vec!["mujoco"]
+    } else {
+        Vec::new()
+    }
+}
+
+fn paper_table(args: PaperTableArgs) -> Result<()> {
+    let reference = Reference::load(&absolute(&args.reference)?)?;
+    let table = reference::paper_table(&reference, args.step as f64);
+    let out = match &args.out {
+        Some(p) => absolute(p)?,
+        None => sa_bin::workspace_root().join("xtask").join("paper_1m.csv"),
+    };
+    fsutil::write_atomic(&out, reference::table_csv(&table)?.as_bytes())?;
+    for p in &table {
+        println!(
+            "{:<28} {:<8} n={:<3} {:.1} ± {:.1}",
+            p.env, p.algorithm, p.n, p.mean, p.stderr
+        );
+    }
+    println!("wrote {} ({} cells)", out.display(), table.len());
     Ok(())
 }
 

@@ -10,13 +10,15 @@ use plotters::style::{FontStyle, register_font};
 
 use crate::stats::Band;
 
-const SIZE: (u32, u32) = (960, 600);
-const FONT: &str = "sans-serif";
+const SIZE: (u32, u32) = (1180, 600);
+/// Room right of the plot for the legend.
+const LEGEND_WIDTH: u32 = 250;
+pub const FONT: &str = "sans-serif";
 pub const X_LABEL: &str = "environment steps";
 pub const Y_LABEL: &str = "episode return (20-episode moving average)";
 
 /// Line colours, one per algorithm (colour-blind friendly "Okabe-Ito" set).
-const COLOURS: [RGBColor; 7] = [
+pub const COLOURS: [RGBColor; 7] = [
     RGBColor(0, 114, 178),
     RGBColor(213, 94, 0),
     RGBColor(0, 158, 115),
@@ -30,11 +32,15 @@ const COLOURS: [RGBColor; 7] = [
 pub struct Series<'a> {
     pub label: &'a str,
     pub band: &'a Band,
+    /// Index into the colour set (an algorithm keeps its colour across figures).
+    pub colour: usize,
+    /// Published reference curves are drawn dashed, with a fainter band.
+    pub dashed: bool,
 }
 
 /// The embedded DejaVu Sans font, registered once as "sans-serif": without a
 /// registered font, text drawing fails at run time with the `ab_glyph` feature.
-fn ensure_font() -> Result<()> {
+pub fn ensure_font() -> Result<()> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| {
         register_font(
@@ -102,7 +108,7 @@ fn ranges(series: &[Series]) -> (std::ops::Range<f64>, std::ops::Range<f64>) {
 }
 
 /// Step counts as `0`, `500`, `20k`, `1.5M`.
-fn steps_label(v: f64) -> String {
+pub fn steps_label(v: f64) -> String {
     let a = v.abs();
     let (scaled, suffix) = if a >= 1e6 {
         (v / 1e6, "M")
@@ -143,7 +149,7 @@ where
     let mut chart = ChartBuilder::on(root)
         .caption(env, (FONT, 26))
         .margin(16)
-        .margin_right(40)
+        .margin_right(LEGEND_WIDTH + 20)
         .x_label_area_size(48)
         .y_label_area_size(72)
         .build_cartesian_2d(x_range, y_range)
@@ -160,8 +166,8 @@ where
         .draw()
         .map_err(err)?;
 
-    for (i, s) in series.iter().enumerate() {
-        let colour = COLOURS[i % COLOURS.len()];
+    for s in series {
+        let colour = COLOURS[s.colour % COLOURS.len()];
         let b = s.band;
         let points: Vec<(f64, f64, f64)> = (0..b.xs.len())
             .filter(|&j| b.mean[j].is_finite())
@@ -181,35 +187,48 @@ where
             chart
                 .draw_series(std::iter::once(Polygon::new(
                     outline,
-                    colour.mix(0.2).filled(),
+                    colour.mix(if s.dashed { 0.08 } else { 0.2 }).filled(),
                 )))
                 .map_err(err)?;
         }
         let line = points.iter().map(|&(x, m, _)| (x, m));
         let style = colour.stroke_width(2);
-        let anno = if points.len() == 1 {
+        if points.len() == 1 {
             chart
                 .draw_series(line.map(|p| Circle::new(p, 3, style.filled())))
-                .map_err(err)?
+                .map_err(err)?;
+        } else if s.dashed {
+            chart
+                .draw_series(DashedLineSeries::new(line, 8, 5, style))
+                .map_err(err)?;
         } else {
             chart
                 .draw_series(LineSeries::new(line, style))
-                .map_err(err)?
-        };
-        anno.label(format!("{} (n={})", s.label, b.n_runs))
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 24, y)], colour.stroke_width(2))
-            });
+                .map_err(err)?;
+        }
     }
 
-    chart
-        .configure_series_labels()
-        .position(SeriesLabelPosition::LowerRight)
-        .label_font((FONT, 15))
-        .background_style(WHITE.mix(0.85))
-        .border_style(BLACK.mix(0.4))
-        .draw()
-        .map_err(err)?;
+    // The legend, right of the plot (the plotting area clips what is drawn outside it).
+    let (w, _) = root.dim_in_pixel();
+    let x0 = w as i32 - LEGEND_WIDTH as i32;
+    for (i, s) in series.iter().enumerate() {
+        let colour = COLOURS[s.colour % COLOURS.len()];
+        let y = 70 + 24 * i as i32;
+        let style = colour.stroke_width(2);
+        if s.dashed {
+            for k in 0..3 {
+                let x = x0 + 10 * k;
+                root.draw(&PathElement::new(vec![(x, y), (x + 6, y)], style))
+                    .map_err(err)?;
+            }
+        } else {
+            root.draw(&PathElement::new(vec![(x0, y), (x0 + 26, y)], style))
+                .map_err(err)?;
+        }
+        let label = format!("{} (n={})", s.label, s.band.n_runs);
+        root.draw(&Text::new(label, (x0 + 34, y - 8), (FONT, 14)))
+            .map_err(err)?;
+    }
     Ok(())
 }
 
@@ -228,6 +247,8 @@ mod tests {
         let (x, y) = ranges(&[Series {
             label: "a",
             band: &band,
+            colour: 0,
+            dashed: false,
         }]);
         assert_eq!(x, 0.0..200.0);
         assert!(y.start < -11.0 && y.end > 12.0);

@@ -9,12 +9,30 @@ use serde::{Deserialize, Serialize};
 /// The preset file, embedded so the binary works from any directory.
 const PRESETS_TOML: &str = include_str!("../presets.toml");
 
+/// Which environment suite a grid runs on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Suite {
+    /// The embedded pure-Rust rapier suite (no system libraries).
+    Rapier,
+    /// Gymnasium's MuJoCo v5 suite (`cargo xtask setup-mujoco` first).
+    Mujoco,
+}
+
+impl Suite {
+    pub fn name(self) -> &'static str {
+        match self {
+            Suite::Rapier => "rapier",
+            Suite::Mujoco => "mujoco",
+        }
+    }
+}
+
 /// One named experiment scale.
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Preset {
     pub algos: Vec<String>,
-    pub envs: Vec<String>,
     /// Number of seeds; runs use seeds `1..=seeds`.
     pub seeds: u64,
     /// Environment steps per run.
@@ -22,6 +40,20 @@ pub struct Preset {
     /// Settings passed to every run as `--set KEY=VALUE` (relative paths are not involved).
     #[serde(default)]
     pub sets: Vec<String>,
+    /// Environments on the rapier suite.
+    pub rapier: Vec<String>,
+    /// Environments on the MuJoCo suite.
+    pub mujoco: Vec<String>,
+}
+
+impl Preset {
+    /// The preset's environments on `suite`.
+    pub fn envs(&self, suite: Suite) -> &[String] {
+        match suite {
+            Suite::Rapier => &self.rapier,
+            Suite::Mujoco => &self.mujoco,
+        }
+    }
 }
 
 /// All presets, by name.
@@ -77,15 +109,30 @@ mod tests {
 
     #[test]
     fn builtin_presets() {
+        let all_six = ["sa", "ppo", "dac", "ahp", "ppoc", "oc"];
         let smoke = get("smoke").unwrap();
-        assert_eq!(smoke.algos, ["sa", "ppo"]);
-        assert_eq!(smoke.envs, ["rapier/HalfCheetah-v0", "rapier/Reacher-v0"]);
-        assert_eq!((smoke.seeds, smoke.steps), (2, 40960));
+        assert_eq!(smoke.algos, all_six);
+        assert_eq!(
+            smoke.envs(Suite::Rapier),
+            ["rapier/HalfCheetah-v0", "rapier/Reacher-v0"]
+        );
+        assert_eq!(smoke.envs(Suite::Mujoco), ["HalfCheetah-v5", "Reacher-v5"]);
         assert!(smoke.sets.is_empty());
         let quick = get("quick").unwrap();
-        assert_eq!(quick.algos, ["sa", "ppo"]);
-        assert_eq!(quick.envs.len(), 4);
-        assert_eq!((quick.seeds, quick.steps), (3, 300_000));
+        assert_eq!(quick.algos, all_six);
+        assert_eq!(quick.envs(Suite::Rapier).len(), 4);
+        assert_eq!(quick.envs(Suite::Mujoco).len(), 4);
+        assert_eq!(quick.seeds, 3);
+        let paper = get("paper").unwrap();
+        assert_eq!((paper.seeds, paper.steps), (10, 1_000_000));
+        assert_eq!(paper.envs(Suite::Mujoco).len(), 10);
+        assert!(paper.envs(Suite::Mujoco).iter().all(|e| e.ends_with("-v5")));
+        assert!(
+            paper
+                .envs(Suite::Rapier)
+                .iter()
+                .all(|e| e.starts_with("rapier/"))
+        );
         let pendulum = get("pendulum").unwrap();
         assert!(pendulum.sets.iter().any(|s| s == "ppo.gamma=0.9"));
         assert!(get("huge-nonexistent").is_err());

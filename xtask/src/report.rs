@@ -12,14 +12,17 @@ use serde::Serialize;
 
 use crate::fsutil::write_atomic;
 use crate::plot::{self, Series};
+use crate::reference::{self, PaperNumber, Reference};
 use crate::runs::{self, RunSpec, file_safe};
-use crate::stats::{self, Band, WINDOW};
+use crate::stats::{self, BOOTSTRAP_REPS, Band, Interval, WINDOW};
 
 /// Settings of the grid, recorded verbatim in the report.
 #[derive(Debug, Clone, Serialize)]
 pub struct Settings {
     /// Preset name, or a description when plotting existing runs.
     pub scale: String,
+    /// `rapier` or `mujoco` (None when plotting existing runs).
+    pub suite: Option<String>,
     pub algos: Vec<String>,
     pub envs: Vec<String>,
     pub seeds: Vec<u64>,
@@ -50,6 +53,25 @@ pub struct Request<'a> {
     pub failed: &'a [String],
     pub timing: Option<Timing>,
     pub out_dir: &'a Path,
+    /// Published curves to draw dashed beside ours (`--reference`).
+    pub reference: Option<&'a Reference>,
+    /// The paper's numbers at 1M steps (from `--reference`, else `xtask/paper_1m.csv`).
+    pub paper: &'a [PaperNumber],
+    /// Where the paper's numbers came from.
+    pub paper_source: String,
+    /// Skill analyses of SA runs, listed in the report.
+    pub skills: &'a [SkillSection],
+}
+
+/// One SA run's skill analysis (`cargo xtask analyze`), as the report lists it.
+#[derive(Debug, Clone, Serialize)]
+pub struct SkillSection {
+    pub env: String,
+    pub run: String,
+    /// Figures as `(caption, path relative to the report)`.
+    pub figures: Vec<(String, String)>,
+    /// Findings, one line each (for example the dimensions that matter most per skill).
+    pub notes: Vec<String>,
 }
 
 #[derive(Debug, Serialize)]
@@ -61,6 +83,14 @@ pub struct AlgoSummary {
     pub final_step: f64,
     pub final_mean: f64,
     pub final_stderr: f64,
+    /// Each run's smoothed return at `final_step`, in the order of `runs`.
+    pub final_per_run: Vec<f64>,
+    /// IQM of `final_per_run` with its 95% stratified-bootstrap interval.
+    pub final_iqm: Interval,
+    /// First step at which the mean curve reaches the best baseline's final return.
+    pub steps_to_best_baseline: Option<f64>,
+    /// The paper's number for this cell at 1M steps (gym v2 / MuJoCo 2.0).
+    pub paper_1m: Option<PaperNumber>,
     /// Mean curve and standard-error band on the common grid.
     pub curve: Band,
 }
@@ -68,7 +98,16 @@ pub struct AlgoSummary {
 #[derive(Debug, Serialize)]
 pub struct EnvSummary {
     pub env: String,
+    /// The algorithm with the highest final mean return.
     pub best_algo: Option<String>,
+    /// Whether the winner's IQM interval overlaps the runner-up's (then the two are not
+    /// separated by these runs).
+    pub winner_ci_overlaps_runner_up: Option<bool>,
+    /// The best algorithm other than SA, and its final mean return.
+    pub best_baseline: Option<(String, f64)>,
+    /// SA's steps to reach DAC+PPO's final return over DAC+PPO's own (the paper: about 0.4
+    /// on HalfCheetah and Swimmer).
+    pub sa_steps_fraction_of_dac: Option<f64>,
     pub figure_png: String,
     pub figure_svg: String,
     pub algos: Vec<AlgoSummary>,
@@ -93,6 +132,12 @@ pub struct Machine {
 pub struct Summary {
     pub settings: Settings,
     pub statistic: Statistic,
+    /// Per algorithm over all envs: IQM of min-max normalised final returns, stratified
+    /// bootstrap over envs.
+    pub aggregate_iqm: Vec<(String, Interval)>,
+    pub reference_curves: Option<String>,
+    pub paper_source: String,
+    pub skill_analyses: Vec<SkillSection>,
     pub wall_time_s: Option<f64>,
     pub env_steps: Option<u64>,
     pub env_steps_per_s: Option<f64>,
@@ -134,33 +179,15 @@ pub fn write_report(req: &Request) -> Result<Summary> {
         let by_algo = &groups[env];
         let mut algos = Vec::new();
         for algo in ordered(by_algo.keys().copied(), &req.settings.algos) {
-            algos.push(summarise_algo(algo, &by_algo[algo], req.runs_dir, grid)?);
+            let mut a = summarise_algo(algo, &by_algo[algo], req.runs_dir, grid)?;
+            a.paper_1m = reference::lookup(req.paper, env, algo).cloned();
+            algos.push(a);
         }
-        let best_algo = algos
-            .iter()
-            .filter(|a| a.final_mean.is_finite())
-            .max_by(|a, b| a.final_mean.total_cmp(&b.final_mean))
-            .map(|a| a.algo.clone());
-        let stem = file_safe(env);
-        let png = figures_dir.join(format!("{stem}.png"));
-        let svg = figures_dir.join(format!("{stem}.svg"));
-        let series: Vec<Series> = algos
-            .iter()
-            .map(|a| Series {
-                label: &a.algo,
-                band: &a.curve,
-            })
-            .collect();
-        plot::plot_env(env, &series, &png, &svg)
-            .with_context(|| format!("cannot draw the figure for {env}"))?;
-        envs.push(EnvSummary {
-            env: env.to_owned(),
-            best_algo,
-            figure_png: format!("figures/{stem}.png"),
-            figure_svg: format!("figures/{stem}.svg"),
-            algos,
-        });
+        let env_summary = compare(env, algos);
+        draw_env(&env_summary, req, &figures_dir, grid)?;
+        envs.push(env_summary);
     }
+    let aggregate_iqm = aggregate_iqm(&envs, &req.settings.algos);
 
     let summary = Summary {
         settings: req.settings.clone(),
@@ -178,6 +205,10 @@ pub fn write_report(req: &Request) -> Result<Summary> {
             .map(|t| t.env_steps as f64 / t.wall_time_s),
         machine: machine(),
         failed_runs: req.failed.to_vec(),
+        aggregate_iqm,
+        reference_curves: req.reference.map(|r| r.source.clone()),
+        paper_source: req.paper_source.clone(),
+        skill_analyses: req.skills.to_vec(),
         envs,
     };
 
@@ -230,15 +261,187 @@ fn summarise_algo(
     }
     let curve = stats::aggregate(&curves, grid);
     let last = curve.xs.len().checked_sub(1);
+    let final_step = last.map_or(f64::NAN, |i| curve.xs[i]);
+    let final_per_run: Vec<f64> = curves
+        .iter()
+        .filter_map(|c| stats::interpolate(c, final_step))
+        .collect();
+    let final_iqm = stats::stratified_bootstrap(
+        std::slice::from_ref(&final_per_run),
+        stats::iqm,
+        BOOTSTRAP_REPS,
+        BOOTSTRAP_SEED,
+    );
     Ok(AlgoSummary {
         algo: algo.to_owned(),
         n_runs: curve.n_runs,
         runs: names,
-        final_step: last.map_or(f64::NAN, |i| curve.xs[i]),
+        final_step,
         final_mean: last.map_or(f64::NAN, |i| curve.mean[i]),
         final_stderr: last.map_or(f64::NAN, |i| curve.stderr[i]),
+        final_per_run,
+        final_iqm,
+        steps_to_best_baseline: None,
+        paper_1m: None,
         curve,
     })
+}
+
+/// The algorithms in their usual order (and colours).
+const ALGO_ORDER: [&str; 6] = ["sa", "ppo", "dac", "ahp", "ppoc", "oc"];
+
+/// Position of `algo` in [`ALGO_ORDER`] (unknown algorithms after, in name order).
+pub fn algo_rank(algo: &str) -> (usize, String) {
+    let i = ALGO_ORDER
+        .iter()
+        .position(|a| *a == algo)
+        .unwrap_or(ALGO_ORDER.len());
+    (i, algo.to_owned())
+}
+
+/// The seed of every bootstrap in a report (reports are reproducible).
+const BOOTSTRAP_SEED: u64 = 20_211_129;
+
+/// Winner, best baseline, steps to reach it, and SA's steps relative to DAC+PPO's.
+fn compare(env: &str, mut algos: Vec<AlgoSummary>) -> EnvSummary {
+    let mut ranked: Vec<&AlgoSummary> = algos.iter().filter(|a| a.final_mean.is_finite()).collect();
+    ranked.sort_by(|a, b| b.final_mean.total_cmp(&a.final_mean));
+    let best_algo = ranked.first().map(|a| a.algo.clone());
+    let winner_ci_overlaps_runner_up = match (ranked.first(), ranked.get(1)) {
+        (Some(w), Some(r)) => Some(w.final_iqm.low <= r.final_iqm.high),
+        _ => None,
+    };
+    let best_baseline = ranked
+        .iter()
+        .find(|a| a.algo != "sa")
+        .map(|a| (a.algo.clone(), a.final_mean));
+    if let Some((_, target)) = &best_baseline {
+        for a in &mut algos {
+            a.steps_to_best_baseline = stats::steps_to_reach(&a.curve, *target);
+        }
+    }
+    let find = |name: &str| algos.iter().find(|a| a.algo == name);
+    let sa_steps_fraction_of_dac = match (find("sa"), find("dac")) {
+        (Some(sa), Some(dac)) if dac.final_mean.is_finite() => {
+            match (
+                stats::steps_to_reach(&sa.curve, dac.final_mean),
+                stats::steps_to_reach(&dac.curve, dac.final_mean),
+            ) {
+                (Some(s), Some(d)) if d > 0.0 => Some(s / d),
+                _ => None,
+            }
+        }
+        _ => None,
+    };
+    let stem = file_safe(env);
+    EnvSummary {
+        env: env.to_owned(),
+        best_algo,
+        winner_ci_overlaps_runner_up,
+        best_baseline,
+        sa_steps_fraction_of_dac,
+        figure_png: format!("figures/{stem}.png"),
+        figure_svg: format!("figures/{stem}.svg"),
+        algos,
+    }
+}
+
+/// The learning-curve figure of one env, with the published curves dashed when given.
+fn draw_env(env: &EnvSummary, req: &Request, figures_dir: &Path, grid: u64) -> Result<()> {
+    // Each algorithm keeps its colour in every figure and report.
+    let colour = |algo: &str| {
+        ALGO_ORDER
+            .iter()
+            .position(|a| *a == algo)
+            .unwrap_or_else(|| {
+                ALGO_ORDER.len()
+                    + req
+                        .settings
+                        .algos
+                        .iter()
+                        .position(|a| a == algo)
+                        .unwrap_or(0)
+            })
+    };
+    let max_step = env
+        .algos
+        .iter()
+        .map(|a| a.final_step)
+        .filter(|x| x.is_finite())
+        .fold(0.0, f64::max);
+    let published: Vec<(String, Band, usize)> = env
+        .algos
+        .iter()
+        .filter_map(|a| {
+            let r = req.reference?;
+            let band = r.band(&env.env, &a.algo, grid.max(10_000), max_step)?;
+            let label = reference::paper_label(&a.algo)?;
+            Some((format!("{label} (paper, gym v2)"), band, colour(&a.algo)))
+        })
+        .collect();
+    let mut series: Vec<Series> = env
+        .algos
+        .iter()
+        .map(|a| Series {
+            label: &a.algo,
+            band: &a.curve,
+            colour: colour(&a.algo),
+            dashed: false,
+        })
+        .collect();
+    series.extend(published.iter().map(|(label, band, c)| Series {
+        label,
+        band,
+        colour: *c,
+        dashed: true,
+    }));
+    let stem = file_safe(&env.env);
+    plot::plot_env(
+        &env.env,
+        &series,
+        &figures_dir.join(format!("{stem}.png")),
+        &figures_dir.join(format!("{stem}.svg")),
+    )
+    .with_context(|| format!("cannot draw the figure for {}", env.env))
+}
+
+/// Per algorithm: IQM over all envs' runs of final returns min-max normalised per env (0 = the
+/// worst run of any algorithm on that env, 1 = the best), with a stratified bootstrap over envs.
+fn aggregate_iqm(envs: &[EnvSummary], order: &[String]) -> Vec<(String, Interval)> {
+    let mut per_algo: BTreeMap<&str, Vec<Vec<f64>>> = BTreeMap::new();
+    for env in envs {
+        let all = env
+            .algos
+            .iter()
+            .flat_map(|a| a.final_per_run.iter().copied());
+        let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+        if !(hi > lo) {
+            continue;
+        }
+        for a in &env.algos {
+            let normalised = a
+                .final_per_run
+                .iter()
+                .map(|v| (v - lo) / (hi - lo))
+                .collect();
+            per_algo.entry(&a.algo).or_default().push(normalised);
+        }
+    }
+    let names = ordered(per_algo.keys().copied(), order);
+    names
+        .into_iter()
+        .map(|algo| {
+            let interval = stats::stratified_bootstrap(
+                &per_algo[algo],
+                stats::iqm,
+                BOOTSTRAP_REPS,
+                BOOTSTRAP_SEED,
+            );
+            (algo.to_owned(), interval)
+        })
+        .collect()
 }
 
 fn machine() -> Machine {
@@ -279,6 +482,26 @@ fn fmt_step(v: f64) -> String {
     }
 }
 
+fn fmt_interval(i: &Interval) -> String {
+    if i.low.is_finite() && i.high.is_finite() {
+        format!(
+            "{} [{}, {}]",
+            fmt_num(i.estimate),
+            fmt_num(i.low),
+            fmt_num(i.high)
+        )
+    } else {
+        fmt_num(i.estimate)
+    }
+}
+
+fn fmt_paper(p: &Option<PaperNumber>) -> String {
+    match p {
+        Some(p) => format!("{} ± {} (n={})", fmt_num(p.mean), fmt_num(p.stderr), p.n),
+        None => "–".into(),
+    }
+}
+
 fn markdown(s: &Summary) -> String {
     let mut md = String::new();
     let set = &s.settings;
@@ -286,53 +509,137 @@ fn markdown(s: &Summary) -> String {
     let _ = writeln!(md, "## Settings\n");
     let _ = writeln!(md, "| setting | value |\n|---|---|");
     let _ = writeln!(md, "| scale | {} |", set.scale);
+    if let Some(suite) = &set.suite {
+        let _ = writeln!(md, "| suite | {suite} |");
+    }
     let _ = writeln!(md, "| algorithms | {} |", set.algos.join(", "));
     let _ = writeln!(md, "| environments | {} |", set.envs.join(", "));
     let seeds: Vec<String> = set.seeds.iter().map(u64::to_string).collect();
     let _ = writeln!(md, "| seeds | {} |", seeds.join(", "));
     let _ = writeln!(md, "| steps per run | {} |", set.steps);
     if let Some(jobs) = set.jobs {
-        let _ = writeln!(md, "| parallel runs | {jobs} |");
+        let _ = writeln!(md, "| parallel runs | {jobs} (one thread each) |");
     }
     let _ = writeln!(md, "| runs directory | `{}` |", set.runs_dir);
     if !set.sets.is_empty() {
         let _ = writeln!(md, "| settings of every run | `{}` |", set.sets.join(" "));
     }
+    let _ = writeln!(
+        md,
+        "| hyperparameters | each run's resolved `config.toml` in its run directory |"
+    );
     let _ = writeln!(md, "| grid step | {} |\n", s.statistic.grid_step);
 
     let _ = writeln!(md, "## Statistic\n");
     let _ = writeln!(
         md,
-        "Curves: {}. Band and ± : {}. The final return is the last point of the curve.\n",
+        "Curves: {}. Band and ± : {}. The final return is the last point of the curve; a run's \
+         final return is its own smoothed curve there.\n",
         s.statistic.description, s.statistic.band
     );
+    let _ = writeln!(
+        md,
+        "IQM: interquartile mean of the runs' final returns (`scipy.stats.trim_mean(x, 0.25)`), \
+         with a 95% percentile interval from {BOOTSTRAP_REPS} stratified-bootstrap resamples \
+         of the runs (rliable's method). *Steps to best baseline*: the first grid step at which \
+         the algorithm's mean curve reaches the final return of the best algorithm other than \
+         SA. *Paper, 1M*: the same statistic at 1M steps from the SA authors' published runs \
+         (gym v2 / MuJoCo 2.0, the paper's hyperparameters; {}). Our environments differ (rapier \
+         or Gymnasium v5), and our runs may be shorter than 1M steps: compare orderings and \
+         rough magnitudes, not the numbers.\n",
+        s.paper_source
+    );
+    if let Some(src) = &s.reference_curves {
+        let _ = writeln!(
+            md,
+            "Dashed curves: the published runs from `{src}`, same statistic, cut at our last step.\n"
+        );
+    }
 
     let _ = writeln!(md, "## Results\n");
     for env in &s.envs {
         let _ = writeln!(md, "### {}\n", env.env);
+        let target = match &env.best_baseline {
+            Some((algo, ret)) => format!("steps to {algo}'s {}", fmt_num(*ret)),
+            None => "steps to best baseline".into(),
+        };
         let _ = writeln!(
             md,
-            "| algorithm | n runs | final step | final return (mean ± s.e.) |"
+            "| algorithm | n | final step | final return (mean ± s.e.) | IQM [95% CI] | {target} | paper, 1M (gym v2) |"
         );
-        let _ = writeln!(md, "|---|---|---|---|");
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|");
         for a in &env.algos {
+            let win = env.best_algo.as_deref() == Some(a.algo.as_str());
+            let name = if win {
+                format!("**{}**", a.algo)
+            } else {
+                a.algo.clone()
+            };
             let _ = writeln!(
                 md,
-                "| {} | {} | {} | {} ± {} |",
-                a.algo,
+                "| {name} | {} | {} | {} ± {} | {} | {} | {} |",
                 a.n_runs,
                 fmt_step(a.final_step),
                 fmt_num(a.final_mean),
-                fmt_num(a.final_stderr)
+                fmt_num(a.final_stderr),
+                fmt_interval(&a.final_iqm),
+                a.steps_to_best_baseline.map_or("never".into(), fmt_step),
+                fmt_paper(&a.paper_1m),
             );
         }
         let best = env.best_algo.as_deref().unwrap_or("n/a");
-        let _ = writeln!(md, "\nBest algorithm: **{best}**\n");
+        let sep = match env.winner_ci_overlaps_runner_up {
+            Some(true) => {
+                " (its IQM interval overlaps the runner-up's: not separated by these runs)"
+            }
+            Some(false) => " (its IQM interval lies above the runner-up's)",
+            None => "",
+        };
+        let _ = writeln!(md, "\nWinner: **{best}**{sep}.");
+        if let Some(f) = env.sa_steps_fraction_of_dac {
+            let _ = writeln!(
+                md,
+                "SA reaches DAC+PPO's final return in {:.0}% of the steps DAC+PPO needs \
+                 (the paper: about 40% on HalfCheetah and Swimmer).",
+                100.0 * f
+            );
+        }
         let _ = writeln!(
             md,
-            "![{}]({})\n\nFigure: [PNG]({}) · [SVG]({})\n",
+            "\n![{}]({})\n\nFigure: [PNG]({}) · [SVG]({})\n",
             env.env, env.figure_png, env.figure_png, env.figure_svg
         );
+    }
+
+    if !s.aggregate_iqm.is_empty() && s.envs.len() > 1 {
+        let _ = writeln!(md, "## All environments together\n");
+        let _ = writeln!(
+            md,
+            "IQM of final returns normalised per environment (0 = the worst run of any \
+             algorithm there, 1 = the best), 95% stratified-bootstrap interval (resampling runs \
+             within each environment).\n"
+        );
+        let _ = writeln!(md, "| algorithm | normalised IQM [95% CI] |\n|---|---|");
+        for (algo, i) in &s.aggregate_iqm {
+            let _ = writeln!(md, "| {algo} | {} |", fmt_interval(i));
+        }
+        md.push('\n');
+    }
+
+    if !s.skill_analyses.is_empty() {
+        let _ = writeln!(md, "## Skill analysis (paper §4.2–4.3, A.3)\n");
+        for sk in &s.skill_analyses {
+            let _ = writeln!(md, "### {} (`{}`)\n", sk.env, sk.run);
+            for note in &sk.notes {
+                let _ = writeln!(md, "- {note}");
+            }
+            if !sk.notes.is_empty() {
+                md.push('\n');
+            }
+            for (caption, path) in &sk.figures {
+                let _ = writeln!(md, "![{caption}]({path})\n\n*{caption}*\n");
+            }
+        }
     }
 
     if !s.failed_runs.is_empty() {
@@ -426,6 +733,7 @@ mod tests {
         }
         let settings = Settings {
             scale: "test".into(),
+            suite: Some("rapier".into()),
             algos: vec!["sa".into(), "ppo".into()],
             envs: vec!["Toy-v0".into()],
             seeds: vec![1, 2],
@@ -444,6 +752,10 @@ mod tests {
                 env_steps: 18000,
             }),
             out_dir: &root,
+            reference: None,
+            paper: &[],
+            paper_source: "none".into(),
+            skills: &[],
         })
         .unwrap();
 
@@ -457,7 +769,15 @@ mod tests {
         assert_eq!(summary.env_steps_per_s, Some(9000.0));
 
         let md = fs::read_to_string(root.join("report.md")).unwrap();
-        assert!(md.contains("Best algorithm: **sa**"));
+        assert!(md.contains("Winner: **sa**"));
+        assert!(md.contains("IQM [95% CI]"));
+        // sa's best baseline is ppo (final about -1000 + 30*10 + 1 = -699): sa starts above it.
+        assert!(env.algos[0].steps_to_best_baseline.is_some());
+        assert_eq!(
+            env.best_baseline.as_ref().map(|b| b.0.as_str()),
+            Some("ppo")
+        );
+        assert_eq!(env.algos[0].final_per_run.len(), 2);
         assert!(md.contains("figures/Toy-v0.png"));
         let json: serde_json::Value =
             serde_json::from_str(&fs::read_to_string(root.join("summary.json")).unwrap()).unwrap();

@@ -59,6 +59,18 @@ pub fn file_safe(text: &str) -> String {
         .collect()
 }
 
+/// The run's algorithm, env and seed from its `config.toml` (the directory name replaces `/`
+/// in env ids, so it cannot give `rapier/HalfCheetah-v0` back). None if unreadable.
+pub fn spec_from_config(run_dir: &Path) -> Option<RunSpec> {
+    let text = fs::read_to_string(run_dir.join("config.toml")).ok()?;
+    let value: toml::Value = toml::from_str(&text).ok()?;
+    Some(RunSpec {
+        algo: value.get("algo")?.as_str()?.to_owned(),
+        env: value.get("env")?.as_str()?.to_owned(),
+        seed: u64::try_from(value.get("seed")?.as_integer()?).ok()?,
+    })
+}
+
 pub fn status_path(run_dir: &Path) -> PathBuf {
     run_dir.join("status.json")
 }
@@ -77,6 +89,13 @@ pub fn is_finished(run_dir: &Path) -> bool {
         return false;
     };
     json.get("state").and_then(|s| s.as_str()) == Some("finished")
+}
+
+/// The `global_step` recorded in a run's `status.json`, if it can be read.
+pub fn status_step(run_dir: &Path) -> Option<u64> {
+    let text = fs::read_to_string(status_path(run_dir)).ok()?;
+    let json: serde_json::Value = serde_json::from_str(&text).ok()?;
+    json.get("global_step")?.as_u64()
 }
 
 /// One row of the long-format `metrics.csv`.

@@ -11,6 +11,11 @@
 //! 3. At each grid point: the mean over runs, and the standard error of the
 //!    mean (sample standard deviation with `n - 1`, divided by `sqrt(n)`;
 //!    0 for a single run).
+//!
+//! For the tables, the rliable method (Agarwal et al., 2021): the interquartile mean (IQM,
+//! `scipy.stats.trim_mean(x, 0.25)`) of the runs' final returns with a 95% percentile
+//! confidence interval from a stratified bootstrap (runs resampled with replacement within
+//! each task), and the first step at which a mean curve reaches a return.
 
 use serde::Serialize;
 
@@ -152,6 +157,108 @@ pub fn aggregate(curves: &[Curve], step: u64) -> Band {
     }
 }
 
+/// Interquartile mean as `scipy.stats.trim_mean(x, 0.25)`: sort, drop `floor(n / 4)` values
+/// from each end, average the rest. NaN for an empty sample.
+pub fn iqm(sample: &[f64]) -> f64 {
+    let mut sorted = sample.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let cut = sorted.len() / 4;
+    let kept = &sorted[cut..sorted.len() - cut];
+    if kept.is_empty() {
+        return f64::NAN;
+    }
+    kept.iter().sum::<f64>() / kept.len() as f64
+}
+
+/// Bootstrap resamples for confidence intervals.
+pub const BOOTSTRAP_REPS: usize = 10_000;
+
+/// A point estimate with a confidence interval.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Interval {
+    pub estimate: f64,
+    pub low: f64,
+    pub high: f64,
+}
+
+/// `statistic` over all runs of all tasks, with a 95% percentile interval from the stratified
+/// bootstrap: each of `reps` resamples draws, for every task, as many runs as it has, with
+/// replacement from that task's runs (rliable's `StratifiedBootstrap`). Deterministic for a
+/// given `seed`.
+pub fn stratified_bootstrap(
+    tasks: &[Vec<f64>],
+    statistic: fn(&[f64]) -> f64,
+    reps: usize,
+    seed: u64,
+) -> Interval {
+    let all: Vec<f64> = tasks.iter().flatten().copied().collect();
+    let estimate = statistic(&all);
+    if all.is_empty() || reps == 0 {
+        return Interval {
+            estimate,
+            low: f64::NAN,
+            high: f64::NAN,
+        };
+    }
+    let mut rng = SplitMix64(seed);
+    let mut resample = Vec::with_capacity(all.len());
+    let mut values = Vec::with_capacity(reps);
+    for _ in 0..reps {
+        resample.clear();
+        for task in tasks.iter().filter(|t| !t.is_empty()) {
+            for _ in 0..task.len() {
+                resample.push(task[rng.below(task.len())]);
+            }
+        }
+        values.push(statistic(&resample));
+    }
+    values.sort_by(f64::total_cmp);
+    Interval {
+        estimate,
+        low: percentile(&values, 2.5),
+        high: percentile(&values, 97.5),
+    }
+}
+
+/// The `q`-th percentile of sorted `values` with linear interpolation between closest ranks
+/// (numpy's default method).
+pub fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let pos = q / 100.0 * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    sorted[lo] + (pos - lo as f64) * (sorted[hi] - sorted[lo])
+}
+
+/// The first grid step at which `band`'s mean reaches `target` (None if it never does).
+pub fn steps_to_reach(band: &Band, target: f64) -> Option<f64> {
+    band.xs
+        .iter()
+        .zip(&band.mean)
+        .find(|(_, m)| **m >= target)
+        .map(|(x, _)| *x)
+}
+
+/// A small, fast, seedable generator (splitmix64): the bootstrap needs no more, and a fixed
+/// algorithm keeps reports identical across platforms and crate versions.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `0..n` (Lemire's multiply-shift; the bias is below 2^-32 for small `n`).
+    fn below(&mut self, n: usize) -> usize {
+        ((self.next() >> 32) * n as u64 >> 32) as usize
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -240,5 +347,131 @@ mod tests {
             ys: vec![1.0, 2.0],
         };
         assert_eq!(common_grid(&[c], 100), vec![150.0]);
+    }
+
+    /// `xtask/fixtures/stats.json`, written by `xtask/python/stats_fixtures.py` with pandas,
+    /// numpy, scipy and rliable.
+    fn fixtures() -> serde_json::Value {
+        serde_json::from_str(include_str!("../fixtures/stats.json")).unwrap()
+    }
+
+    fn floats(v: &serde_json::Value) -> Vec<f64> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    }
+
+    fn assert_close(ours: &[f64], theirs: &[f64], tol: f64, what: &str) {
+        assert_eq!(ours.len(), theirs.len(), "{what}: lengths differ");
+        for (i, (a, b)) in ours.iter().zip(theirs).enumerate() {
+            assert!(
+                (a - b).abs() <= tol * (1.0 + b.abs()),
+                "{what}[{i}]: ours {a}, fixture {b}"
+            );
+        }
+    }
+
+    #[test]
+    fn curve_statistics_match_the_python_fixtures() {
+        let f = fixtures();
+        let window = f["window"].as_u64().unwrap() as usize;
+        let mut curves = Vec::new();
+        for run in f["runs"].as_array().unwrap() {
+            let (steps, returns) = (floats(&run["steps"]), floats(&run["returns"]));
+            let episodes: Vec<(f64, f64)> = steps.iter().copied().zip(returns).collect();
+            let curve = smoothed_curve(&episodes, window);
+            assert_close(
+                &curve.ys,
+                &floats(&run["moving_average"]),
+                1e-9,
+                "moving average",
+            );
+            curves.push(curve);
+        }
+        let band = aggregate(&curves, f["grid_step"].as_u64().unwrap());
+        assert_close(&band.xs, &floats(&f["grid"]), 0.0, "grid");
+        assert_close(&band.mean, &floats(&f["mean"]), 1e-9, "mean");
+        assert_close(&band.stderr, &floats(&f["stderr"]), 1e-9, "standard error");
+    }
+
+    #[test]
+    fn iqm_matches_scipy_trim_mean() {
+        for case in fixtures()["iqm"].as_array().unwrap() {
+            let sample = floats(&case["sample"]);
+            let expected = case["iqm"].as_f64().unwrap();
+            assert!(
+                (iqm(&sample) - expected).abs() < 1e-12,
+                "n = {}: ours {}, scipy {expected}",
+                sample.len(),
+                iqm(&sample)
+            );
+        }
+        assert!(iqm(&[]).is_nan());
+    }
+
+    #[test]
+    fn stratified_bootstrap_matches_rliable() {
+        for (i, case) in fixtures()["bootstrap"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .enumerate()
+        {
+            let tasks: Vec<Vec<f64>> = case["tasks"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(floats)
+                .collect();
+            let ours = stratified_bootstrap(&tasks, iqm, BOOTSTRAP_REPS, 7);
+            let (iqm_r, lo, hi) = (
+                case["iqm"].as_f64().unwrap(),
+                case["low"].as_f64().unwrap(),
+                case["high"].as_f64().unwrap(),
+            );
+            assert!((ours.estimate - iqm_r).abs() < 1e-12, "case {i}: IQM");
+            // Both are Monte Carlo estimates (10,000 and 50,000 resamples): the interval ends
+            // agree to a few percent of the interval's width.
+            let tol = 0.05 * (hi - lo);
+            assert!(
+                (ours.low - lo).abs() < tol && (ours.high - hi).abs() < tol,
+                "case {i}: ours [{}, {}], rliable [{lo}, {hi}]",
+                ours.low,
+                ours.high
+            );
+        }
+    }
+
+    #[test]
+    fn bootstrap_is_deterministic_and_brackets_the_estimate() {
+        let spread = |n: usize, k: f64| (0..n).map(|i| (i as f64 * k).sin() * 10.0).collect();
+        let tasks: Vec<Vec<f64>> = vec![spread(9, 1.3), spread(7, 2.1)];
+        let a = stratified_bootstrap(&tasks, iqm, 2000, 1);
+        assert_eq!(a, stratified_bootstrap(&tasks, iqm, 2000, 1));
+        assert_ne!(a, stratified_bootstrap(&tasks, iqm, 2000, 2));
+        assert!(a.low <= a.estimate && a.estimate <= a.high);
+        // One run: every resample is that run.
+        let one = stratified_bootstrap(&[vec![4.0]], iqm, 100, 1);
+        assert_eq!((one.low, one.estimate, one.high), (4.0, 4.0, 4.0));
+    }
+
+    #[test]
+    fn percentiles_and_steps_to_reach() {
+        let v = [1.0, 2.0, 3.0, 4.0, 5.0];
+        assert_eq!(percentile(&v, 0.0), 1.0);
+        assert_eq!(percentile(&v, 50.0), 3.0);
+        assert_eq!(percentile(&v, 2.5), 1.1);
+        assert_eq!(percentile(&v, 100.0), 5.0);
+        let band = Band {
+            n_runs: 1,
+            xs: vec![100.0, 200.0, 300.0],
+            mean: vec![-5.0, 1.0, 0.5],
+            stderr: vec![0.0; 3],
+        };
+        assert_eq!(steps_to_reach(&band, 0.5), Some(200.0));
+        assert_eq!(steps_to_reach(&band, -10.0), Some(100.0));
+        assert_eq!(steps_to_reach(&band, 2.0), None);
     }
 }

@@ -51,12 +51,20 @@ pub struct TrainConfig {
     pub backend: Backend,
     /// Write a checkpoint every this many updates (and at the end).
     pub checkpoint_every: u64,
+    /// Write the update's losses to the metrics every this many updates (episode returns are
+    /// always written). OC updates every 20 steps, so it logs every 100th.
+    #[serde(default = "one")]
+    pub log_every: u64,
     pub ppo: PpoConfig,
     pub sa: SaConfig,
     pub flat_ppo: FlatPpoConfig,
     /// Settings of the option baselines (dac, ahp, ppoc, oc).
     #[serde(default)]
     pub options: OptionsConfig,
+}
+
+fn one() -> u64 {
+    1
 }
 
 impl TrainConfig {
@@ -71,6 +79,10 @@ impl TrainConfig {
             cfg.ppo.num_envs = 4;
             cfg.ppo.rollout_length = 5;
             cfg.ppo.minibatch_size = 20; // one gradient step on the whole 4 x 5 batch
+            // 20 steps per update: checkpoint every 10,000 steps and log every 2,000, as the
+            // 2048-step algorithms do with their defaults.
+            cfg.checkpoint_every = 500;
+            cfg.log_every = 100;
         }
         cfg
     }
@@ -85,6 +97,7 @@ impl Default for TrainConfig {
             seed: 1,
             backend: Backend::Flex,
             checkpoint_every: 5,
+            log_every: 1,
             ppo: PpoConfig::default(),
             sa: SaConfig::default(),
             flat_ppo: FlatPpoConfig::default(),
@@ -294,6 +307,9 @@ impl TrainConfig {
         }
         if self.checkpoint_every == 0 {
             return Err(ConfigError::new("checkpoint_every", 0, "must be at least 1").into());
+        }
+        if self.log_every == 0 {
+            return Err(ConfigError::new("log_every", 0, "must be at least 1").into());
         }
         self.ppo.validate("ppo.")?;
         if self.algo == "sa" {

@@ -14,6 +14,22 @@ pub struct EvalResult {
     pub std: f64,
 }
 
+/// A checkpoint and a fresh env of its config, checked to match it.
+pub fn open(path: &Path) -> Result<(Checkpoint, Box<dyn Env>)> {
+    let ck = Checkpoint::load(path)?;
+    let env = sa_envs::make(&ck.config.env)?;
+    if env.observation_space().dim() != ck.obs_dim || *env.action_space() != ck.action_space {
+        bail!(
+            "checkpoint {} was written for observation size {}, but {} has {}",
+            path.display(),
+            ck.obs_dim,
+            ck.config.env,
+            env.observation_space().dim()
+        );
+    }
+    Ok((ck, env))
+}
+
 pub fn evaluate(
     path: &Path,
     episodes: usize,
@@ -23,18 +39,8 @@ pub fn evaluate(
     if episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let ck = Checkpoint::load(path)?;
+    let (ck, mut env) = open(path)?;
     let cfg = ck.config.clone();
-    let mut env = sa_envs::make(&cfg.env)?;
-    if env.observation_space().dim() != ck.obs_dim || *env.action_space() != ck.action_space {
-        bail!(
-            "checkpoint {} was written for observation size {}, but {} has {}",
-            path.display(),
-            ck.obs_dim,
-            cfg.env,
-            env.observation_space().dim()
-        );
-    }
     let mut agent = make_agent(&cfg, ck.obs_dim, &ck.action_space);
     agent
         .load_state(&ck.agent)

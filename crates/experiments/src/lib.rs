@@ -1,5 +1,5 @@
 //! The experiments layer of skill-action: the `sa` command (`train`, `eval`, `list-envs`,
-//! `env-speed`, `env replay`),
+//! `env-speed`, `env replay`, `analyze`),
 //! its configuration ([`config::TrainConfig`]: defaults, TOML file, `--set key=value`), run
 //! directories with `config.toml`, `metrics.csv`/`metrics.jsonl` and atomic checkpoints, and
 //! resume. Only this crate and `xtask` touch the file system.
@@ -12,6 +12,7 @@
 //! ```
 
 pub mod agents;
+pub mod analyze;
 pub mod checkpoint;
 pub mod config;
 pub mod env_speed;

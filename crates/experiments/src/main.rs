@@ -60,6 +60,23 @@ enum Command {
         #[arg(long, default_value_t = 1_000_000)]
         seed: u64,
     },
+    /// The skill analysis of an SA checkpoint (paper §4.2-4.3): skill timelines of K episodes,
+    /// W_S, and the perturbation analysis; writes OUT/skills.json (`cargo xtask analyze` draws
+    /// the figures).
+    Analyze {
+        #[arg(long)]
+        checkpoint: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        /// Independent episodes for the skill timelines.
+        #[arg(long, default_value_t = 4)]
+        episodes: usize,
+        /// Use each distribution's mode instead of sampling.
+        #[arg(long)]
+        deterministic: bool,
+        #[arg(long, default_value_t = 1_000_000)]
+        seed: u64,
+    },
     /// List the environments with their observation and action sizes.
     ListEnvs,
     /// Environment tools.
@@ -163,6 +180,27 @@ fn run(cli: Cli) -> Result<()> {
                 },
                 r.mean,
                 r.std
+            );
+            Ok(())
+        }
+        Command::Analyze {
+            checkpoint,
+            out,
+            episodes,
+            deterministic,
+            seed,
+        } => {
+            let a =
+                sa_experiments::analyze::analyze(&checkpoint, &out, episodes, deterministic, seed)?;
+            let returns: Vec<String> = a.episodes.iter().map(|e| format!("{:.1}", e.ret)).collect();
+            println!(
+                "{} at step {}: {} episodes (returns {}), {} skills; wrote {}",
+                a.env,
+                a.global_step,
+                a.episodes.len(),
+                returns.join(", "),
+                a.num_skills,
+                out.join("skills.json").display()
             );
             Ok(())
         }

@@ -226,7 +226,9 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
         m.push(("perf/rollout_seconds".into(), act_s));
         m.push(("perf/update_seconds".into(), update_s));
         m.push(("charts/iteration".into(), st.iteration as f64));
-        metrics.write(st.global_step, &m)?;
+        if st.iteration % cfg.log_every == 0 || st.global_step >= cfg.total_steps {
+            metrics.write(st.global_step, &m)?;
+        }
         metrics.flush()?;
         let recent_ret =
             (!recent.is_empty()).then(|| recent.iter().sum::<f64>() / recent.len() as f64);

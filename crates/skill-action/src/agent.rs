@@ -153,6 +153,52 @@ impl SaAgent {
         (skills, raw)
     }
 
+    /// One evaluation step that also returns the chosen skills (for the skill analysis):
+    /// like [`Agent::act_eval`], skills first, then env actions.
+    pub fn act_with_skills(
+        &mut self,
+        obs: &[f32],
+        deterministic: bool,
+        rng: &mut Rng,
+    ) -> (Vec<usize>, Vec<f64>) {
+        let (skills, raw) = self.policy_step(obs, rng, deterministic);
+        for (i, &k) in skills.iter().enumerate() {
+            self.track.prev[i] = k;
+        }
+        let actions = env_actions(&raw, &self.action_space, self.ppo.action_scaling);
+        (skills, actions)
+    }
+
+    /// The skill context matrix `W_S` as `M` rows of `E` values.
+    pub fn context_matrix(&self) -> Vec<Vec<f32>> {
+        let e = self.sa.embed_dim;
+        to_vec(self.net().skill_policy.w_s.val())
+            .chunks(e.max(1))
+            .map(<[f32]>::to_vec)
+            .collect()
+    }
+
+    /// The action decoder's mean action (Eq. 13-14, in the policy's units: tanh, -1..1) for
+    /// each row pair of normalised observations `[n, S]` and skill contexts `[n, E]`.
+    /// `None` for a discrete action space (no mean).
+    pub fn decode_means(&mut self, obs: &[f32], contexts: &[f32]) -> Option<Vec<f32>> {
+        let (s, e) = (self.obs_dim, self.sa.embed_dim);
+        let n = obs.len() / s.max(1);
+        assert_eq!(
+            contexts.len(),
+            n * e,
+            "decode_means: one context per observation"
+        );
+        let actor = self.actor();
+        let dev = actor.skill_policy.w_s.val().device();
+        let obs_t = tensor2(obs.to_vec(), n, s, &dev);
+        let ctx_t = tensor2(contexts.to_vec(), n, e, &dev);
+        match actor.decoder.forward(obs_t, ctx_t) {
+            ActionDist::Gaussian(g) => Some(to_vec(g.mean)),
+            ActionDist::Categorical(_) => None,
+        }
+    }
+
     /// `V[s, o_hat_prev]` (Eq. 5) for normalised observations `[n, S]` and previous skills.
     fn v_arrival_of(&self, actor: &SaNet, obs: Vec<f32>, prev: Vec<i64>) -> Vec<f32> {
         if prev.is_empty() {
@@ -408,6 +454,18 @@ impl Agent for SaAgent {
             let mean =
                 durations.iter().map(|(_, l)| *l as f64).sum::<f64>() / durations.len() as f64;
             metrics.push(("skill/mean_duration".into(), mean));
+        }
+        // Per skill: mean length of its finished runs in this rollout (paper Figure 3a/7).
+        for k in 0..m {
+            let runs: Vec<f64> = durations
+                .iter()
+                .filter(|(s, _)| *s == k)
+                .map(|(_, l)| *l as f64)
+                .collect();
+            if !runs.is_empty() {
+                let mean = runs.iter().sum::<f64>() / runs.len() as f64;
+                metrics.push((format!("skill/duration_{k}"), mean));
+            }
         }
         for k in 0..m {
             let used = buf.skill.iter().filter(|s| **s == k as i64).count();

@@ -1,0 +1,299 @@
+//! `cargo xtask reproduce-paper` end to end: real `sa train` processes, real files.
+//!
+//! The training binary is the `sa` that `cargo test --workspace` builds next to this test
+//! (sa-experiments' integration tests need it).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn xtask() -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtask"));
+    cmd.env("RAYON_NUM_THREADS", "1");
+    cmd
+}
+
+/// `target/<profile>/sa`, built by the same `cargo test --workspace`.
+fn sa_bin() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let profile_dir = exe
+        .parent()
+        .and_then(Path::parent)
+        .expect("target/<profile>/deps/<test>");
+    let sa = profile_dir.join(format!("sa{}", std::env::consts::EXE_SUFFIX));
+    assert!(
+        sa.is_file(),
+        "{} is missing: run these tests with `cargo test --workspace` (it builds `sa`)",
+        sa.display()
+    );
+    sa
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("xtask-reproduce-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn read(path: &Path) -> String {
+    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&read(path)).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// metrics.csv without the timing rows (charts/SPS, perf/*), which differ run to run.
+fn deterministic_metrics(run_dir: &Path) -> String {
+    read(&run_dir.join("metrics.csv"))
+        .lines()
+        .filter(|l| !l.contains(",charts/SPS,") && !l.contains(",perf/"))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn smoke_grid_writes_a_report_with_every_algorithm() {
+    let out = tmp("smoke");
+    let o = xtask()
+        .args([
+            "reproduce-paper",
+            "--scale",
+            "smoke",
+            "--jobs",
+            "2",
+            "--out",
+        ])
+        .arg(&out)
+        .arg("--sa-bin")
+        .arg(sa_bin())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+
+    let algos = ["sa", "ppo", "dac", "ahp", "ppoc", "oc"];
+    let envs = ["rapier/HalfCheetah-v0", "rapier/Reacher-v0"];
+    let manifest = json(&out.join("manifest.json"));
+    let runs = manifest["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), algos.len() * envs.len() * 2);
+    assert!(runs.iter().all(|r| r["state"] == "finished"), "{manifest}");
+
+    let summary = json(&out.join("summary.json"));
+    let md = read(&out.join("report.md"));
+    for (i, env) in envs.iter().enumerate() {
+        let e = &summary["envs"][i];
+        assert_eq!(e["env"], *env);
+        let names: Vec<&str> = e["algos"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a["algo"].as_str().unwrap())
+            .collect();
+        assert_eq!(names, algos, "{env}");
+        for a in e["algos"].as_array().unwrap() {
+            assert_eq!(a["n_runs"], 2);
+            assert!(a["final_mean"].as_f64().unwrap().is_finite());
+            let iqm = &a["final_iqm"];
+            assert!(iqm["low"].as_f64().unwrap() <= iqm["high"].as_f64().unwrap());
+            assert!(
+                a["paper_1m"]["mean"].as_f64().is_some(),
+                "{env}: paper number"
+            );
+        }
+        assert!(algos.contains(&e["best_algo"].as_str().unwrap()));
+        let stem = env.replace('/', "-");
+        for ext in ["png", "svg"] {
+            let fig = out.join(format!("figures/{stem}.{ext}"));
+            assert!(
+                std::fs::metadata(&fig).unwrap().len() > 1000,
+                "{}",
+                fig.display()
+            );
+            for name in ["timelines", "w_s", "durations"] {
+                let f = out.join(format!("skills/{stem}/{name}.{ext}"));
+                assert!(f.is_file(), "{}", f.display());
+            }
+        }
+        assert!(out.join(format!("skills/{stem}/skills.json")).is_file());
+        // Every algorithm has a row in the env's table.
+        let section = md.split(&format!("### {env}\n")).nth(1).unwrap();
+        for a in algos {
+            assert!(
+                section.contains(&format!("| {a} |")) || section.contains(&format!("| **{a}** |")),
+                "{env}: no row for {a}"
+            );
+        }
+    }
+    for needle in [
+        "IQM [95% CI]",
+        "Winner: **",
+        "paper, 1M (gym v2)",
+        "## All environments together",
+        "## Skill analysis",
+        "env-steps/s",
+        "CPU:",
+    ] {
+        assert!(md.contains(needle), "report.md lacks {needle:?}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+/// The grid of the resume test: two runs on Pendulum, one after the other.
+fn resume_grid(out: &Path) -> Command {
+    let mut cmd = xtask();
+    cmd.args([
+        "reproduce-paper",
+        "--scale",
+        "pendulum",
+        "--algos",
+        "sa,ppo",
+        "--seeds",
+        "1",
+        "--steps",
+        "30720",
+        "--jobs",
+        "1",
+        "--no-skill-analysis",
+        "--out",
+    ])
+    .arg(out)
+    .arg("--sa-bin")
+    .arg(sa_bin());
+    cmd
+}
+
+fn status(run_dir: &Path) -> Option<(String, u64)> {
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run_dir.join("status.json")).ok()?).ok()?;
+    Some((v["state"].as_str()?.to_owned(), v["global_step"].as_u64()?))
+}
+
+#[cfg(unix)]
+#[test]
+fn killed_grid_resumes_to_identical_results() {
+    use std::os::unix::process::CommandExt;
+
+    let full = tmp("resume-full");
+    let o = resume_grid(&full).output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+
+    // Same grid, killed (the whole process group, as Ctrl-C does) while the second run is
+    // between checkpoints; the first run is finished by then.
+    let part = tmp("resume-part");
+    let mut child = resume_grid(&part)
+        .process_group(0)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let second = part.join("runs/ppo__Pendulum-v1__s1");
+    let deadline = Instant::now() + Duration::from_secs(300);
+    loop {
+        assert!(
+            Instant::now() < deadline,
+            "the grid never reached the second run's first checkpoint"
+        );
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the grid finished before it could be killed"
+        );
+        if let Some((state, step)) = status(&second)
+            && state == "running"
+            && step > 0
+        {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let pgid = child.id().to_string();
+    let killed = Command::new("kill")
+        .args(["-KILL", "--", &format!("-{pgid}")])
+        .status()
+        .unwrap();
+    assert!(killed.success());
+    let _ = child.wait();
+    let manifest = json(&part.join("manifest.json"));
+    assert_eq!(manifest["runs"][0]["state"], "finished");
+    assert_ne!(manifest["runs"][1]["state"], "finished");
+
+    // Re-running the same command skips the finished run and resumes the other.
+    let o = resume_grid(&part).output().unwrap();
+    let out = text(&o);
+    assert!(o.status.success(), "{out}");
+    assert!(out.contains("1 of 2 runs already finished"), "{out}");
+    let log = read(&part.join("runs/ppo__Pendulum-v1__s1.log"));
+    assert_eq!(log.matches("=== xtask: starting").count(), 2, "{log}");
+    assert!(log.contains("--resume"), "{log}");
+
+    for run in ["sa__Pendulum-v1__s1", "ppo__Pendulum-v1__s1"] {
+        assert_eq!(
+            deterministic_metrics(&full.join("runs").join(run)),
+            deterministic_metrics(&part.join("runs").join(run)),
+            "{run}: the resumed grid's metrics differ from the uninterrupted grid's"
+        );
+    }
+    let (a, b) = (
+        json(&full.join("summary.json")),
+        json(&part.join("summary.json")),
+    );
+    assert_eq!(a["envs"], b["envs"], "the reports' results differ");
+    let _ = std::fs::remove_dir_all(&full);
+    let _ = std::fs::remove_dir_all(&part);
+}
+
+#[test]
+fn bad_arguments_are_refused_with_a_clear_message() {
+    let cases: [(&[&str], &str); 4] = [
+        (&["reproduce-paper", "--scale", "huge"], "available scales"),
+        (&["reproduce-paper", "--suite", "gazebo"], "rapier"),
+        (
+            &["reproduce-paper", "--seeds", "0"],
+            "--seeds must be at least 1",
+        ),
+        (
+            &[
+                "analyze",
+                "--checkpoint",
+                "/nonexistent/latest.ckpt",
+                "--out",
+                "/tmp/x",
+            ],
+            "no checkpoint",
+        ),
+    ];
+    for (args, needle) in cases {
+        let o = xtask()
+            .args(args)
+            .arg("--sa-bin")
+            .arg(sa_bin())
+            .output()
+            .unwrap();
+        let t = text(&o);
+        assert!(!o.status.success(), "{args:?} succeeded");
+        assert!(t.contains(needle), "{args:?}: {needle:?} not in {t}");
+    }
+    let bad_ref = tmp("bad-ref");
+    std::fs::create_dir_all(&bad_ref).unwrap();
+    let csv = bad_ref.join("ref.csv");
+    std::fs::write(&csv, "env,algo\nx,y\n").unwrap();
+    let o = xtask()
+        .args(["plot", "--runs"])
+        .arg(&bad_ref)
+        .arg("--out")
+        .arg(&bad_ref)
+        .arg("--reference")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(text(&o).contains("return_last20_mean"), "{}", text(&o));
+    let _ = std::fs::remove_dir_all(&bad_ref);
+}
