@@ -91,11 +91,26 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
     fs::create_dir_all(&runs_dir)
         .with_context(|| format!("cannot create {}", runs_dir.display()))?;
 
+    for s in specs {
+        let dir = runs_dir.join(s.name());
+        if let Some(total) = runs::status_total(&dir)
+            && total > cfg.steps
+        {
+            bail!(
+                "{} was trained for {total} steps, more than the {} asked for now; \
+                 re-run with --steps {total}, or pass another --out",
+                dir.display(),
+                cfg.steps
+            );
+        }
+    }
     let mut entries: Vec<ManifestEntry> = specs
         .iter()
         .map(|s| {
             let name = s.name();
-            let state = if runs::is_finished(&runs_dir.join(&name)) {
+            let dir = runs_dir.join(&name);
+            // A run finished with a smaller budget is continued to the new one (`--resume`).
+            let state = if runs::is_finished(&dir) && runs::status_total(&dir) == Some(cfg.steps) {
                 RunState::Finished
             } else {
                 RunState::Pending
@@ -173,6 +188,9 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                 None => {}
                 Some(Event::Started(i)) => {
                     entries[i].state = RunState::Running;
+                    if let Err(e) = write_manifest(&manifest_path, cfg, &entries) {
+                        manifest_error.get_or_insert(e);
+                    }
                 }
                 Some(Event::Done(i, result, took)) => {
                     done += 1;
@@ -205,11 +223,19 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                     }
                 }
             }
-            // Live progress: the running runs' steps from their status files.
+            // Live progress: the running runs' steps from their status files (and into the
+            // manifest when they moved).
+            let mut moved = false;
             for e in entries.iter_mut().filter(|e| e.state == RunState::Running) {
-                if let Some(step) = runs::status_step(&runs_dir.join(&e.name)) {
+                if let Some(step) = runs::status_step(&runs_dir.join(&e.name))
+                    && step != e.global_step
+                {
                     e.global_step = step;
+                    moved = true;
                 }
+            }
+            if moved && let Err(e) = write_manifest(&manifest_path, cfg, &entries) {
+                manifest_error.get_or_insert(e);
             }
             let steps_now: u64 = entries
                 .iter()

@@ -114,6 +114,13 @@ pub struct EnvSummary {
 }
 
 #[derive(Debug, Serialize)]
+pub struct Hyperparameters {
+    pub algo: String,
+    pub run: String,
+    pub config_toml: String,
+}
+
+#[derive(Debug, Serialize)]
 pub struct Statistic {
     pub description: &'static str,
     pub window_episodes: usize,
@@ -137,6 +144,8 @@ pub struct Summary {
     pub aggregate_iqm: Vec<(String, Interval)>,
     pub reference_curves: Option<String>,
     pub paper_source: String,
+    /// Per algorithm: the resolved `config.toml` of its first run (every hyperparameter).
+    pub hyperparameters: Vec<Hyperparameters>,
     pub skill_analyses: Vec<SkillSection>,
     pub wall_time_s: Option<f64>,
     pub env_steps: Option<u64>,
@@ -209,6 +218,7 @@ pub fn write_report(req: &Request) -> Result<Summary> {
         reference_curves: req.reference.map(|r| r.source.clone()),
         paper_source: req.paper_source.clone(),
         skill_analyses: req.skills.to_vec(),
+        hyperparameters: hyperparameters(req),
         envs,
     };
 
@@ -285,6 +295,29 @@ fn summarise_algo(
         paper_1m: None,
         curve,
     })
+}
+
+/// Each algorithm's first run's `config.toml`.
+fn hyperparameters(req: &Request) -> Vec<Hyperparameters> {
+    let mut algos: Vec<&str> = Vec::new();
+    for run in req.runs {
+        if !algos.contains(&run.algo.as_str()) {
+            algos.push(&run.algo);
+        }
+    }
+    ordered(algos.into_iter(), &req.settings.algos)
+        .into_iter()
+        .filter_map(|algo| {
+            let run = req.runs.iter().find(|r| r.algo == algo)?;
+            let text =
+                fs::read_to_string(req.runs_dir.join(run.name()).join("config.toml")).ok()?;
+            Some(Hyperparameters {
+                algo: algo.to_owned(),
+                run: run.name(),
+                config_toml: text,
+            })
+        })
+        .collect()
 }
 
 /// The algorithms in their usual order (and colours).
@@ -639,6 +672,24 @@ fn markdown(s: &Summary) -> String {
             for (caption, path) in &sk.figures {
                 let _ = writeln!(md, "![{caption}]({path})\n\n*{caption}*\n");
             }
+        }
+    }
+
+    if !s.hyperparameters.is_empty() {
+        let _ = writeln!(md, "## Hyperparameters\n");
+        let _ = writeln!(
+            md,
+            "Every setting of each algorithm, as its first run resolved it (`config.toml` in each \
+             run directory; runs of one algorithm differ only in env and seed).\n"
+        );
+        for h in &s.hyperparameters {
+            let _ = writeln!(
+                md,
+                "<details><summary>{} (<code>{}</code>)</summary>\n\n```toml\n{}\n```\n\n</details>\n",
+                h.algo,
+                h.run,
+                h.config_toml.trim_end()
+            );
         }
     }
 

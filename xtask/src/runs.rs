@@ -93,9 +93,18 @@ pub fn is_finished(run_dir: &Path) -> bool {
 
 /// The `global_step` recorded in a run's `status.json`, if it can be read.
 pub fn status_step(run_dir: &Path) -> Option<u64> {
+    status_field(run_dir, "global_step")
+}
+
+/// The `total_steps` (the run's budget) recorded in a run's `status.json`.
+pub fn status_total(run_dir: &Path) -> Option<u64> {
+    status_field(run_dir, "total_steps")
+}
+
+fn status_field(run_dir: &Path, field: &str) -> Option<u64> {
     let text = fs::read_to_string(status_path(run_dir)).ok()?;
     let json: serde_json::Value = serde_json::from_str(&text).ok()?;
-    json.get("global_step")?.as_u64()
+    json.get(field)?.as_u64()
 }
 
 /// One row of the long-format `metrics.csv`.

@@ -147,7 +147,7 @@ fn smoke_grid_writes_a_report_with_every_algorithm() {
 }
 
 /// The grid of the resume test: two runs on Pendulum, one after the other.
-fn resume_grid(out: &Path) -> Command {
+fn resume_grid(out: &Path, steps: &str) -> Command {
     let mut cmd = xtask();
     cmd.args([
         "reproduce-paper",
@@ -158,7 +158,7 @@ fn resume_grid(out: &Path) -> Command {
         "--seeds",
         "1",
         "--steps",
-        "30720",
+        steps,
         "--jobs",
         "1",
         "--no-skill-analysis",
@@ -182,13 +182,13 @@ fn killed_grid_resumes_to_identical_results() {
     use std::os::unix::process::CommandExt;
 
     let full = tmp("resume-full");
-    let o = resume_grid(&full).output().unwrap();
+    let o = resume_grid(&full, "30720").output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
 
     // Same grid, killed (the whole process group, as Ctrl-C does) while the second run is
     // between checkpoints; the first run is finished by then.
     let part = tmp("resume-part");
-    let mut child = resume_grid(&part)
+    let mut child = resume_grid(&part, "30720")
         .process_group(0)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -225,7 +225,7 @@ fn killed_grid_resumes_to_identical_results() {
     assert_ne!(manifest["runs"][1]["state"], "finished");
 
     // Re-running the same command skips the finished run and resumes the other.
-    let o = resume_grid(&part).output().unwrap();
+    let o = resume_grid(&part, "30720").output().unwrap();
     let out = text(&o);
     assert!(o.status.success(), "{out}");
     assert!(out.contains("1 of 2 runs already finished"), "{out}");
@@ -245,6 +245,23 @@ fn killed_grid_resumes_to_identical_results() {
         json(&part.join("summary.json")),
     );
     assert_eq!(a["envs"], b["envs"], "the reports' results differ");
+
+    // A smaller budget than the runs already have is refused; a larger one continues them.
+    let o = resume_grid(&part, "10240").output().unwrap();
+    assert!(!o.status.success());
+    assert!(
+        text(&o).contains("was trained for 30720 steps"),
+        "{}",
+        text(&o)
+    );
+    let o = resume_grid(&part, "40960").output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    for run in ["sa__Pendulum-v1__s1", "ppo__Pendulum-v1__s1"] {
+        assert_eq!(
+            status(&part.join("runs").join(run)),
+            Some(("finished".into(), 40960))
+        );
+    }
     let _ = std::fs::remove_dir_all(&full);
     let _ = std::fs::remove_dir_all(&part);
 }
