@@ -7,6 +7,26 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 
+/// `DIR/NAME.tmp.EXT` for `DIR/NAME.EXT`: a temporary sibling that keeps the extension (the
+/// figure backends pick the format from it).
+pub fn tmp_sibling(path: &Path) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}.tmp.{}", ext.to_string_lossy()),
+        None => format!("{stem}.tmp"),
+    };
+    path.with_file_name(name)
+}
+
+/// Renames a finished temporary file onto its final path.
+pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
+    fs::rename(tmp, path)
+        .with_context(|| format!("cannot rename {} to {}", tmp.display(), path.display()))
+}
+
 /// Writes `bytes` to `PATH.tmp`, then renames it to `path`, so readers never
 /// see a half-written file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -85,14 +85,55 @@ enum Event {
     Done(usize, Result<u64>, Duration),
 }
 
+/// An exclusive claim on an output directory: `DIR/.reproduce.lock` holding our pid, removed
+/// when dropped. A lock left by a process that no longer runs (killed) is taken over.
+struct OutLock(PathBuf);
+
+impl OutLock {
+    fn take(out_dir: &Path) -> Result<OutLock> {
+        let path = out_dir.join(".reproduce.lock");
+        if let Ok(text) = fs::read_to_string(&path)
+            && let Ok(pid) = text.trim().parse::<u32>()
+            && pid != std::process::id()
+        {
+            let cmdline = fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            if String::from_utf8_lossy(&cmdline).contains("xtask") {
+                bail!(
+                    "another reproduce-paper (pid {pid}) is using {}; wait for it to finish, or \
+                     pass another --out",
+                    out_dir.display()
+                );
+            }
+        }
+        write_atomic(&path, std::process::id().to_string().as_bytes())?;
+        Ok(OutLock(path))
+    }
+}
+
+impl Drop for OutLock {
+    fn drop(&mut self) {
+        let _ = fs::remove_file(&self.0);
+    }
+}
+
 /// Runs every run of `specs` that is not finished yet.
 pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
     let runs_dir = runs_dir(cfg.out_dir);
     fs::create_dir_all(&runs_dir)
         .with_context(|| format!("cannot create {}", runs_dir.display()))?;
+    let _lock = OutLock::take(cfg.out_dir)?;
 
     for s in specs {
         let dir = runs_dir.join(s.name());
+        // A run is resumed with its own config: refuse a grid whose settings contradict it.
+        if let Some(have) = runs::config_mismatch(&dir, cfg.sets) {
+            bail!(
+                "{} was trained with {have}, which this grid's settings ({}) contradict; \
+                 pass another --out, or run it with the settings it was started with",
+                dir.display(),
+                cfg.sets.join(" ")
+            );
+        }
         if let Some(total) = runs::status_total(&dir)
             && total > cfg.steps
         {
@@ -142,7 +183,7 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
     let total = todo.len();
     // Steps this invocation has to run: what each pending run lacks.
     let start_steps: Vec<u64> = entries.iter().map(|e| e.global_step).collect();
-    let todo_steps: u64 = todo
+    let mut todo_steps: u64 = todo
         .iter()
         .map(|&i| cfg.steps.saturating_sub(start_steps[i]))
         .sum();
@@ -208,6 +249,9 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                         }
                         Err(e) => {
                             entries[i].state = RunState::Failed;
+                            // What the failed run did not do is no longer to do.
+                            let reached = entries[i].global_step.max(start_steps[i]);
+                            todo_steps -= cfg.steps.saturating_sub(reached).min(todo_steps);
                             let log = log_path(&runs_dir, &name);
                             progress.line(&format!(
                                 "[{done}/{total}] FAILED {name}: {e:#}\n--- last {LOG_TAIL_LINES} lines of {} ---\n{}\n---",
@@ -324,8 +368,9 @@ fn run_one(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> Result<u64> {
     let name = spec.name();
     let run_dir = runs_dir.join(&name);
     let resume = run_dir.exists();
+    // The step it resumes from: the last checkpoint's, which status.json records.
     let already = if resume {
-        runs::max_global_step(&runs::metrics_path(&run_dir)).unwrap_or(0)
+        runs::status_step(&run_dir).unwrap_or(0)
     } else {
         0
     };
@@ -423,5 +468,44 @@ impl Progress {
         if let Some(bar) = &self.bar {
             bar.finish_and_clear();
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn out_lock_refuses_a_live_grid_and_takes_over_a_dead_one() {
+        let dir = std::env::temp_dir().join(format!("xtask-lock-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let lock = dir.join(".reproduce.lock");
+        // A live process that looks like another xtask.
+        let mut other = Command::new("sh")
+            .args(["-c", "sleep 30; true", "xtask-reproduce-paper"])
+            .spawn()
+            .unwrap();
+        fs::write(&lock, other.id().to_string()).unwrap();
+        let err = OutLock::take(&dir).err().expect("a live lock is refused");
+        assert!(err.to_string().contains("another reproduce-paper"), "{err}");
+        let _ = other.kill();
+        let _ = other.wait();
+        // Its process is gone now: the lock is stale and taken over, then released.
+        let taken = OutLock::take(&dir).unwrap();
+        assert_eq!(
+            fs::read_to_string(&lock).unwrap(),
+            std::process::id().to_string()
+        );
+        drop(taken);
+        assert!(!lock.exists());
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn durations_are_readable() {
+        assert_eq!(format_duration(42.0), "42s");
+        assert_eq!(format_duration(75.0), "1m 15s");
+        assert_eq!(format_duration(3700.0), "1h 01m");
     }
 }

@@ -8,6 +8,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
+use crate::fsutil::{commit, tmp_sibling};
 use crate::stats::Band;
 
 const SIZE: (u32, u32) = (1180, 600);
@@ -62,19 +63,22 @@ pub fn ensure_font() -> Result<()> {
 /// Draws the figure for `env` into `png` and `svg`.
 pub fn plot_env(env: &str, series: &[Series], png: &Path, svg: &Path) -> Result<()> {
     ensure_font()?;
+    // Drawn into temporary files, renamed when complete.
+    let (png_tmp, svg_tmp) = (tmp_sibling(png), tmp_sibling(svg));
     {
-        let root = BitMapBackend::new(png, SIZE).into_drawing_area();
+        let root = BitMapBackend::new(&png_tmp, SIZE).into_drawing_area();
         draw(&root, env, series)?;
         root.present()
-            .map_err(|e| anyhow!("cannot write {}: {e}", png.display()))?;
+            .map_err(|e| anyhow!("cannot write {}: {e}", png_tmp.display()))?;
     }
     {
-        let root = SVGBackend::new(svg, SIZE).into_drawing_area();
+        let root = SVGBackend::new(&svg_tmp, SIZE).into_drawing_area();
         draw(&root, env, series)?;
         root.present()
-            .map_err(|e| anyhow!("cannot write {}: {e}", svg.display()))?;
+            .map_err(|e| anyhow!("cannot write {}: {e}", svg_tmp.display()))?;
     }
-    Ok(())
+    commit(&png_tmp, png)?;
+    commit(&svg_tmp, svg)
 }
 
 /// Axis ranges covering every curve and band, with a little vertical margin.

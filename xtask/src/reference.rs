@@ -133,8 +133,18 @@ impl Reference {
     /// `grid` steps, cut at `max_step` (so it spans the same steps as our runs).
     pub fn band(&self, env: &str, algo: &str, grid: u64, max_step: f64) -> Option<Band> {
         let runs = self.runs(env, algo)?;
-        let cut: Vec<Curve> = runs
+        // Runs that stopped short of our last step would cut the whole band short.
+        let long: Vec<&Curve> = runs
             .iter()
+            .filter(|c| c.xs.last().is_some_and(|&x| x >= 0.99 * max_step))
+            .collect();
+        let kept: Vec<&Curve> = if long.is_empty() {
+            runs.iter().collect()
+        } else {
+            long
+        };
+        let cut: Vec<Curve> = kept
+            .into_iter()
             .map(|c| {
                 let n = c.xs.partition_point(|&x| x <= max_step);
                 Curve {

@@ -93,6 +93,9 @@ pub struct AlgoSummary {
     pub paper_1m: Option<PaperNumber>,
     /// Mean curve and standard-error band on the common grid.
     pub curve: Band,
+    /// The runs' smoothed curves.
+    #[serde(skip)]
+    pub run_curves: Vec<stats::Curve>,
 }
 
 #[derive(Debug, Serialize)]
@@ -111,6 +114,14 @@ pub struct EnvSummary {
     pub figure_png: String,
     pub figure_svg: String,
     pub algos: Vec<AlgoSummary>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct AggregateIqm {
+    pub algo: String,
+    /// Envs in the aggregate for this algorithm.
+    pub n_envs: usize,
+    pub iqm: Interval,
 }
 
 #[derive(Debug, Serialize)]
@@ -141,7 +152,7 @@ pub struct Summary {
     pub statistic: Statistic,
     /// Per algorithm over all envs: IQM of min-max normalised final returns, stratified
     /// bootstrap over envs.
-    pub aggregate_iqm: Vec<(String, Interval)>,
+    pub aggregate_iqm: Vec<AggregateIqm>,
     pub reference_curves: Option<String>,
     pub paper_source: String,
     /// Per algorithm: the resolved `config.toml` of its first run (every hyperparameter).
@@ -270,31 +281,46 @@ fn summarise_algo(
         names.push(name);
     }
     let curve = stats::aggregate(&curves, grid);
-    let last = curve.xs.len().checked_sub(1);
-    let final_step = last.map_or(f64::NAN, |i| curve.xs[i]);
-    let final_per_run: Vec<f64> = curves
-        .iter()
-        .filter_map(|c| stats::interpolate(c, final_step))
-        .collect();
-    let final_iqm = stats::stratified_bootstrap(
-        std::slice::from_ref(&final_per_run),
-        stats::iqm,
-        BOOTSTRAP_REPS,
-        BOOTSTRAP_SEED,
-    );
-    Ok(AlgoSummary {
+    let mut summary = AlgoSummary {
         algo: algo.to_owned(),
         n_runs: curve.n_runs,
         runs: names,
-        final_step,
-        final_mean: last.map_or(f64::NAN, |i| curve.mean[i]),
-        final_stderr: last.map_or(f64::NAN, |i| curve.stderr[i]),
-        final_per_run,
-        final_iqm,
+        final_step: f64::NAN,
+        final_mean: f64::NAN,
+        final_stderr: f64::NAN,
+        final_per_run: Vec::new(),
+        final_iqm: Interval {
+            estimate: f64::NAN,
+            low: f64::NAN,
+            high: f64::NAN,
+        },
         steps_to_best_baseline: None,
         paper_1m: None,
         curve,
-    })
+        run_curves: curves,
+    };
+    let last = summary.curve.xs.last().copied().unwrap_or(f64::NAN);
+    summary.set_final(last);
+    Ok(summary)
+}
+
+impl AlgoSummary {
+    /// The final returns at `step`: each run's smoothed curve there, their mean ± s.e. and IQM.
+    fn set_final(&mut self, step: f64) {
+        self.final_step = step;
+        self.final_per_run = self
+            .run_curves
+            .iter()
+            .filter_map(|c| stats::interpolate(c, step))
+            .collect();
+        (self.final_mean, self.final_stderr) = stats::mean_stderr(&self.final_per_run);
+        self.final_iqm = stats::stratified_bootstrap(
+            std::slice::from_ref(&self.final_per_run),
+            stats::iqm,
+            BOOTSTRAP_REPS,
+            BOOTSTRAP_SEED,
+        );
+    }
 }
 
 /// Each algorithm's first run's `config.toml`.
@@ -337,11 +363,29 @@ const BOOTSTRAP_SEED: u64 = 20_211_129;
 
 /// Winner, best baseline, steps to reach it, and SA's steps relative to DAC+PPO's.
 fn compare(env: &str, mut algos: Vec<AlgoSummary>) -> EnvSummary {
+    // Every algorithm is compared at the same step: the earliest final step among them (they
+    // differ when some runs are unfinished, or by up to a grid step otherwise).
+    let common = algos
+        .iter()
+        .map(|a| a.final_step)
+        .filter(|x| x.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    if common.is_finite() {
+        for a in &mut algos {
+            if a.final_step != common {
+                a.set_final(common);
+            }
+        }
+    }
     let mut ranked: Vec<&AlgoSummary> = algos.iter().filter(|a| a.final_mean.is_finite()).collect();
     ranked.sort_by(|a, b| b.final_mean.total_cmp(&a.final_mean));
     let best_algo = ranked.first().map(|a| a.algo.clone());
+    // Whether the winner's IQM interval overlaps the runner-up's; no claim from single runs.
     let winner_ci_overlaps_runner_up = match (ranked.first(), ranked.get(1)) {
-        (Some(w), Some(r)) => Some(w.final_iqm.low <= r.final_iqm.high),
+        (Some(w), Some(r)) if w.n_runs >= 2 && r.n_runs >= 2 => {
+            let (a, b) = (&w.final_iqm, &r.final_iqm);
+            Some(a.low <= b.high && b.low <= a.high)
+        }
         _ => None,
     };
     let best_baseline = ranked
@@ -353,16 +397,11 @@ fn compare(env: &str, mut algos: Vec<AlgoSummary>) -> EnvSummary {
             a.steps_to_best_baseline = stats::steps_to_reach(&a.curve, *target);
         }
     }
+    // The paper's claim: SA reaches DAC+PPO's final return in about 40% of DAC+PPO's steps.
     let find = |name: &str| algos.iter().find(|a| a.algo == name);
     let sa_steps_fraction_of_dac = match (find("sa"), find("dac")) {
-        (Some(sa), Some(dac)) if dac.final_mean.is_finite() => {
-            match (
-                stats::steps_to_reach(&sa.curve, dac.final_mean),
-                stats::steps_to_reach(&dac.curve, dac.final_mean),
-            ) {
-                (Some(s), Some(d)) if d > 0.0 => Some(s / d),
-                _ => None,
-            }
+        (Some(sa), Some(dac)) if dac.final_mean.is_finite() && dac.final_step > 0.0 => {
+            stats::steps_to_reach(&sa.curve, dac.final_mean).map(|s| s / dac.final_step)
         }
         _ => None,
     };
@@ -440,9 +479,10 @@ fn draw_env(env: &EnvSummary, req: &Request, figures_dir: &Path, grid: u64) -> R
 
 /// Per algorithm: IQM over all envs' runs of final returns min-max normalised per env (0 = the
 /// worst run of any algorithm on that env, 1 = the best), with a stratified bootstrap over envs.
-fn aggregate_iqm(envs: &[EnvSummary], order: &[String]) -> Vec<(String, Interval)> {
+fn aggregate_iqm(envs: &[EnvSummary], order: &[String]) -> Vec<AggregateIqm> {
     let mut per_algo: BTreeMap<&str, Vec<Vec<f64>>> = BTreeMap::new();
-    for env in envs {
+    // Envs where fewer than two algorithms ran say nothing about their order: left out.
+    for env in envs.iter().filter(|e| e.algos.len() >= 2) {
         let all = env
             .algos
             .iter()
@@ -472,7 +512,11 @@ fn aggregate_iqm(envs: &[EnvSummary], order: &[String]) -> Vec<(String, Interval
                 BOOTSTRAP_REPS,
                 BOOTSTRAP_SEED,
             );
-            (algo.to_owned(), interval)
+            AggregateIqm {
+                algo: algo.to_owned(),
+                n_envs: per_algo[algo].len(),
+                iqm: interval,
+            }
         })
         .collect()
 }
@@ -616,7 +660,11 @@ fn markdown(s: &Summary) -> String {
                 fmt_num(a.final_mean),
                 fmt_num(a.final_stderr),
                 fmt_interval(&a.final_iqm),
-                a.steps_to_best_baseline.map_or("never".into(), fmt_step),
+                match (&env.best_baseline, a.steps_to_best_baseline) {
+                    (None, _) => "–".into(),
+                    (Some(_), None) => "never".into(),
+                    (Some(_), Some(x)) => fmt_step(x),
+                },
                 fmt_paper(&a.paper_1m),
             );
         }
@@ -632,7 +680,7 @@ fn markdown(s: &Summary) -> String {
         if let Some(f) = env.sa_steps_fraction_of_dac {
             let _ = writeln!(
                 md,
-                "SA reaches DAC+PPO's final return in {:.0}% of the steps DAC+PPO needs \
+                "SA reaches DAC+PPO's final return in {:.0}% of DAC+PPO's steps \
                  (the paper: about 40% on HalfCheetah and Swimmer).",
                 100.0 * f
             );
@@ -649,12 +697,21 @@ fn markdown(s: &Summary) -> String {
         let _ = writeln!(
             md,
             "IQM of final returns normalised per environment (0 = the worst run of any \
-             algorithm there, 1 = the best), 95% stratified-bootstrap interval (resampling runs \
-             within each environment).\n"
+             algorithm there, 1 = the best; environments where only one algorithm ran are left \
+             out), 95% stratified-bootstrap interval (resampling runs within each environment).\n"
         );
-        let _ = writeln!(md, "| algorithm | normalised IQM [95% CI] |\n|---|---|");
-        for (algo, i) in &s.aggregate_iqm {
-            let _ = writeln!(md, "| {algo} | {} |", fmt_interval(i));
+        let _ = writeln!(
+            md,
+            "| algorithm | envs | normalised IQM [95% CI] |\n|---|---|---|"
+        );
+        for a in &s.aggregate_iqm {
+            let _ = writeln!(
+                md,
+                "| {} | {} | {} |",
+                a.algo,
+                a.n_envs,
+                fmt_interval(&a.iqm)
+            );
         }
         md.push('\n');
     }

@@ -71,6 +71,38 @@ pub fn spec_from_config(run_dir: &Path) -> Option<RunSpec> {
     })
 }
 
+/// The first `KEY=VALUE` of `sets` that the run's `config.toml` contradicts, as
+/// `"KEY = <the run's value>"`. None when all agree (or the run has no config yet).
+pub fn config_mismatch(run_dir: &Path, sets: &[String]) -> Option<String> {
+    let text = fs::read_to_string(run_dir.join("config.toml")).ok()?;
+    let config: toml::Value = toml::from_str(&text).ok()?;
+    for set in sets {
+        let (key, value) = set.split_once('=')?;
+        let (key, value) = (key.trim(), value.trim());
+        let wanted = toml::from_str::<toml::Table>(&format!("v = {value}"))
+            .ok()
+            .and_then(|mut t| t.remove("v"))
+            .unwrap_or_else(|| toml::Value::String(value.to_owned()));
+        let have = key.split('.').try_fold(&config, |v, part| v.get(part));
+        let same = match (have, &wanted) {
+            (Some(h), w) => match (as_number(h), as_number(w)) {
+                (Some(a), Some(b)) => a == b,
+                _ => h == w,
+            },
+            (None, _) => false,
+        };
+        if !same {
+            let have = have.map_or("(missing)".to_owned(), |h| h.to_string());
+            return Some(format!("{key} = {have}"));
+        }
+    }
+    None
+}
+
+fn as_number(v: &toml::Value) -> Option<f64> {
+    v.as_float().or_else(|| v.as_integer().map(|i| i as f64))
+}
+
 pub fn status_path(run_dir: &Path) -> PathBuf {
     run_dir.join("status.json")
 }
@@ -136,18 +168,45 @@ pub fn open_metrics(metrics_csv: &Path) -> Result<csv::Reader<fs::File>> {
     Ok(reader)
 }
 
+/// Every row of a long-format `metrics.csv`. A malformed *last* row (a run that is still
+/// writing, or was killed mid-line) is dropped with a warning; a malformed row before good ones
+/// is an error.
+pub fn read_metric_rows(metrics_csv: &Path) -> Result<Vec<MetricRow>> {
+    let mut reader = open_metrics(metrics_csv)?;
+    let mut rows = Vec::new();
+    let mut bad: Option<(usize, csv::Error)> = None;
+    for (i, row) in reader.deserialize::<MetricRow>().enumerate() {
+        match row {
+            Ok(row) => {
+                if let Some((j, e)) = bad.take() {
+                    return Err(e).with_context(|| {
+                        format!("{}: malformed data row {}", metrics_csv.display(), j + 1)
+                    });
+                }
+                rows.push(row);
+            }
+            Err(e) if bad.is_none() => bad = Some((i, e)),
+            Err(_) => {}
+        }
+    }
+    if let Some((j, _)) = bad {
+        eprintln!(
+            "warning: {}: the last data row ({}) is incomplete (a run still writing?); ignored",
+            metrics_csv.display(),
+            j + 1
+        );
+    }
+    Ok(rows)
+}
+
 /// Episode returns of a run as `(global_step, return)`, sorted by step.
 /// Non-finite returns are dropped.
 pub fn read_episode_returns(metrics_csv: &Path) -> Result<Vec<(f64, f64)>> {
-    let mut reader = open_metrics(metrics_csv)?;
-    let mut episodes = Vec::new();
-    for (i, row) in reader.deserialize::<MetricRow>().enumerate() {
-        let row = row
-            .with_context(|| format!("{}: malformed data row {}", metrics_csv.display(), i + 1))?;
-        if row.metric == EPISODIC_RETURN && row.value.is_finite() && row.global_step.is_finite() {
-            episodes.push((row.global_step, row.value));
-        }
-    }
+    let mut episodes: Vec<(f64, f64)> = read_metric_rows(metrics_csv)?
+        .into_iter()
+        .filter(|r| r.metric == EPISODIC_RETURN && r.value.is_finite() && r.global_step.is_finite())
+        .map(|r| (r.global_step, r.value))
+        .collect();
     // Stable: episodes finishing at the same step keep their logged order.
     episodes.sort_by(|a, b| a.0.total_cmp(&b.0));
     Ok(episodes)
@@ -184,5 +243,32 @@ mod tests {
         assert_eq!(RunSpec::parse_name("sa__Pendulum-v1"), None);
         assert_eq!(RunSpec::parse_name("sa__Pendulum-v1__2"), None);
         assert_eq!(file_safe("ALE/Pong-v5"), "ALE-Pong-v5");
+    }
+
+    #[test]
+    fn config_mismatch_names_the_setting() {
+        let dir = std::env::temp_dir().join(format!("xtask-runs-cfg-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        fs::write(
+            dir.join("config.toml"),
+            "algo = \"sa\"\n[ppo]\ngamma = 0.9\nnum_envs = 4\nvalue_target = \"lambda_return\"\n",
+        )
+        .unwrap();
+        let sets = |v: &[&str]| v.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        assert_eq!(
+            config_mismatch(&dir, &sets(&["ppo.gamma=0.9", "ppo.num_envs=4"])),
+            None
+        );
+        assert_eq!(config_mismatch(&dir, &sets(&["ppo.num_envs=4.0"])), None);
+        assert_eq!(
+            config_mismatch(&dir, &sets(&["ppo.value_target=lambda_return"])),
+            None
+        );
+        assert_eq!(
+            config_mismatch(&dir, &sets(&["ppo.gamma=0.99"])),
+            Some("ppo.gamma = 0.9".into())
+        );
+        assert!(config_mismatch(&dir, &sets(&["ppo.nope=1"])).is_some());
+        let _ = fs::remove_dir_all(&dir);
     }
 }

@@ -16,8 +16,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use serde::Deserialize;
 
+use crate::fsutil::{commit, tmp_sibling};
 use crate::plot::{COLOURS, FONT, ensure_font};
-use crate::runs::{self, MetricRow};
+use crate::runs;
 use crate::stats;
 
 /// Draws one figure as `DIR/NAME.png` and `DIR/NAME.svg` with the drawing function `$draw`
@@ -26,18 +27,21 @@ macro_rules! both {
     ($dir:expr, $name:expr, $size:expr, $draw:expr) => {{
         let png: PathBuf = $dir.join(format!("{}.png", $name));
         let svg: PathBuf = $dir.join(format!("{}.svg", $name));
+        let (png_tmp, svg_tmp) = (tmp_sibling(&png), tmp_sibling(&svg));
         {
-            let root = BitMapBackend::new(&png, $size).into_drawing_area();
+            let root = BitMapBackend::new(&png_tmp, $size).into_drawing_area();
             $draw(&root)?;
             root.present()
-                .map_err(|e| anyhow!("cannot write {}: {e}", png.display()))?;
+                .map_err(|e| anyhow!("cannot write {}: {e}", png_tmp.display()))?;
         }
         {
-            let root = SVGBackend::new(&svg, $size).into_drawing_area();
+            let root = SVGBackend::new(&svg_tmp, $size).into_drawing_area();
             $draw(&root)?;
             root.present()
-                .map_err(|e| anyhow!("cannot write {}: {e}", svg.display()))?;
+                .map_err(|e| anyhow!("cannot write {}: {e}", svg_tmp.display()))?;
         }
+        commit(&png_tmp, &png)?;
+        commit(&svg_tmp, &svg)?;
     }};
 }
 
@@ -114,12 +118,34 @@ pub fn run_sa_analyze(
 pub fn load(path: &Path) -> Result<SkillData> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| {
+    let data: SkillData = serde_json::from_str(&text).with_context(|| {
         format!(
             "{} is not a skill analysis written by `sa analyze`",
             path.display()
         )
-    })
+    })?;
+    // The figures index these arrays by the declared sizes.
+    let a = data.action_dim;
+    let consistent = data.w_s.len() == data.num_skills
+        && data.w_s.iter().all(|r| r.len() == data.embed_dim)
+        && data
+            .episodes
+            .iter()
+            .all(|e| e.skills.iter().all(|&k| k < data.num_skills))
+        && data.perturbation.iter().all(|p| {
+            p.actions.len() == data.embed_dim
+                && p.actions
+                    .iter()
+                    .all(|d| d.len() == data.offsets.len() && d.iter().all(|v| v.len() == a))
+        });
+    if !consistent {
+        bail!(
+            "{} is inconsistent (its arrays do not match num_skills, embed_dim, action_dim); \
+             write it again with `sa analyze`",
+            path.display()
+        );
+    }
+    Ok(data)
 }
 
 /// Per skill, `(global_step, duration)` from a run's metrics (`skill/duration_K`).
@@ -127,11 +153,8 @@ pub fn durations_over_training(
     metrics_csv: &Path,
     num_skills: usize,
 ) -> Result<Vec<Vec<(f64, f64)>>> {
-    let mut reader = runs::open_metrics(metrics_csv)?;
     let mut out = vec![Vec::new(); num_skills];
-    for (i, row) in reader.deserialize::<MetricRow>().enumerate() {
-        let row = row
-            .with_context(|| format!("{}: malformed data row {}", metrics_csv.display(), i + 1))?;
+    for row in runs::read_metric_rows(metrics_csv)? {
         if let Some(k) = row
             .metric
             .strip_prefix("skill/duration_")

@@ -29,6 +29,9 @@ pub fn offsets() -> Vec<f32> {
 /// States (per skill) the decoded actions are averaged over.
 pub const MAX_STATES: usize = 64;
 
+/// Longest episode the analysis runs (every registered env has a shorter time limit).
+pub const MAX_EPISODE_STEPS: usize = 100_000;
+
 /// Dimensions listed per skill as "mattering most".
 pub const TOP_DIMS: usize = 5;
 
@@ -137,6 +140,13 @@ pub fn analyze(
             ret += step.reward;
             if step.terminated || step.truncated {
                 break;
+            }
+            if skills.len() >= MAX_EPISODE_STEPS {
+                bail!(
+                    "{}: an episode ran {MAX_EPISODE_STEPS} steps without ending; the analysis needs \
+                     an env with a time limit",
+                    cfg.env
+                );
             }
             obs = norm.normalize(&step.obs);
         }
