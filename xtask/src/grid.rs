@@ -11,7 +11,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result, anyhow, bail};
 use indicatif::{ProgressBar, ProgressStyle};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::fsutil::{tail, write_atomic};
 use crate::runs::{self, RunSpec};
@@ -74,6 +74,31 @@ pub struct GridOutcome {
     pub failed: Vec<String>,
     /// Runs whose state is finished now.
     pub finished: Vec<RunSpec>,
+    /// Wall time and env steps of every invocation on this output directory together.
+    pub total: GridTiming,
+}
+
+/// `DIR/timing.json`: the grid's wall time and env steps summed over the invocations that ran
+/// something (a grid interrupted and resumed counts both parts), updated as runs finish.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct GridTiming {
+    pub wall_time_s: f64,
+    pub env_steps: u64,
+    pub invocations: u64,
+}
+
+pub fn timing_path(out_dir: &Path) -> PathBuf {
+    out_dir.join("timing.json")
+}
+
+/// The recorded timing of the grid in `out_dir`, if any.
+pub fn read_timing(out_dir: &Path) -> Option<GridTiming> {
+    serde_json::from_str(&fs::read_to_string(timing_path(out_dir)).ok()?).ok()
+}
+
+fn write_timing(out_dir: &Path, timing: &GridTiming) -> Result<()> {
+    let json = serde_json::to_string_pretty(timing).context("cannot serialise the timing")?;
+    write_atomic(&timing_path(out_dir), json.as_bytes())
 }
 
 pub fn runs_dir(out_dir: &Path) -> PathBuf {
@@ -189,6 +214,12 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
         .sum();
     let progress = Progress::new(total as u64);
     let start = Instant::now();
+    let before = read_timing(cfg.out_dir).unwrap_or_default();
+    let timing_now = |env_steps: u64| GridTiming {
+        wall_time_s: before.wall_time_s + start.elapsed().as_secs_f64(),
+        env_steps: before.env_steps + env_steps,
+        invocations: before.invocations + 1,
+    };
     let mut env_steps = 0u64;
     let mut failed = Vec::new();
     let mut manifest_error: Option<anyhow::Error> = None;
@@ -262,7 +293,9 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                         }
                     }
                     progress.inc();
-                    if let Err(e) = write_manifest(&manifest_path, cfg, &entries) {
+                    if let Err(e) = write_manifest(&manifest_path, cfg, &entries)
+                        .and_then(|()| write_timing(cfg.out_dir, &timing_now(env_steps)))
+                    {
                         manifest_error.get_or_insert(e);
                     }
                 }
@@ -278,7 +311,10 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                     moved = true;
                 }
             }
-            if moved && let Err(e) = write_manifest(&manifest_path, cfg, &entries) {
+            if moved
+                && let Err(e) = write_manifest(&manifest_path, cfg, &entries)
+                    .and_then(|()| write_timing(cfg.out_dir, &timing_now(env_steps)))
+            {
                 manifest_error.get_or_insert(e);
             }
             let steps_now: u64 = entries
@@ -300,6 +336,13 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
         return Err(e);
     }
 
+    let total_timing = if total > 0 {
+        let t = timing_now(env_steps);
+        write_timing(cfg.out_dir, &t)?;
+        t
+    } else {
+        before
+    };
     let finished = specs
         .iter()
         .zip(&entries)
@@ -312,6 +355,7 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
         skipped,
         failed,
         finished,
+        total: total_timing,
     })
 }
 

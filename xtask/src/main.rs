@@ -266,7 +266,8 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     )?;
     let wall = outcome.wall_time.as_secs_f64();
     eprintln!(
-        "grid done in {wall:.1} s: {} finished ({} already before), {} failed",
+        "grid done in {wall:.1} s ({} env steps): {} finished ({} already before), {} failed",
+        outcome.env_steps,
         outcome.finished.len(),
         outcome.skipped,
         outcome.failed.len()
@@ -298,8 +299,9 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         runs: &outcome.finished,
         failed: &outcome.failed,
         timing: Some(Timing {
-            wall_time_s: wall,
-            env_steps: outcome.env_steps,
+            wall_time_s: outcome.total.wall_time_s,
+            env_steps: outcome.total.env_steps,
+            invocations: outcome.total.invocations,
         }),
         out_dir: &out,
         reference: reference.as_ref(),
@@ -404,7 +406,15 @@ fn plot_existing(args: PlotArgs) -> Result<()> {
         runs_dir: &runs_dir,
         runs: &specs,
         failed: &[],
-        timing: None,
+        // The grid's own record, when the runs directory is a reproduce-paper output's.
+        timing: runs_dir
+            .parent()
+            .and_then(grid::read_timing)
+            .map(|t| Timing {
+                wall_time_s: t.wall_time_s,
+                env_steps: t.env_steps,
+                invocations: t.invocations,
+            }),
         out_dir: &out,
         reference: reference.as_ref(),
         paper: &paper,

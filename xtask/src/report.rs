@@ -38,9 +38,12 @@ pub struct Settings {
 /// Timing of the grid execution.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct Timing {
+    /// Wall time of the grid, summed over the invocations that ran part of it.
     pub wall_time_s: f64,
-    /// Environment steps executed by this invocation (all runs together).
+    /// Environment steps executed (all runs together, all invocations).
     pub env_steps: u64,
+    /// Invocations the grid took (more than 1 when it was interrupted and resumed).
+    pub invocations: u64,
 }
 
 /// Everything needed to write a report.
@@ -159,6 +162,7 @@ pub struct Summary {
     pub hyperparameters: Vec<Hyperparameters>,
     pub skill_analyses: Vec<SkillSection>,
     pub wall_time_s: Option<f64>,
+    pub invocations: Option<u64>,
     pub env_steps: Option<u64>,
     pub env_steps_per_s: Option<f64>,
     pub machine: Machine,
@@ -217,6 +221,7 @@ pub fn write_report(req: &Request) -> Result<Summary> {
             grid_step: grid,
             band: "standard error of the mean over runs (sample std with n-1, / sqrt(n); 0 for n=1)",
         },
+        invocations: req.timing.map(|t| t.invocations),
         wall_time_s: req.timing.map(|t| t.wall_time_s),
         env_steps: req.timing.map(|t| t.env_steps),
         env_steps_per_s: req
@@ -761,12 +766,20 @@ fn markdown(s: &Summary) -> String {
     let _ = writeln!(md, "## Time and machine\n");
     match s.wall_time_s {
         Some(t) => {
-            let _ = writeln!(md, "- wall time of the grid: {t:.1} s");
+            let parts = match s.invocations {
+                Some(n) if n > 1 => format!(" (summed over the {n} invocations that ran it)"),
+                _ => String::new(),
+            };
+            let _ = writeln!(
+                md,
+                "- wall time of the grid: {t:.1} s ({}){parts}",
+                crate::grid::format_duration(t)
+            );
         }
         None => {
             let _ = writeln!(
                 md,
-                "- wall time of the grid: not measured (existing runs plotted)"
+                "- wall time of the grid: not recorded (runs plotted without their `timing.json`)"
             );
         }
     }
@@ -779,10 +792,7 @@ fn markdown(s: &Summary) -> String {
             );
         }
         (Some(_), None) => {
-            let _ = writeln!(
-                md,
-                "- grid throughput: n/a (no run was executed by this invocation)"
-            );
+            let _ = writeln!(md, "- grid throughput: n/a (no env steps recorded)");
         }
         _ => {}
     }
@@ -858,6 +868,7 @@ mod tests {
             timing: Some(Timing {
                 wall_time_s: 2.0,
                 env_steps: 18000,
+                invocations: 1,
             }),
             out_dir: &root,
             reference: None,

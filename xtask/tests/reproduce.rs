@@ -245,6 +245,10 @@ fn killed_grid_resumes_to_identical_results() {
         json(&part.join("summary.json")),
     );
     assert_eq!(a["envs"], b["envs"], "the reports' results differ");
+    // The wall time adds up both invocations.
+    let timing = json(&part.join("timing.json"));
+    assert_eq!(timing["invocations"], 2, "{timing}");
+    assert!(read(&part.join("report.md")).contains("summed over the 2 invocations"));
 
     // A smaller budget than the runs already have is refused; a larger one continues them.
     let o = resume_grid(&part, "10240").output().unwrap();
