@@ -29,14 +29,9 @@ impl RunDir {
     }
 }
 
-fn git_commit() -> String {
-    std::process::Command::new("git")
-        .args(["rev-parse", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-        .unwrap_or_else(|| "unknown".into())
+/// The commit the binary was built from (see build.rs).
+fn git_commit() -> &'static str {
+    env!("SA_GIT_COMMIT")
 }
 
 pub fn make_envs(cfg: &TrainConfig) -> Result<VecEnv<Box<dyn Env>>> {
@@ -78,7 +73,7 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
     std::fs::create_dir_all(dir.join("checkpoints"))
         .with_context(|| format!("creating run directory {}", dir.display()))?;
     let header = format!(
-        "# skill-action training run\n# git commit: {}\n# backend: {:?}\n",
+        "# skill-action training run\n# git commit (of the build): {}\n# backend: {:?}\n",
         git_commit(),
         cfg.backend
     );
