@@ -530,6 +530,15 @@ mod tests {
             .args(["-c", "sleep 30; true", "xtask-reproduce-paper"])
             .spawn()
             .unwrap();
+        // Wait until the child has exec'd (its cmdline is empty or the parent's until then).
+        let cmdline = format!("/proc/{}/cmdline", other.id());
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while !String::from_utf8_lossy(&fs::read(&cmdline).unwrap_or_default())
+            .contains("xtask-reproduce-paper")
+        {
+            assert!(Instant::now() < deadline, "the child never started");
+            std::thread::sleep(Duration::from_millis(5));
+        }
         fs::write(&lock, other.id().to_string()).unwrap();
         let err = OutLock::take(&dir).err().expect("a live lock is refused");
         assert!(err.to_string().contains("another reproduce-paper"), "{err}");
