@@ -2,8 +2,9 @@
 //! project-local directory and prepare the link directory `mujoco-rs` needs.
 //!
 //! Layout under `--dir` (default `<workspace>/.mujoco`):
-//! - `python/`: `pip install --target` of `mujoco==3.17.0` and `gymnasium[mujoco]==1.4.0`
-//!   (the native `libmujoco.so.3.17.0`, its C headers, Gymnasium's MJCF assets and reference envs);
+//! - `python/`: `pip install --target` of `mujoco==3.17.0`, `gymnasium[mujoco]==1.4.0` and
+//!   `tensorboard==2.22.0` (the native `libmujoco.so.3.17.0`, its C headers, Gymnasium's MJCF
+//!   assets and reference envs; TensorBoard's event reader for the event-file tests);
 //! - `lib/libmujoco.so` and `lib/libmujoco.so.3.17.0`: symlinks to the wheel's library (the linker
 //!   needs the unversioned name, the loader the SONAME);
 //! - `env.sh`: the environment variables to build with the `mujoco` feature and to run the
@@ -23,6 +24,8 @@ use crate::fsutil::write_atomic;
 /// The pins (issue 4): `mujoco-rs 7.0.0+mj-3.17.0` checks that the linked library is 3.17.0.
 pub const MUJOCO_VERSION: &str = "3.17.0";
 pub const GYMNASIUM_VERSION: &str = "1.4.0";
+/// TensorBoard's own reader (`EventAccumulator`) checks our event files in the tests.
+pub const TENSORBOARD_VERSION: &str = "2.22.0";
 
 #[derive(Args)]
 pub struct SetupMujocoArgs {
@@ -57,11 +60,13 @@ pub fn run(args: SetupMujocoArgs) -> Result<()> {
     let site = dir.join("python");
     let have_mujoco = installed_version(&site, "mujoco");
     let have_gym = installed_version(&site, "gymnasium");
+    let have_tb = installed_version(&site, "tensorboard");
     let up_to_date = have_mujoco.as_deref() == Some(MUJOCO_VERSION)
-        && have_gym.as_deref() == Some(GYMNASIUM_VERSION);
+        && have_gym.as_deref() == Some(GYMNASIUM_VERSION)
+        && have_tb.as_deref() == Some(TENSORBOARD_VERSION);
     if up_to_date && !args.force {
         println!(
-            "setup-mujoco: mujoco {MUJOCO_VERSION} and gymnasium {GYMNASIUM_VERSION} already in {}",
+            "setup-mujoco: mujoco {MUJOCO_VERSION}, gymnasium {GYMNASIUM_VERSION} and tensorboard {TENSORBOARD_VERSION} already in {}",
             site.display()
         );
     } else {
@@ -73,6 +78,7 @@ pub fn run(args: SetupMujocoArgs) -> Result<()> {
         let pins = [
             format!("mujoco=={MUJOCO_VERSION}"),
             format!("gymnasium[mujoco]=={GYMNASIUM_VERSION}"),
+            format!("tensorboard=={TENSORBOARD_VERSION}"),
         ];
         println!(
             "setup-mujoco: {} -m pip install --target {} {}",

@@ -3,13 +3,77 @@
 use std::env;
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::OnceLock;
 
 use anyhow::{Context, Result, bail};
 
-/// The workspace root: the parent of this crate's directory.
+/// The workspace root of the checkout this xtask runs for, found at run time (see
+/// [`workspace_root_from`]) and cached.
+///
+/// Not the compile-time `CARGO_MANIFEST_DIR` alone: with one `CARGO_TARGET_DIR` shared by
+/// several checkouts, `cargo xtask` in one checkout may run the binary another checkout built,
+/// whose compile-time path is that other checkout.
 pub fn workspace_root() -> PathBuf {
-    let manifest = Path::new(env!("CARGO_MANIFEST_DIR"));
-    manifest.parent().unwrap_or(manifest).to_path_buf()
+    static ROOT: OnceLock<PathBuf> = OnceLock::new();
+    ROOT.get_or_init(|| {
+        let runtime = env::var_os("CARGO_MANIFEST_DIR").map(PathBuf::from);
+        workspace_root_from(
+            runtime.as_deref(),
+            locate_project,
+            Path::new(env!("CARGO_MANIFEST_DIR")),
+        )
+    })
+    .clone()
+}
+
+/// The workspace root, from the first of:
+/// 1. `runtime_manifest_dir`, the `CARGO_MANIFEST_DIR` that `cargo run` (the `xtask` alias)
+///    sets in the environment, `<workspace>/xtask`: the nearest directory at or above it whose
+///    `Cargo.toml` has a `[workspace]` table;
+/// 2. `locate()`: `cargo locate-project --workspace` from the current directory;
+/// 3. the parent of `compile_time_manifest_dir` (where this binary was built from).
+pub fn workspace_root_from(
+    runtime_manifest_dir: Option<&Path>,
+    locate: impl FnOnce() -> Option<PathBuf>,
+    compile_time_manifest_dir: &Path,
+) -> PathBuf {
+    if let Some(root) = runtime_manifest_dir
+        .filter(|d| !d.as_os_str().is_empty())
+        .and_then(|d| d.ancestors().find(|a| is_workspace_root(a)))
+    {
+        return root.to_path_buf();
+    }
+    if let Some(root) = locate() {
+        return root;
+    }
+    compile_time_manifest_dir
+        .parent()
+        .unwrap_or(compile_time_manifest_dir)
+        .to_path_buf()
+}
+
+/// Whether `dir/Cargo.toml` exists and has a `[workspace]` table.
+fn is_workspace_root(dir: &Path) -> bool {
+    std::fs::read_to_string(dir.join("Cargo.toml"))
+        .ok()
+        .and_then(|text| toml::from_str::<toml::Table>(&text).ok())
+        .is_some_and(|t| t.contains_key("workspace"))
+}
+
+/// `cargo locate-project --workspace --message-format plain` from the current directory: the
+/// directory of the workspace's `Cargo.toml`, or `None` if cargo cannot tell.
+fn locate_project() -> Option<PathBuf> {
+    let cargo = env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let out = Command::new(cargo)
+        .args(["locate-project", "--workspace", "--message-format", "plain"])
+        .stderr(std::process::Stdio::null())
+        .output()
+        .ok()?;
+    if !out.status.success() {
+        return None;
+    }
+    let manifest = PathBuf::from(String::from_utf8(out.stdout).ok()?.trim());
+    manifest.parent().map(Path::to_path_buf)
 }
 
 /// `CARGO_TARGET_DIR` if set (relative to the workspace root), else `<workspace>/target`.
@@ -49,4 +113,63 @@ pub fn build(features: &[&str]) -> Result<PathBuf> {
         bail!("cargo succeeded but {} does not exist", bin.display());
     }
     Ok(bin)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A fake checkout: `<dir>/Cargo.toml` with `[workspace]`, and `<dir>/xtask/`.
+    struct Fake(PathBuf);
+
+    impl Fake {
+        fn new(name: &str) -> Self {
+            let d = env::temp_dir().join(format!("xtask-root-{}-{name}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&d);
+            std::fs::create_dir_all(d.join("xtask")).unwrap();
+            std::fs::write(d.join("Cargo.toml"), "[workspace]\nmembers = [\"xtask\"]\n").unwrap();
+            std::fs::write(d.join("xtask/Cargo.toml"), "[package]\nname = \"xtask\"\n").unwrap();
+            Fake(d)
+        }
+    }
+
+    impl Drop for Fake {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    #[test]
+    fn workspace_root_prefers_the_runtime_manifest_dir_then_cargo_then_the_compile_time_one() {
+        let fake = Fake::new("unit");
+        let compiled = Path::new("/elsewhere/checkout/xtask");
+        let never = || -> Option<PathBuf> { panic!("not consulted") };
+        // `cargo run -p xtask` sets CARGO_MANIFEST_DIR to <workspace>/xtask ...
+        assert_eq!(
+            workspace_root_from(Some(&fake.0.join("xtask")), never, compiled),
+            fake.0
+        );
+        // ... and another package's dir inside the workspace finds the same root.
+        std::fs::create_dir_all(fake.0.join("crates/a")).unwrap();
+        assert_eq!(
+            workspace_root_from(Some(&fake.0.join("crates/a")), never, compiled),
+            fake.0
+        );
+        // No workspace above it (or no variable): cargo locate-project, then the build path.
+        let located = || Some(PathBuf::from("/located"));
+        let bare = fake.0.join("crates");
+        std::fs::remove_file(fake.0.join("Cargo.toml")).unwrap();
+        assert_eq!(
+            workspace_root_from(Some(&bare), located, compiled),
+            Path::new("/located")
+        );
+        assert_eq!(
+            workspace_root_from(None, located, compiled),
+            Path::new("/located")
+        );
+        assert_eq!(
+            workspace_root_from(Some(Path::new("")), || None, compiled),
+            Path::new("/elsewhere/checkout")
+        );
+    }
 }

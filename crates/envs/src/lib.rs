@@ -1,8 +1,11 @@
 //! Environments for the skill-action workspace, behind [`sa_core::Env`].
 //!
-//! For now the dependency-free classic-control tasks: [`Pendulum`] (`Pendulum-v1`,
+//! The dependency-free classic-control tasks: [`Pendulum`] (`Pendulum-v1`,
 //! continuous) and [`CartPole`] (`CartPole-v1`, discrete), both exactly as Gymnasium defines
-//! them. [`make`] builds a registered env with its time limit; [`registry`] lists them.
+//! them; the rapier locomotion suite ([`planar`], [`humanoid`]); and Gymnasium's ten MuJoCo v5
+//! envs ([`MUJOCO_IDS`]), registered in every build but built only with the `mujoco` feature
+//! (see [`EnvFamily`]). [`make`] builds a registered env with its time limit; [`registry`]
+//! lists them.
 //! This crate does not depend on burn.
 //!
 //! ```
@@ -35,26 +38,61 @@ pub use pendulum::{Pendulum, angle_normalize};
 use planar::PlanarEnv;
 use sa_core::{Env, TimeLimit};
 
-/// A registered environment: its id and how to build it.
+/// Which kind of environment a spec is, and so what a build needs to provide it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum EnvFamily {
+    /// The dependency-free classic-control tasks (`Pendulum-v1`, `CartPole-v1`).
+    ClassicControl,
+    /// The pure-Rust locomotion suite on rapier (`rapier/...-v0`).
+    Rapier,
+    /// Gymnasium's MuJoCo `-v5` envs ([`MUJOCO_IDS`]): registered in every build, built only
+    /// with the `mujoco` feature (without it their [`EnvSpec::make`] is
+    /// [`MakeError::Unavailable`]).
+    Mujoco,
+}
+
+/// A registered environment: its id, its family and how to build it.
 pub struct EnvSpec {
     pub id: &'static str,
     pub description: &'static str,
-    build: fn() -> Result<Box<dyn Env>, MakeError>,
+    pub family: EnvFamily,
+    build: fn(&'static str) -> Result<Box<dyn Env>, MakeError>,
 }
 
 impl EnvSpec {
     /// Build the env wrapped in its registered time limit.
     pub fn make(&self) -> Result<Box<dyn Env>, MakeError> {
-        (self.build)()
+        (self.build)(self.id)
+    }
+
+    /// Whether this env runs on MuJoCo (and so needs the `mujoco` feature).
+    pub fn needs_mujoco(&self) -> bool {
+        self.family == EnvFamily::Mujoco
     }
 }
+
+/// Gymnasium's ten MuJoCo `-v5` env ids, in registry order. They are registered in every build;
+/// with the `mujoco` feature each is built by its `mujoco::MjTask`, whose `ID` is the same.
+pub const MUJOCO_IDS: [&str; 10] = [
+    "HalfCheetah-v5",
+    "Hopper-v5",
+    "Walker2d-v5",
+    "Swimmer-v5",
+    "Reacher-v5",
+    "Ant-v5",
+    "Humanoid-v5",
+    "HumanoidStandup-v5",
+    "InvertedPendulum-v5",
+    "InvertedDoublePendulum-v5",
+];
 
 /// Why `make` gave no env.
 #[derive(Debug, thiserror::Error)]
 pub enum MakeError {
     #[error(transparent)]
     Unknown(#[from] UnknownEnv),
-    /// A registered env whose backend is not installed (MuJoCo).
+    /// A registered env whose backend is not in this build (a MuJoCo id without the `mujoco`
+    /// feature) or is not installed.
     #[error("{id} cannot be built: {reason}")]
     Unavailable { id: String, reason: String },
 }
@@ -70,60 +108,66 @@ fn with_limit<E: Env + 'static>(env: E) -> Box<dyn Env> {
 pub fn registry() -> &'static [EnvSpec] {
     static REGISTRY: std::sync::OnceLock<Vec<EnvSpec>> = std::sync::OnceLock::new();
     REGISTRY.get_or_init(|| {
-    #[allow(unused_mut)]
     let mut specs = vec![
         EnvSpec {
             id: "Pendulum-v1",
             description: "classic control, continuous torque, 200-step limit",
-            build: || Ok(with_limit(Pendulum::new())),
+            family: EnvFamily::ClassicControl,
+            build: |_| Ok(with_limit(Pendulum::new())),
         },
         EnvSpec {
             id: "CartPole-v1",
             description: "classic control, 2 discrete actions, 500-step limit",
-            build: || Ok(with_limit(CartPole::new())),
+            family: EnvFamily::ClassicControl,
+            build: |_| Ok(with_limit(CartPole::new())),
         },
         EnvSpec {
             id: "rapier/HalfCheetah-v0",
             description: "planar runner (rapier2d), 17 obs, 6 actions, 1000-step limit",
-            build: || Ok(with_limit(PlanarEnv::<planar::HalfCheetah>::new())),
+            family: EnvFamily::Rapier,
+            build: |_| Ok(with_limit(PlanarEnv::<planar::HalfCheetah>::new())),
         },
         EnvSpec {
             id: "rapier/Swimmer-v0",
             description: "3-link swimmer in a viscous fluid (rapier2d), 8 obs, 2 actions, 1000-step limit",
-            build: || Ok(with_limit(PlanarEnv::<planar::Swimmer>::new())),
+            family: EnvFamily::Rapier,
+            build: |_| Ok(with_limit(PlanarEnv::<planar::Swimmer>::new())),
         },
         EnvSpec {
             id: "rapier/Reacher-v0",
             description: "2-link arm reaching a random target (rapier2d), 10 obs, 2 actions, 50-step limit",
-            build: || Ok(with_limit(PlanarEnv::<planar::Reacher>::new())),
+            family: EnvFamily::Rapier,
+            build: |_| Ok(with_limit(PlanarEnv::<planar::Reacher>::new())),
         },
         EnvSpec {
             id: "rapier/Hopper-v0",
             description: "one-legged hopper (rapier2d), 11 obs, 3 actions, terminates when unhealthy, 1000-step limit",
-            build: || Ok(with_limit(PlanarEnv::<planar::Hopper>::new())),
+            family: EnvFamily::Rapier,
+            build: |_| Ok(with_limit(PlanarEnv::<planar::Hopper>::new())),
         },
         EnvSpec {
             id: "rapier/Walker2d-v0",
             description: "planar biped (rapier2d), 17 obs, 6 actions, terminates when unhealthy, 1000-step limit",
-            build: || Ok(with_limit(PlanarEnv::<planar::Walker2d>::new())),
+            family: EnvFamily::Rapier,
+            build: |_| Ok(with_limit(PlanarEnv::<planar::Walker2d>::new())),
         },
         EnvSpec {
             id: "rapier/HumanoidStandup-v0",
             description: "3-D humanoid standing up from the floor (rapier3d multibody), 348 obs, 17 actions, 1000-step limit",
-            build: || Ok(with_limit(humanoid::HumanoidStandup::new())),
+            family: EnvFamily::Rapier,
+            build: |_| Ok(with_limit(humanoid::HumanoidStandup::new())),
         },
     ];
-    #[cfg(feature = "mujoco")]
     specs.extend(mujoco_specs());
     specs
     })
 }
 
-/// Gymnasium's ten MuJoCo `-v5` envs (feature `mujoco`).
+/// Gymnasium's ten MuJoCo `-v5` envs (feature `mujoco`), in the order of [`MUJOCO_IDS`].
 #[cfg(feature = "mujoco")]
 fn mujoco_specs() -> Vec<EnvSpec> {
     use mujoco::*;
-    fn build<T: MjTask>() -> Result<Box<dyn Env>, MakeError> {
+    fn build<T: MjTask>(_id: &'static str) -> Result<Box<dyn Env>, MakeError> {
         MjEnv::<T>::new()
             .map(with_limit)
             .map_err(|e| MakeError::Unavailable {
@@ -136,6 +180,7 @@ fn mujoco_specs() -> Vec<EnvSpec> {
             EnvSpec {
                 id: <$t as MjTask>::ID,
                 description: $d,
+                family: EnvFamily::Mujoco,
                 build: build::<$t>,
             }
         };
@@ -161,6 +206,32 @@ fn mujoco_specs() -> Vec<EnvSpec> {
             "MuJoCo, Gymnasium InvertedDoublePendulum-v5 exactly"
         ),
     ]
+}
+
+/// Without the `mujoco` feature: the ten MuJoCo ids, registered so that `make` says what they
+/// need instead of "unknown env id".
+#[cfg(not(feature = "mujoco"))]
+fn mujoco_specs() -> Vec<EnvSpec> {
+    fn unavailable(id: &'static str) -> Result<Box<dyn Env>, MakeError> {
+        Err(MakeError::Unavailable {
+            id: id.to_string(),
+            reason: format!(
+                "this build has no MuJoCo backend: `{id}` needs the `mujoco` feature. Install \
+                 MuJoCo with `cargo xtask setup-mujoco`, then build and run with \
+                 `--features mujoco`, e.g. \
+                 `cargo run -p sa-experiments --features mujoco --bin sa -- train --env {id}`"
+            ),
+        })
+    }
+    MUJOCO_IDS
+        .iter()
+        .map(|&id| EnvSpec {
+            id,
+            description: "MuJoCo, Gymnasium v5 (needs the `mujoco` feature)",
+            family: EnvFamily::Mujoco,
+            build: unavailable,
+        })
+        .collect()
 }
 
 /// An env id that is not registered.

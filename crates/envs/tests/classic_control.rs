@@ -89,9 +89,9 @@ fn cartpole_falls_and_terminates() {
 #[test]
 fn registry_lists_sizes_and_unknown_ids_name_the_known_ones() {
     let ids: Vec<&str> = registry().iter().map(|s| s.id).collect();
-    // The pure-Rust envs come first; the `mujoco` feature adds Gymnasium's ten v5 envs after them.
-    let n = if cfg!(feature = "mujoco") { 18 } else { 8 };
-    assert_eq!(ids.len(), n, "{ids:?}");
+    // The pure-Rust envs come first, then Gymnasium's ten v5 envs (registered in every build;
+    // built only with the `mujoco` feature).
+    assert_eq!(ids.len(), 18, "{ids:?}");
     assert_eq!(
         ids[..8],
         [

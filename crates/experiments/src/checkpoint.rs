@@ -26,7 +26,7 @@ pub enum CheckpointError {
     #[error("{path} is not a skill-action checkpoint (bad magic bytes)")]
     NotACheckpoint { path: String },
     #[error(
-        "checkpoint {path} is truncated or corrupt ({what}); use an earlier checkpoint or retrain"
+        "checkpoint {path} is truncated or corrupt ({what}); use an earlier checkpoint (RUN/checkpoints/previous.ckpt; `sa train --resume` falls back to it by itself) or retrain"
     )]
     Corrupt { path: String, what: String },
     #[error("checkpoint {path} does not fit: {what}")]
@@ -220,16 +220,32 @@ impl Checkpoint {
     }
 }
 
+/// Write `bytes` to `path` and fsync it. On failure the partial file is removed, and the error
+/// names the path (a full disk says which file it could not write).
+pub fn write_durable(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let result = (|| {
+        let mut f = std::fs::File::create(path)?;
+        f.write_all(bytes)?;
+        f.sync_all()
+    })();
+    result.map_err(|e| {
+        let _ = std::fs::remove_file(path);
+        std::io::Error::new(e.kind(), format!("cannot write {}: {e}", path.display()))
+    })
+}
+
 /// Write `bytes` to `path` via `path.tmp` + rename, so a reader never sees a partial file.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     let tmp = path.with_extension(format!(
         "{}.tmp",
         path.extension().and_then(|e| e.to_str()).unwrap_or("")
     ));
-    {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-    }
-    std::fs::rename(&tmp, path)
+    write_durable(&tmp, bytes)?;
+    std::fs::rename(&tmp, path).map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        std::io::Error::new(
+            e.kind(),
+            format!("cannot rename {} to {}: {e}", tmp.display(), path.display()),
+        )
+    })
 }

@@ -1,4 +1,7 @@
-//! The training configuration: defaults, a TOML file, `--set key=value` overrides, validation.
+//! The training configuration: defaults, a TOML file, explicit flags, `--set key=value`
+//! overrides (in that order of precedence), validation.
+
+mod keys;
 
 use sa_baselines::{FlatPpoConfig, OptionsConfig};
 use sa_ppo::{ConfigError, PpoConfig};
@@ -10,6 +13,15 @@ pub const ALGOS: &[&str] = &["sa", "ppo", "dac", "ahp", "ppoc", "oc"];
 
 /// The option baselines (continuous actions only, reference.md §2.0).
 pub const OPTION_ALGOS: &[&str] = &["dac", "ahp", "ppoc", "oc"];
+
+/// The settings a resumed run may change (applied and recorded in its `config.toml`); any
+/// other difference from the run's own config is refused.
+pub const CHANGEABLE_ON_RESUME: &[&str] = &[
+    "total_steps",
+    "checkpoint_every",
+    "log_every",
+    "keep_checkpoints",
+];
 
 /// CPU backends, chosen at run time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -55,6 +67,13 @@ pub struct TrainConfig {
     /// always written). OC updates every 20 steps, so it logs every 100th.
     #[serde(default = "one")]
     pub log_every: u64,
+    /// Older checkpoints kept beside `latest.ckpt` (`previous.ckpt`, `previous-2.ckpt`, ...);
+    /// `--resume` falls back to them when the latest is missing or corrupt.
+    #[serde(default = "one")]
+    pub keep_checkpoints: u64,
+    /// Also write a TensorBoard event file (`events.out.tfevents.*.sa`) with every metric.
+    #[serde(default = "yes")]
+    pub tensorboard: bool,
     pub ppo: PpoConfig,
     pub sa: SaConfig,
     pub flat_ppo: FlatPpoConfig,
@@ -65,6 +84,10 @@ pub struct TrainConfig {
 
 fn one() -> u64 {
     1
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl TrainConfig {
@@ -98,6 +121,8 @@ impl Default for TrainConfig {
             backend: Backend::Flex,
             checkpoint_every: 5,
             log_every: 1,
+            keep_checkpoints: 1,
+            tensorboard: true,
             ppo: PpoConfig::default(),
             sa: SaConfig::default(),
             flat_ppo: FlatPpoConfig::default(),
@@ -118,9 +143,9 @@ pub enum ConfigLoadError {
     },
     #[error("config file {path} is not valid TOML: {message}")]
     Parse { path: String, message: String },
-    #[error("`--set {0}` is not of the form key=value")]
+    #[error("`--set {0}` is not of the form key=value (e.g. --set ppo.lr=1e-4)")]
     BadSet(String),
-    #[error("config key `{key}` has the wrong type: {message}")]
+    #[error("config key `{key}`: {message}")]
     Type { key: String, message: String },
     #[error(transparent)]
     Invalid(#[from] ConfigError),
@@ -128,92 +153,84 @@ pub enum ConfigLoadError {
     UnknownAlgo(String),
     #[error(transparent)]
     UnknownEnv(#[from] sa_envs::MakeError),
+    #[error(transparent)]
+    Memory(#[from] crate::memory::MemoryError),
 }
 
-fn flatten(prefix: &str, v: &toml::Value, out: &mut Vec<String>) {
-    match v {
-        toml::Value::Table(t) => {
-            for (k, v) in t {
-                let key = if prefix.is_empty() {
-                    k.clone()
-                } else {
-                    format!("{prefix}.{k}")
-                };
-                flatten(&key, v, out);
-            }
-        }
-        _ => out.push(prefix.to_string()),
-    }
+/// What a user asked for: a TOML file, explicit flags (as config keys) and `--set`s. The
+/// precedence is defaults < file < flags < `--set`, for every key.
+#[derive(Debug, Clone, Default)]
+pub struct ConfigRequest {
+    pub file: Option<std::path::PathBuf>,
+    /// Explicit command-line flags as `(key, value)`, e.g. `("seed", 99)`.
+    pub flags: Vec<(String, toml::Value)>,
+    /// `key=value` strings of `--set`.
+    pub sets: Vec<String>,
 }
 
-fn levenshtein(a: &str, b: &str) -> usize {
-    let b: Vec<char> = b.chars().collect();
-    let mut row: Vec<usize> = (0..=b.len()).collect();
-    for (i, ca) in a.chars().enumerate() {
-        let mut prev = row[0];
-        row[0] = i + 1;
-        for (j, cb) in b.iter().enumerate() {
-            let cur = row[j + 1];
-            row[j + 1] = (prev + usize::from(ca != *cb))
-                .min(row[j] + 1)
-                .min(row[j + 1] + 1);
-            prev = cur;
-        }
-    }
-    row[b.len()]
-}
-
-/// `key` is not a known key: the nearest known one, as a hint.
-fn nearest(key: &str, known: &[String]) -> String {
-    let best = known.iter().min_by_key(|k| {
-        let leaf = k.rsplit('.').next().unwrap_or(k);
-        let kleaf = key.rsplit('.').next().unwrap_or(key);
-        levenshtein(key, k).min(levenshtein(kleaf, leaf) + 1)
-    });
-    match best {
-        Some(b) => format!("; did you mean `{b}`?"),
-        None => String::new(),
-    }
-}
-
-fn set_path(root: &mut toml::Value, key: &str, value: toml::Value) {
-    let mut cur = root;
-    let parts: Vec<&str> = key.split('.').collect();
-    for p in &parts[..parts.len() - 1] {
-        if !cur.get(*p).is_some_and(|v| v.is_table()) {
-            if let Some(t) = cur.as_table_mut() {
-                t.insert(p.to_string(), toml::Value::Table(Default::default()));
-            }
-        }
-        cur = match cur.get_mut(*p) {
-            Some(c) => c,
-            None => return,
+impl ConfigRequest {
+    fn file_table(&self) -> Result<Option<toml::Value>, ConfigLoadError> {
+        let Some(path) = &self.file else {
+            return Ok(None);
         };
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigLoadError::Read {
+            path: path.display().to_string(),
+            source,
+        })?;
+        toml::from_str::<toml::Table>(&text)
+            .map(|t| Some(toml::Value::Table(t)))
+            .map_err(|e| ConfigLoadError::Parse {
+                path: path.display().to_string(),
+                message: e.to_string(),
+            })
     }
-    if let Some(t) = cur.as_table_mut() {
-        t.insert(parts[parts.len() - 1].to_string(), value);
-    }
-}
 
-fn merge(base: &mut toml::Value, over: &toml::Value) {
-    if let (Some(b), Some(o)) = (base.as_table_mut(), over.as_table()) {
-        for (k, v) in o {
-            match (b.get_mut(k), v) {
-                (Some(bv), toml::Value::Table(_)) if bv.is_table() => merge(bv, v),
-                _ => {
-                    b.insert(k.clone(), v.clone());
+    fn parsed_sets(&self) -> Result<Vec<(String, toml::Value)>, ConfigLoadError> {
+        self.sets
+            .iter()
+            .map(|s| {
+                let (k, v) = s
+                    .split_once('=')
+                    .ok_or_else(|| ConfigLoadError::BadSet(s.clone()))?;
+                let k = k.trim();
+                if k.is_empty() || k.split('.').any(str::is_empty) {
+                    return Err(ConfigLoadError::BadSet(s.clone()));
                 }
-            }
-        }
+                Ok((k.to_string(), keys::parse_set_value(v.trim())))
+            })
+            .collect()
     }
-}
 
-/// Parse the value of `--set key=value` as TOML (`3e-4`, `true`, `[64, 64]`, `"x"`), or as a
-/// bare string (`--set algo=ppo`).
-fn parse_set_value(raw: &str) -> toml::Value {
-    match toml::from_str::<toml::Table>(&format!("v = {raw}")) {
-        Ok(mut t) => t.remove("v").unwrap_or(toml::Value::String(raw.into())),
-        Err(_) => toml::Value::String(raw.to_string()),
+    /// The config this request gives on top of `base` (a resumed run's own config), or on top
+    /// of the defaults of the algorithm it names (`sa` if none).
+    pub fn resolve(&self, base: Option<&TrainConfig>) -> Result<TrainConfig, ConfigLoadError> {
+        let file = self.file_table()?;
+        let sets = self.parsed_sets()?;
+        let base = match base {
+            Some(b) => b.clone(),
+            None => {
+                // The algorithm picks the defaults (OC's differ), so find it first, by precedence.
+                let named = |v: Option<&toml::Value>| v.and_then(|v| v.as_str()).map(String::from);
+                let algo = sets
+                    .iter()
+                    .chain(&self.flags)
+                    .rev()
+                    .find(|(k, _)| k == "algo")
+                    .and_then(|(_, v)| named(Some(v)))
+                    .or_else(|| named(file.as_ref().and_then(|f| f.get("algo"))))
+                    .unwrap_or_else(|| "sa".into());
+                TrainConfig::defaults_for(&algo)
+            }
+        };
+        let mut overrides: Vec<(String, toml::Value)> = Vec::new();
+        if let Some(f) = &file {
+            let mut leaves = Vec::new();
+            keys::leaves("", f, &mut leaves);
+            overrides.extend(leaves.into_iter().map(|(k, v)| (k, v.clone())));
+        }
+        overrides.extend(self.flags.iter().cloned());
+        overrides.extend(sets);
+        base.with_overrides(&overrides)
     }
 }
 
@@ -224,66 +241,97 @@ impl TrainConfig {
         file: Option<&std::path::Path>,
         sets: &[String],
     ) -> Result<TrainConfig, ConfigLoadError> {
-        let mut value = toml::Value::try_from(&base).map_err(|e| ConfigLoadError::Type {
-            key: "<defaults>".into(),
+        ConfigRequest {
+            file: file.map(Into::into),
+            flags: Vec::new(),
+            sets: sets.to_vec(),
+        }
+        .resolve(Some(&base))
+    }
+
+    /// `self` with each `(dotted key, value)` applied in order: unknown keys get a hint, values
+    /// are checked against the type of the key's default, then the whole is validated.
+    pub fn with_overrides(
+        &self,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<TrainConfig, ConfigLoadError> {
+        let mut value = toml::Value::try_from(self).map_err(|e| ConfigLoadError::Type {
+            key: "(the starting config)".into(),
             message: e.to_string(),
         })?;
-        let mut known = Vec::new();
-        flatten("", &value, &mut known);
-        let check = |v: &toml::Value| -> Result<(), ConfigLoadError> {
-            let mut keys = Vec::new();
-            flatten("", v, &mut keys);
-            for k in keys {
-                // A key naming a whole section (e.g. `ppo = {}`) or a known leaf is fine.
-                if !known
-                    .iter()
-                    .any(|n| *n == k || n.starts_with(&format!("{k}.")))
-                {
-                    return Err(ConfigLoadError::UnknownKey {
-                        hint: nearest(&k, &known),
-                        key: k,
+        let reference = value.clone();
+        let mut known_leaves = Vec::new();
+        keys::leaves("", &reference, &mut known_leaves);
+        let known: Vec<String> = known_leaves.into_iter().map(|(k, _)| k).collect();
+        for (key, given) in overrides {
+            let Some(default) = keys::get(&reference, key) else {
+                return Err(ConfigLoadError::UnknownKey {
+                    hint: keys::nearest(key, &known),
+                    key: key.clone(),
+                });
+            };
+            if default.is_table() {
+                // A whole section (`ppo = {}` or `--set ppo=...`): only a table fits.
+                if !given.is_table() {
+                    return Err(ConfigLoadError::Type {
+                        key: key.clone(),
+                        message: "this is a section; set one of its keys, e.g. `ppo.lr`".into(),
                     });
                 }
+                continue;
             }
-            Ok(())
-        };
-        if let Some(path) = file {
-            let text = std::fs::read_to_string(path).map_err(|source| ConfigLoadError::Read {
-                path: path.display().to_string(),
-                source,
-            })?;
-            let over: toml::Value = toml::from_str::<toml::Table>(&text)
-                .map(toml::Value::Table)
-                .map_err(|e| ConfigLoadError::Parse {
-                    path: path.display().to_string(),
-                    message: e.to_string(),
-                })?;
-            check(&over)?;
-            merge(&mut value, &over);
-        }
-        for s in sets {
-            let (k, v) = s
-                .split_once('=')
-                .ok_or_else(|| ConfigLoadError::BadSet(s.clone()))?;
-            let k = k.trim();
-            let mut over = toml::Value::Table(Default::default());
-            set_path(&mut over, k, parse_set_value(v.trim()));
-            check(&over)?;
-            merge(&mut value, &over);
+            let v = keys::coerce(key, given.clone(), default)?;
+            keys::set_path(&mut value, key, v);
         }
         let cfg: TrainConfig =
             value
                 .try_into()
                 .map_err(|e: toml::de::Error| ConfigLoadError::Type {
-                    key: String::new(),
-                    message: e.to_string(),
+                    key: "(one of the settings)".into(),
+                    message: e.message().to_string(),
                 })?;
         cfg.validate()?;
         Ok(cfg)
     }
 
+    /// The settings in which `asked` differs from `self` (a resumed run's own config), as
+    /// `(key, run's value, asked value)`.
+    pub fn differences(&self, asked: &TrainConfig) -> Vec<(String, String, String)> {
+        let (a, b) = (toml::Value::try_from(self), toml::Value::try_from(asked));
+        let (Ok(a), Ok(b)) = (a, b) else {
+            return vec![("(config)".into(), "?".into(), "?".into())];
+        };
+        let (mut la, mut lb) = (Vec::new(), Vec::new());
+        keys::leaves("", &a, &mut la);
+        keys::leaves("", &b, &mut lb);
+        la.into_iter()
+            .filter_map(|(k, va)| {
+                let vb = keys::get(&b, &k);
+                (vb != Some(va)).then(|| {
+                    let shown = vb.map_or("(absent)".into(), |v| v.to_string());
+                    (k, va.to_string(), shown)
+                })
+            })
+            .collect()
+    }
+
     /// Reject impossible values before anything runs.
     pub fn validate(&self) -> Result<(), ConfigLoadError> {
+        // Every number must be finite: TOML and `--set` accept `inf` and `nan`.
+        if let Ok(tree) = toml::Value::try_from(self) {
+            let mut leaves = Vec::new();
+            keys::leaves("", &tree, &mut leaves);
+            for (key, v) in leaves {
+                let finite = |v: &toml::Value| v.as_float().is_none_or(f64::is_finite);
+                let ok = match v {
+                    toml::Value::Array(items) => items.iter().all(finite),
+                    other => finite(other),
+                };
+                if !ok {
+                    return Err(ConfigError::new(&key, v, "must be a finite number").into());
+                }
+            }
+        }
         if !ALGOS.contains(&self.algo.as_str()) {
             return Err(ConfigLoadError::UnknownAlgo(self.algo.clone()));
         }
@@ -315,6 +363,7 @@ impl TrainConfig {
         if self.algo == "sa" {
             self.sa.validate("sa.", &self.ppo)?;
         }
+        crate::memory::check(self, env.observation_space().dim(), env.action_space())?;
         if self.flat_ppo.hidden.iter().any(|h| *h == 0) || !(self.flat_ppo.entropy_coef >= 0.0) {
             return Err(ConfigError::new(
                 "flat_ppo",

@@ -1,8 +1,9 @@
 //! `sa`: train and evaluate Skill-Action and its baselines.
 
+use anyhow::Context;
 use anyhow::Result;
 use clap::{Parser, Subcommand};
-use sa_experiments::config::{Backend, TrainConfig};
+use sa_experiments::config::{Backend, ConfigRequest, TrainConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -21,21 +22,23 @@ struct Cli {
 enum Command {
     /// Train an agent; writes a run directory (config, metrics, checkpoints).
     Train {
-        /// Algorithm: sa | ppo | dac | ahp | ppoc | oc.
-        #[arg(long, default_value = "sa")]
-        algo: String,
-        /// Environment id (see `sa list-envs`).
-        #[arg(long, default_value = "Pendulum-v1")]
-        env: String,
-        /// Total environment steps (accepts 1e6).
+        /// Algorithm: sa | ppo | dac | ahp | ppoc | oc [default: sa].
+        #[arg(long)]
+        algo: Option<String>,
+        /// Environment id (see `sa list-envs`) [default: Pendulum-v1].
+        #[arg(long)]
+        env: Option<String>,
+        /// Total environment steps (accepts 1e6) [default: 1e6].
         #[arg(long)]
         steps: Option<String>,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
+        /// [default: 1]
+        #[arg(long)]
+        seed: Option<u64>,
         /// flex (default, fastest here) or ndarray.
         #[arg(long)]
         backend: Option<String>,
-        /// A TOML file of settings (any key of the resolved config.toml).
+        /// A TOML file of settings (any key of the resolved config.toml). Precedence: the
+        /// defaults < this file < the flags given explicitly < --set.
         #[arg(long)]
         config: Option<PathBuf>,
         /// Override one setting, e.g. --set ppo.lr=1e-4 (repeatable).
@@ -44,9 +47,13 @@ enum Command {
         /// Run directory (default runs/<algo>-<env>-s<seed>).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Continue the run in --out from its last checkpoint.
+        /// Continue the run in --out from its last checkpoint, with its own settings (only
+        /// --steps, checkpoint_every, log_every and keep_checkpoints may change).
         #[arg(long)]
         resume: bool,
+        /// Do not write the TensorBoard event file (the same as --set tensorboard=false).
+        #[arg(long)]
+        no_tensorboard: bool,
     },
     /// Evaluate a checkpoint: mean and std of episode returns.
     Eval {
@@ -123,14 +130,68 @@ enum EnvCommand {
     },
 }
 
+/// The largest `--steps`: every whole number up to 2^53 is exact in the f64 that `1e6` parses to.
+const MAX_STEPS: f64 = 9_007_199_254_740_992.0;
+
 fn parse_steps(s: &str) -> Result<u64> {
     let v: f64 = s
         .parse()
         .map_err(|_| anyhow::anyhow!("--steps {s}: not a number (use e.g. 100000 or 1e6)"))?;
-    if !(v >= 1.0 && v.is_finite() && v.fract() == 0.0) {
-        anyhow::bail!("--steps {s}: must be a positive whole number");
+    if !(v >= 1.0 && v <= MAX_STEPS && v.fract() == 0.0) {
+        anyhow::bail!(
+            "--steps {s}: must be a whole number from 1 to 9007199254740992 (2^53), e.g. 1e6"
+        );
     }
     Ok(v as u64)
+}
+
+/// The explicit `train` flags as config keys (they win over `--config`, lose to `--set`).
+fn flag_overrides(
+    algo: Option<String>,
+    env: Option<String>,
+    steps: Option<&str>,
+    seed: Option<u64>,
+    backend: Option<&str>,
+) -> Result<Vec<(String, toml::Value)>> {
+    let mut flags = Vec::new();
+    if let Some(a) = algo {
+        flags.push(("algo".to_string(), toml::Value::String(a)));
+    }
+    if let Some(e) = env {
+        flags.push(("env".to_string(), toml::Value::String(e)));
+    }
+    if let Some(s) = steps {
+        flags.push((
+            "total_steps".into(),
+            toml::Value::Integer(parse_steps(s)? as i64),
+        ));
+    }
+    if let Some(seed) = seed {
+        let seed = i64::try_from(seed).map_err(|_| {
+            anyhow::anyhow!("--seed {seed}: must be at most 9223372036854775807 (2^63 - 1)")
+        })?;
+        flags.push(("seed".into(), toml::Value::Integer(seed)));
+    }
+    if let Some(b) = backend {
+        let b = Backend::parse(b).map_err(anyhow::Error::msg)?;
+        flags.push(("backend".into(), toml::Value::try_from(b)?));
+    }
+    Ok(flags)
+}
+
+/// The resolved config of the run in `dir` (its `config.toml`), if there is one.
+fn stored_config(dir: &std::path::Path) -> Result<Option<TrainConfig>> {
+    let path = dir.join("config.toml");
+    match std::fs::read_to_string(&path) {
+        Ok(text) => toml::from_str(&text).map(Some).with_context(|| {
+            format!(
+                "--resume: cannot read the run's settings from {}",
+                path.display()
+            )
+        }),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
 }
 
 fn run(cli: Cli) -> Result<()> {
@@ -145,22 +206,26 @@ fn run(cli: Cli) -> Result<()> {
             sets,
             out,
             resume,
+            no_tensorboard,
         } => {
-            let mut base = TrainConfig {
-                env: env.clone(),
-                seed,
-                ..TrainConfig::defaults_for(&algo)
+            let request = ConfigRequest {
+                file: config,
+                flags: flag_overrides(algo, env, steps.as_deref(), seed, backend.as_deref())?
+                    .into_iter()
+                    .chain(no_tensorboard.then(|| ("tensorboard".into(), false.into())))
+                    .collect(),
+                sets,
             };
-            if let Some(s) = &steps {
-                base.total_steps = parse_steps(s)?;
-            }
-            if let Some(b) = &backend {
-                base.backend = Backend::parse(b).map_err(anyhow::Error::msg)?;
-            }
-            let cfg = TrainConfig::load(base, config.as_deref(), &sets)?;
+            // Without --out the directory follows from the settings, so resolve them first.
+            let fresh = request.resolve(None)?;
             let out = out.unwrap_or_else(|| {
-                PathBuf::from(format!("runs/{}-{}-s{}", cfg.algo, cfg.env, cfg.seed))
+                PathBuf::from(format!("runs/{}-{}-s{}", fresh.algo, fresh.env, fresh.seed))
             });
+            // A resumed run starts from its own settings; the request changes them.
+            let cfg = match resume.then(|| stored_config(&out)).transpose()?.flatten() {
+                Some(stored) => request.resolve(Some(&stored))?,
+                None => fresh,
+            };
             sa_experiments::train::train(cfg, &out, resume)
         }
         Command::Eval {
@@ -213,10 +278,19 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let steps = parse_steps(&steps)?;
             let ids: Vec<String> = if env == "all" {
-                sa_envs::registry()
-                    .iter()
-                    .map(|s| s.id.to_string())
-                    .collect()
+                // Every env this build can make: a MuJoCo id without the `mujoco` feature is
+                // skipped with a note rather than failing the whole run.
+                let mut ids = Vec::new();
+                for spec in sa_envs::registry() {
+                    match spec.make() {
+                        Ok(_) => ids.push(spec.id.to_string()),
+                        Err(e @ sa_envs::MakeError::Unavailable { .. }) => {
+                            eprintln!("note: skipping an env this build cannot make: {e}")
+                        }
+                        Err(e) => return Err(e.into()),
+                    }
+                }
+                ids
             } else {
                 env.split(',').map(|s| s.trim().to_string()).collect()
             };
@@ -307,13 +381,19 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_target(false)
+        // Logs and progress go to stderr; stdout carries only results (eval, analyze, list-envs).
+        .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            match e.downcast_ref::<sa_experiments::train::Interrupted>() {
+                // As a shell reports a process ended by the signal: 130 for SIGINT, 143 for SIGTERM.
+                Some(i) => ExitCode::from((128 + i.signal).clamp(0, 255) as u8),
+                None => ExitCode::FAILURE,
+            }
         }
     }
 }

@@ -13,6 +13,8 @@
 //! per step (row 0 is the initial observation) with columns `step, reward, terminated,
 //! truncated, obs_0.., <info terms>`. The env is the registered one (time limit included) and is
 //! never reset mid-replay: every action is applied, as a raw Gymnasium env would be stepped.
+//! NaN or infinities in the inputs are refused, and a replay stops with an error at the first
+//! step whose observation, reward or reward term is not finite (nothing is written then).
 
 use crate::checkpoint::write_atomic;
 use anyhow::{Context, Result, bail};
@@ -180,19 +182,66 @@ pub fn read_actions(path: &Path) -> Result<Vec<Vec<f64>>> {
         .collect()
 }
 
-/// Run `env` from `init` on `actions`.
+/// The first entry of `xs` that is not finite, as `(index, value)`.
+fn first_non_finite(xs: &[f64]) -> Option<(usize, f64)> {
+    xs.iter().copied().enumerate().find(|(_, x)| !x.is_finite())
+}
+
+/// Refuse NaN and infinities in the initial state and the actions, before anything is stepped.
+fn check_inputs(init: &InitState, actions: &[Vec<f64>]) -> Result<()> {
+    for (name, values) in [("qpos", &init.qpos), ("qvel", &init.qvel)] {
+        if let Some((i, x)) = values.as_deref().and_then(first_non_finite) {
+            bail!(
+                "the initial state's {name}[{i}] is not finite ({x}): give finite positions and velocities"
+            );
+        }
+    }
+    for (t, a) in actions.iter().enumerate() {
+        if let Some((i, x)) = first_non_finite(a) {
+            bail!(
+                "action {t} (0-based, applied at step {}) has a non-finite value at index {i} ({x}): actions must be finite numbers",
+                t + 1
+            );
+        }
+    }
+    Ok(())
+}
+
+const OUT_OF_RANGE: &str = "the state or actions drive the simulation out of range";
+
+/// Stop at the first step (1-based) whose observation, reward or reward term is not finite.
+fn check_step(step: usize, s: &Step) -> Result<()> {
+    let what = if let Some((i, x)) = first_non_finite(&s.obs) {
+        format!("observation[{i}] is not finite ({x})")
+    } else if !s.reward.is_finite() {
+        format!("the reward is not finite ({})", s.reward)
+    } else if let Some((k, x)) = s.info.iter().find(|(_, x)| !x.is_finite()) {
+        format!("the reward term `{k}` is not finite ({x})")
+    } else {
+        return Ok(());
+    };
+    bail!("step {step}: {what}; {OUT_OF_RANGE}")
+}
+
+/// Run `env` from `init` on `actions`. Non-finite inputs are refused before stepping, and the
+/// replay stops with an error at the first step that returns a non-finite number.
 pub fn replay(env: &mut dyn Env, init: &InitState, actions: &[Vec<f64>]) -> Result<Replay> {
+    check_inputs(init, actions)?;
     let mut obs0 = env.reset(Some(init.seed));
     if let (Some(qpos), Some(qvel)) = (&init.qpos, &init.qvel) {
         obs0 = env.set_physical_state(qpos, qvel)?;
     }
+    if let Some((i, x)) = first_non_finite(&obs0) {
+        bail!("the initial observation[{i}] is not finite ({x}); {OUT_OF_RANGE}");
+    }
     let (qpos0, qvel0) = env.physical_state().unzip();
     let mut steps = Vec::with_capacity(actions.len());
     for (t, a) in actions.iter().enumerate() {
-        steps.push(
-            env.step(a)
-                .with_context(|| format!("action {t} (0-based) of the replay"))?,
-        );
+        let s = env
+            .step(a)
+            .with_context(|| format!("action {t} (0-based) of the replay"))?;
+        check_step(t + 1, &s)?;
+        steps.push(s);
     }
     Ok(Replay {
         env: env.id().to_string(),

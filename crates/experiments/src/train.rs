@@ -1,33 +1,22 @@
-//! The training loop: rollouts, updates, metrics, checkpoints, resume.
+//! The training loop: rollouts, updates, metrics, checkpoints, resume, clean stops.
+//! What survives which fault is written down in `docs/reliability.md`.
 
 use crate::agents::make_agent;
 use crate::checkpoint::{Checkpoint, LoopState, write_atomic};
-use crate::config::TrainConfig;
+use crate::config::{CHANGEABLE_ON_RESUME, TrainConfig};
+use crate::fault;
 use crate::metrics::{MetricsWriter, truncate_after};
 use crate::progress::Progress;
-use anyhow::{Context, Result, bail};
+use crate::run_dir::{RunDir, RunState};
+use crate::signals::{self, StopRequest};
+use anyhow::{Result, anyhow, bail};
 use sa_core::rng::seeded;
 use sa_core::{Env, ObsNormalizer, VecEnv};
 use sa_ppo::Outcome;
 use std::collections::VecDeque;
-use std::path::{Path, PathBuf};
+use std::panic::AssertUnwindSafe;
+use std::path::Path;
 use std::time::Instant;
-
-/// Where a run writes.
-pub struct RunDir(pub PathBuf);
-
-impl RunDir {
-    pub fn checkpoint(&self) -> PathBuf {
-        self.0.join("checkpoints").join("latest.ckpt")
-    }
-    fn status(&self, state: &str, global_step: u64, total: u64, message: &str) -> Result<()> {
-        let s = serde_json::json!({
-            "state": state, "global_step": global_step, "total_steps": total, "message": message,
-        });
-        write_atomic(&self.0.join("status.json"), s.to_string().as_bytes())
-            .context("writing status.json")
-    }
-}
 
 /// The commit the binary was built from (see build.rs).
 fn git_commit() -> &'static str {
@@ -41,44 +30,131 @@ pub fn make_envs(cfg: &TrainConfig) -> Result<VecEnv<Box<dyn Env>>> {
     Ok(VecEnv::new(envs))
 }
 
-/// Train `cfg` into `dir`; with `resume`, continue from `dir`'s checkpoint.
-pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
-    let run = RunDir(dir.to_path_buf());
-    let ckpt_path = run.checkpoint();
-    let resumed = if resume && ckpt_path.exists() {
-        let ck = Checkpoint::load(&ckpt_path)?;
-        if ck.config.algo != cfg.algo || ck.config.env != cfg.env {
-            bail!(
-                "--resume: {} holds a run of `{}` on `{}`, not `{}` on `{}`; pick another --out",
-                dir.display(),
-                ck.config.algo,
-                ck.config.env,
-                cfg.algo,
-                cfg.env
-            );
+/// A run stopped by SIGINT or SIGTERM after writing its checkpoint (`sa` exits with
+/// 128 + the signal's number).
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "stopped by {} at step {step}; the checkpoint holds it: continue with `sa train --resume --out {dir}`",
+    signals::name(*.signal)
+)]
+pub struct Interrupted {
+    pub signal: i32,
+    pub step: u64,
+    pub dir: String,
+}
+
+/// The config a resumed run continues with: `asked` where only the keys that may change
+/// differ from the run's own `stored` config; anything else is an error naming the key.
+fn resume_config(stored: &TrainConfig, asked: &TrainConfig, dir: &Path, step: u64) -> Result<()> {
+    if stored.algo != asked.algo || stored.env != asked.env {
+        bail!(
+            "--resume: {} holds a run of `{}` on `{}`, not `{}` on `{}`; pick another --out",
+            dir.display(),
+            stored.algo,
+            stored.env,
+            asked.algo,
+            asked.env
+        );
+    }
+    let (safe, fixed): (Vec<_>, Vec<_>) = stored
+        .differences(asked)
+        .into_iter()
+        .partition(|(k, _, _)| CHANGEABLE_ON_RESUME.contains(&k.as_str()));
+    if !fixed.is_empty() {
+        let list: Vec<String> = fixed
+            .iter()
+            .map(|(k, run, new)| format!("`{k}` = {new} (the run has {run})"))
+            .collect();
+        bail!(
+            "--resume: {} asks for {}; a resumed run keeps its settings, only {} can change. Drop those flags, or start a new run with another --out",
+            dir.display(),
+            list.join(", "),
+            CHANGEABLE_ON_RESUME.join(", ")
+        );
+    }
+    if asked.total_steps < step {
+        bail!(
+            "--resume --steps {}: the run in {} is already at step {step}; pass --steps {step} or more, or leave --steps out",
+            asked.total_steps,
+            dir.display()
+        );
+    }
+    for (k, run, new) in safe {
+        tracing::info!("--resume: {k} changes from {run} to {new}");
+    }
+    Ok(())
+}
+
+/// Whether `metrics.csv` in `dir` holds any row (the run trained, so it had a checkpoint).
+fn has_metric_rows(dir: &Path) -> bool {
+    std::fs::read_to_string(dir.join("metrics.csv")).is_ok_and(|t| {
+        t.lines()
+            .any(|l| !l.starts_with("global_step,") && !l.is_empty())
+    })
+}
+
+/// Train `cfg` into `dir`; with `resume`, continue from `dir`'s checkpoint (falling back to
+/// an older one if the latest is missing or corrupt). Takes `dir`'s lock for the whole run;
+/// SIGINT or SIGTERM end it cleanly with a checkpoint ([`Interrupted`]); any other error
+/// leaves `status.json` `failed` with the message.
+pub fn train(cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
+    let run = RunDir::lock(dir)?;
+    let stop = signals::install().map_err(anyhow::Error::msg)?;
+    let result = std::panic::catch_unwind(AssertUnwindSafe(|| run_loop(cfg, &run, resume, stop)))
+        .unwrap_or_else(|panic| {
+            let what = panic
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| panic.downcast_ref::<&str>().copied())
+                .unwrap_or("(no message)");
+            Err(anyhow!("training panicked: {what}"))
+        });
+    if let Err(e) = &result {
+        if !e.is::<Interrupted>() {
+            run.finish_with(RunState::Failed, &format!("{e:#}"));
         }
-        let total = cfg.total_steps;
-        cfg = ck.config.clone();
-        cfg.total_steps = total;
-        Some(ck)
-    } else {
-        if dir.join("metrics.csv").exists() && !resume {
-            bail!(
-                "{} already holds a run; pass --resume to continue it, or choose another --out",
-                dir.display()
-            );
+    }
+    result
+}
+
+fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) -> Result<()> {
+    let dir = run.path();
+    let resumed = if resume { run.resumable()? } else { None };
+    let resumed = match resumed {
+        Some(r) => {
+            resume_config(
+                &r.checkpoint.config,
+                &cfg,
+                dir,
+                r.checkpoint.state.global_step,
+            )?;
+            Some(r)
         }
-        None
+        None if resume && has_metric_rows(dir) => bail!(
+            "--resume: {} has metrics but no checkpoint ({} and {} are missing); nothing to resume from. Retrain with another --out, or delete the directory",
+            dir.display(),
+            run.latest().display(),
+            run.previous(1).display()
+        ),
+        None if !resume && (dir.join("metrics.csv").exists() || run.latest().exists()) => bail!(
+            "{} already holds a run; pass --resume to continue it, or choose another --out",
+            dir.display()
+        ),
+        None => None,
     };
-    std::fs::create_dir_all(dir.join("checkpoints"))
-        .with_context(|| format!("creating run directory {}", dir.display()))?;
+    // From here on the run is this process's: any error marks it `failed`.
+    let resumed_at = resumed
+        .as_ref()
+        .map_or(0, |r| r.checkpoint.state.global_step);
+    run.status(RunState::Running, resumed_at, cfg.total_steps, "")?;
+    let config_path = dir.join("config.toml");
     let header = format!(
         "# skill-action training run\n# git commit (of the build): {}\n# backend: {:?}\n",
         git_commit(),
         cfg.backend
     );
     write_atomic(
-        &dir.join("config.toml"),
+        &config_path,
         format!("{header}{}", cfg.to_toml()).as_bytes(),
     )?;
 
@@ -89,7 +165,8 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
     let n = venv.num_envs();
 
     let mut st = match resumed {
-        Some(ck) => {
+        Some(r) => {
+            let (ck, ckpt_path) = (r.checkpoint, r.path);
             if ck.obs_dim != obs_dim || ck.action_space != action_space {
                 bail!(
                     "checkpoint {} was written for other observation/action sizes",
@@ -98,7 +175,7 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
             }
             agent
                 .load_state(&ck.agent)
-                .map_err(|e| anyhow::anyhow!("checkpoint {}: {e}", ckpt_path.display()))?;
+                .map_err(|e| anyhow!("checkpoint {}: {e}", ckpt_path.display()))?;
             let mut state = ck.state;
             if state.envs.is_null() {
                 // The env cannot save its state: start fresh episodes (not bit-exact).
@@ -115,7 +192,12 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
                 venv.load_state(&state.envs)?;
             }
             truncate_after(dir, state.global_step)?;
-            tracing::info!("resumed {} at step {}", dir.display(), state.global_step);
+            tracing::info!(
+                "resumed {} at step {} from {}",
+                dir.display(),
+                state.global_step,
+                ckpt_path.display()
+            );
             state
         }
         None => {
@@ -138,26 +220,36 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
     };
     let save = |st: &mut LoopState,
                 agent: &dyn sa_ppo::Agent,
-                venv: &VecEnv<Box<dyn Env>>|
+                venv: &VecEnv<Box<dyn Env>>,
+                metrics: Option<&mut MetricsWriter>|
      -> Result<()> {
+        // Every row the checkpoint's step covers is on disk before the checkpoint is.
+        if let Some(m) = metrics {
+            m.sync()?;
+        }
         // An env without save_state gives a checkpoint that resumes with fresh episodes.
         st.envs = venv.save_state().unwrap_or(serde_json::Value::Null);
-        Checkpoint {
+        let ck = Checkpoint {
             config: cfg.clone(),
             obs_dim,
             action_space: action_space.clone(),
             state: st.clone(),
             agent: agent.state(),
-        }
-        .save(&ckpt_path)
-        .context("writing checkpoint")
+        };
+        run.save_checkpoint(&ck, cfg.keep_checkpoints)
     };
     if st.iteration == 0 {
         // The initial state is the first "last good" checkpoint.
-        save(&mut st, agent.as_ref(), &venv)?;
+        save(&mut st, agent.as_ref(), &venv, None)?;
     }
-    let mut metrics = MetricsWriter::open(dir)?;
-    run.status("running", st.global_step, cfg.total_steps, "")?;
+    let mut metrics = MetricsWriter::open(dir, cfg.tensorboard)?;
+    // TensorBoard's Text tab shows the settings this invocation ran with.
+    metrics.text(
+        st.global_step,
+        "config",
+        &format!("```toml\n{}```", cfg.to_toml()),
+    );
+    run.status(RunState::Running, st.global_step, cfg.total_steps, "")?;
     let mut progress = Progress::new(cfg.total_steps, st.global_step);
     let mut recent: VecDeque<f64> = VecDeque::with_capacity(20);
     let start = Instant::now();
@@ -168,6 +260,7 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
         while !agent.rollout_full() {
             let actions = agent.act(&st.obs, &mut st.rng_policy);
             let step = venv.step(&actions)?;
+            fault::point("step");
             // Update the statistics first, then normalise the next and the final observations
             // with the same statistics (as SB3's VecNormalize does).
             st.normalizer.update(&step.obs);
@@ -199,21 +292,16 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
                 )?;
             }
         }
+        run.at(st.global_step, cfg.total_steps);
         let act_s = t_rollout.elapsed().as_secs_f64();
         let t_update = Instant::now();
-        let mut m = match agent.update(&st.obs, &mut st.rng_update) {
-            Ok(m) => m,
-            Err(e) => {
-                metrics.flush()?;
-                let msg = format!(
-                    "training stopped at iteration {}: {e}. The last good checkpoint is {} (it is kept).",
-                    st.iteration + 1,
-                    ckpt_path.display()
-                );
-                run.status("failed", st.global_step, cfg.total_steps, &msg)?;
-                bail!(msg);
-            }
-        };
+        let mut m = agent.update(&st.obs, &mut st.rng_update).map_err(|e| {
+            anyhow!(
+                "training stopped at iteration {}: {e}. The last good checkpoint is {} (it is kept).",
+                st.iteration + 1,
+                run.latest().display()
+            )
+        })?;
         let update_s = t_update.elapsed().as_secs_f64();
         st.iteration += 1;
         let sps = (st.global_step - start_step) as f64 / start.elapsed().as_secs_f64().max(1e-9);
@@ -225,24 +313,47 @@ pub fn train(mut cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
             metrics.write(st.global_step, &m)?;
         }
         metrics.flush()?;
+        fault::point("metrics.flushed");
         let recent_ret =
             (!recent.is_empty()).then(|| recent.iter().sum::<f64>() / recent.len() as f64);
         progress.update(st.global_step, sps, recent_ret);
-        if st.iteration % cfg.checkpoint_every == 0 || st.global_step >= cfg.total_steps {
-            save(&mut st, agent.as_ref(), &venv)?;
-            run.status("running", st.global_step, cfg.total_steps, "")?;
+        let stopping = stop.signal();
+        if st.iteration % cfg.checkpoint_every == 0
+            || st.global_step >= cfg.total_steps
+            || stopping.is_some()
+        {
+            if stopping.is_some() {
+                fault::point("stopping");
+            }
+            save(&mut st, agent.as_ref(), &venv, Some(&mut metrics))?;
+            run.status(RunState::Running, st.global_step, cfg.total_steps, "")?;
+        }
+        if let Some(signal) = stopping {
+            progress.finish();
+            let stopped = Interrupted {
+                signal,
+                step: st.global_step,
+                dir: dir.display().to_string(),
+            };
+            run.status(
+                RunState::Interrupted,
+                st.global_step,
+                cfg.total_steps,
+                &stopped.to_string(),
+            )?;
+            return Err(stopped.into());
         }
     }
     progress.finish();
     let sps = (st.global_step - start_step) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-    run.status("finished", st.global_step, cfg.total_steps, "")?;
+    run.status(RunState::Finished, st.global_step, cfg.total_steps, "")?;
     tracing::info!(
         "finished {}: {} steps, {} episodes, {:.0} SPS, checkpoint {}",
         dir.display(),
         st.global_step,
         st.episodes,
         sps,
-        ckpt_path.display()
+        run.latest().display()
     );
     Ok(())
 }

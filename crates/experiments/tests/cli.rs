@@ -1,34 +1,15 @@
 //! The `sa` command end to end: real training on real files.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+mod common;
 
-fn sa(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_sa"))
-        .args(args)
-        .env("RAYON_NUM_THREADS", "1")
-        .output()
-        .expect("run sa")
-}
+use common::{deterministic_metrics, sa, stderr};
+use std::path::{Path, PathBuf};
+use std::process::Output;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("sa-cli-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     d
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).to_string()
-}
-
-/// metrics.csv without the timing rows (charts/SPS, perf/*), which differ run to run.
-fn deterministic_metrics(dir: &Path) -> String {
-    std::fs::read_to_string(dir.join("metrics.csv"))
-        .unwrap()
-        .lines()
-        .filter(|l| !l.contains(",charts/SPS,") && !l.contains(",perf/"))
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 const SMALL: [&str; 6] = [
@@ -121,7 +102,51 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
             vec!["train", "--set", "ppo.lr=-0.001"],
             &["ppo.lr", "positive"],
         ),
-        (vec!["train", "--set", "ppo.epochs=ten"], &["wrong type"]),
+        (
+            vec!["train", "--set", "ppo.epochs=ten"],
+            &["`ppo.epochs`", "expected a whole number", "\"ten\""],
+        ),
+        // Non-finite values, wherever they are.
+        (
+            vec!["train", "--set", "ppo.adam_eps=inf"],
+            &["ppo.adam_eps", "finite"],
+        ),
+        (
+            vec!["train", "--set", "ppo.clip=inf"],
+            &["ppo.clip", "finite"],
+        ),
+        (
+            vec!["train", "--set", "ppo.max_grad_norm=inf"],
+            &["ppo.max_grad_norm", "finite"],
+        ),
+        (vec!["train", "--set", "ppo.lr=nan"], &["ppo.lr", "finite"]),
+        // Sizes that cannot fit in memory, refused with the number before anything runs.
+        (
+            vec!["train", "--set", "sa.num_skills=100000"],
+            &["GiB of memory", "sa.num_skills"],
+        ),
+        (
+            vec!["train", "--algo", "ppo", "--set", "ppo.rollout_length=1e12"],
+            &["GiB of memory", "ppo.rollout_length"],
+        ),
+        (
+            vec!["train", "--steps", "1e20"],
+            &["--steps 1e20", "from 1 to 9007199254740992"],
+        ),
+        (
+            vec!["train", "--seed", "18446744073709551615"],
+            &["--seed", "at most"],
+        ),
+        (
+            vec!["train", "--set", "total_steps=1e20"],
+            &["`total_steps`", "out of range"],
+        ),
+        (
+            vec!["train", "--set", "ppo.learning_rate=1e-4"],
+            &["ppo.learning_rate", "did you mean `ppo.lr`"],
+        ),
+        (vec!["train", "--set", "=1"], &["`--set =1`", "key=value"]),
+        (vec!["train", "--set", "ppo.=1"], &["key=value"]),
         (vec!["train", "--backend", "cuda"], &["flex, ndarray"]),
         (vec!["train", "--steps", "lots"], &["--steps"]),
         (

@@ -22,6 +22,10 @@ fn replay(env: &str, init: Option<&Path>, actions: &Path, out: &Path) -> Output 
     if let Some(i) = init {
         cmd.arg("--init-state").arg(i);
     }
+    // MuJoCo writes its warnings to MUJOCO_LOG.TXT in the working directory: the temp dir.
+    if let Some(dir) = out.parent() {
+        cmd.current_dir(dir);
+    }
     cmd.output().expect("run sa")
 }
 
@@ -208,6 +212,117 @@ fn bad_replay_inputs_are_errors_that_name_the_problem() {
     let e = err(&replay("Pendulum-v1", None, &d.join("missing.json"), &out));
     assert!(e.contains("missing.json"), "{e}");
     assert!(!out.exists(), "nothing is written on error");
+}
+
+/// A temp dir removed when dropped (also when the test fails).
+struct TmpDir(PathBuf);
+
+impl Drop for TmpDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+/// A failed replay that ended cleanly (no panic) and wrote nothing.
+fn refused(o: &Output, out: &Path) -> String {
+    let e = err(o);
+    assert!(!e.contains("panicked"), "sa panicked: {e}");
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(!out.exists(), "nothing is written on error");
+    e
+}
+
+#[test]
+fn non_finite_initial_states_and_actions_are_refused_before_stepping() {
+    let d = TmpDir(tmp("nonfinite"));
+    let p = |name: &str| d.0.join(name);
+    write(&p("a.json"), "[[0.0], [0.5]]");
+    write(&p("nan.csv"), "a0\n0.5\nNaN\n");
+    write(&p("inf.csv"), "a0\n0.5\n0.1\n-inf\n");
+    write(&p("init.csv"), "qpos,inf\nqvel,0\n");
+    write(&p("init2.csv"), "qpos,0.5\nqvel,NaN\n");
+    let out = p("out.json");
+    let e = refused(
+        &replay("Pendulum-v1", Some(&p("init.csv")), &p("a.json"), &out),
+        &out,
+    );
+    assert!(e.contains("qpos[0] is not finite (inf)"), "{e}");
+    let e = refused(
+        &replay("Pendulum-v1", Some(&p("init2.csv")), &p("a.json"), &out),
+        &out,
+    );
+    assert!(e.contains("qvel[0] is not finite (NaN)"), "{e}");
+    let e = refused(&replay("Pendulum-v1", None, &p("nan.csv"), &out), &out);
+    assert!(
+        e.contains("action 1") && e.contains("index 0") && e.contains("NaN"),
+        "{e}"
+    );
+    let e = refused(&replay("rapier/Hopper-v0", None, &p("inf.csv"), &out), &out);
+    assert!(e.contains("action 2") && e.contains("-inf"), "{e}");
+}
+
+/// Finite but huge: Pendulum's observation (float32, as Gymnasium's) of a velocity of 1e308 is
+/// infinite as soon as the state is set; the rapier cheetah at x = 1e308 has a NaN reward
+/// (its forward velocity) at step 1.
+#[test]
+fn a_finite_state_that_drives_the_env_to_non_finite_numbers_is_an_error() {
+    let d = TmpDir(tmp("overflow"));
+    let p = |name: &str| d.0.join(name);
+    write(&p("a.json"), "[[0.0], [0.5], [1.0]]");
+    write(&p("init.json"), r#"{"qpos": [0.5], "qvel": [1e308]}"#);
+    let out = p("out.json");
+    let e = refused(
+        &replay("Pendulum-v1", Some(&p("init.json")), &p("a.json"), &out),
+        &out,
+    );
+    assert!(
+        e.contains("the initial observation[2] is not finite (inf)") && e.contains("out of range"),
+        "{e}"
+    );
+
+    let id = "rapier/HalfCheetah-v0";
+    let mut env = sa_envs::make(id).unwrap();
+    env.reset(Some(0));
+    let (mut qpos, qvel) = env.physical_state().unwrap();
+    qpos[0] = 1e308;
+    write(
+        &p("cheetah.json"),
+        &json!({"qpos": qpos, "qvel": qvel}).to_string(),
+    );
+    write(&p("a6.json"), &json!(vec![vec![0.1; 6]; 5]).to_string());
+    let e = refused(
+        &replay(id, Some(&p("cheetah.json")), &p("a6.json"), &out),
+        &out,
+    );
+    assert!(
+        e.contains("step 1: the reward is not finite") && e.contains("out of range"),
+        "{e}"
+    );
+}
+
+/// MuJoCo at qpos 1e308: the replay stops with an error at step 1 instead of exiting 0 with
+/// infinite returns.
+#[cfg(feature = "mujoco")]
+#[test]
+fn a_mujoco_state_of_1e308_stops_the_replay_with_an_error() {
+    let d = TmpDir(tmp("mujoco-overflow"));
+    let p = |name: &str| d.0.join(name);
+    let id = "HalfCheetah-v5";
+    let mut env = sa_envs::make(id).unwrap();
+    env.reset(Some(0));
+    let (mut qpos, qvel) = env.physical_state().unwrap();
+    qpos[0] = 1e308;
+    write(
+        &p("init.json"),
+        &json!({"qpos": qpos, "qvel": qvel}).to_string(),
+    );
+    write(&p("a.json"), &json!(vec![vec![0.1; 6]; 5]).to_string());
+    let out = p("out.json");
+    let e = refused(&replay(id, Some(&p("init.json")), &p("a.json"), &out), &out);
+    assert!(
+        e.contains("step 1: ") && e.contains("not finite") && e.contains("out of range"),
+        "{e}"
+    );
 }
 
 /// The replay command against Gymnasium's Python env (the parity harness's script), with the

@@ -1,0 +1,89 @@
+//! The registry knows Gymnasium's ten MuJoCo v5 ids in every build: with the `mujoco` feature
+//! they build, without it `make` says what they need instead of "unknown env id".
+
+use sa_envs::{EnvFamily, MUJOCO_IDS, MakeError, make, registry};
+
+#[test]
+fn every_mujoco_id_is_registered_exactly_once_as_a_mujoco_env() {
+    for id in MUJOCO_IDS {
+        let specs: Vec<_> = registry().iter().filter(|s| s.id == id).collect();
+        assert_eq!(specs.len(), 1, "{id} must be registered exactly once");
+        assert_eq!(specs[0].family, EnvFamily::Mujoco, "{id}");
+        assert!(specs[0].needs_mujoco(), "{id}");
+    }
+    let mujoco: Vec<&str> = registry()
+        .iter()
+        .filter(|s| s.needs_mujoco())
+        .map(|s| s.id)
+        .collect();
+    assert_eq!(
+        mujoco, MUJOCO_IDS,
+        "the MuJoCo specs are MUJOCO_IDS, in order"
+    );
+    let mut ids: Vec<&str> = registry().iter().map(|s| s.id).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    assert_eq!(ids.len(), registry().len(), "no id is registered twice");
+    for s in registry().iter().filter(|s| !s.needs_mujoco()) {
+        let want = if s.id.starts_with("rapier/") {
+            EnvFamily::Rapier
+        } else {
+            EnvFamily::ClassicControl
+        };
+        assert_eq!(s.family, want, "{}", s.id);
+    }
+}
+
+/// With the feature, the specs are built by the `MjTask`s: their `ID`s are `MUJOCO_IDS`.
+#[cfg(feature = "mujoco")]
+#[test]
+fn mujoco_task_ids_agree_with_the_registered_id_list() {
+    use sa_envs::mujoco::*;
+    let task_ids = [
+        HalfCheetah::ID,
+        Hopper::ID,
+        Walker2d::ID,
+        Swimmer::ID,
+        Reacher::ID,
+        Ant::ID,
+        Humanoid::ID,
+        HumanoidStandup::ID,
+        InvertedPendulum::ID,
+        InvertedDoublePendulum::ID,
+    ];
+    assert_eq!(task_ids, MUJOCO_IDS);
+    for id in MUJOCO_IDS {
+        let env = make(id).unwrap_or_else(|e| panic!("{id}: {e}"));
+        assert_eq!(env.id(), id);
+    }
+}
+
+#[cfg(not(feature = "mujoco"))]
+#[test]
+fn a_mujoco_id_without_the_feature_is_unavailable_and_says_how_to_get_it() {
+    for id in MUJOCO_IDS {
+        match make(id) {
+            Err(e @ MakeError::Unavailable { .. }) => {
+                let msg = e.to_string();
+                assert!(msg.contains(id), "{msg}");
+                assert!(msg.contains("`mujoco` feature"), "{msg}");
+                assert!(msg.contains("cargo xtask setup-mujoco"), "{msg}");
+                assert!(msg.contains("--features mujoco"), "{msg}");
+            }
+            Err(e) => panic!("{id}: expected Unavailable, got {e}"),
+            Ok(_) => panic!("{id} built without the mujoco feature"),
+        }
+    }
+}
+
+#[test]
+fn a_misspelt_mujoco_version_is_still_an_unknown_id() {
+    match make("HalfCheetah-v9") {
+        Err(MakeError::Unknown(e)) => {
+            assert_eq!(e.id, "HalfCheetah-v9");
+            assert!(e.known.contains("HalfCheetah-v5"), "{e}");
+        }
+        Err(e) => panic!("expected Unknown, got {e}"),
+        Ok(_) => panic!("HalfCheetah-v9 is not an env"),
+    }
+}

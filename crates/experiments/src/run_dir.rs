@@ -1,0 +1,270 @@
+//! A run directory owned by one `sa train` process: its lock, `status.json`, and the rotation
+//! of checkpoints (`latest.ckpt`, then `previous.ckpt`, `previous-2.ckpt`, ...).
+//!
+//! ```text
+//! RUN/.lock                    held (flock) by the process writing RUN; holds its pid
+//! RUN/config.toml              the resolved config
+//! RUN/status.json              state (running | finished | failed | interrupted), step, message, pid
+//! RUN/metrics.csv, .jsonl      the metrics (see metrics.rs)
+//! RUN/checkpoints/latest.ckpt  the newest checkpoint; previous.ckpt the one before, ...
+//! ```
+
+use crate::checkpoint::{Checkpoint, write_atomic};
+use crate::fault;
+use anyhow::{Context, Result, bail};
+use std::cell::Cell;
+use std::fs::{File, TryLockError};
+use std::io::{Read, Seek, Write};
+use std::path::{Path, PathBuf};
+
+/// The state `status.json` reports.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunState {
+    Running,
+    Finished,
+    Failed,
+    Interrupted,
+}
+
+impl RunState {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            RunState::Running => "running",
+            RunState::Finished => "finished",
+            RunState::Failed => "failed",
+            RunState::Interrupted => "interrupted",
+        }
+    }
+}
+
+/// A run directory, locked for this process while the value lives.
+pub struct RunDir {
+    root: PathBuf,
+    _lock: File,
+    /// The latest `(global_step, total_steps)`, for the final state.
+    last: Cell<(u64, u64)>,
+    /// Whether this process has started training here (set by the first `running` status):
+    /// only then does an error mark the run `failed`.
+    started: Cell<bool>,
+}
+
+/// The checkpoint a run resumes from, and the files skipped on the way to it.
+pub struct Resumable {
+    pub checkpoint: Checkpoint,
+    pub path: PathBuf,
+    pub skipped: Vec<String>,
+}
+
+impl RunDir {
+    /// Create `dir` (and `dir/checkpoints`) and take its lock; another live process holding it
+    /// is an error naming that process. The lock goes with the process, even on `kill -9`.
+    pub fn lock(dir: &Path) -> Result<Self> {
+        std::fs::create_dir_all(dir.join("checkpoints"))
+            .with_context(|| format!("creating run directory {}", dir.display()))?;
+        let path = dir.join(".lock");
+        let mut file = File::options()
+            .read(true)
+            .write(true)
+            .create(true)
+            .truncate(false)
+            .open(&path)
+            .with_context(|| format!("opening {}", path.display()))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(TryLockError::WouldBlock) => {
+                let mut holder = String::new();
+                let _ = file.read_to_string(&mut holder);
+                let holder = holder.trim();
+                bail!(
+                    "{} is in use by another `sa train` (pid {}); wait for it to end, stop it, or pass another --out",
+                    dir.display(),
+                    if holder.is_empty() { "unknown" } else { holder }
+                );
+            }
+            Err(TryLockError::Error(e)) => {
+                return Err(e).with_context(|| format!("locking {}", path.display()));
+            }
+        }
+        file.set_len(0)
+            .and_then(|()| file.rewind())
+            .and_then(|()| write!(file, "{}", std::process::id()))
+            .with_context(|| format!("writing {}", path.display()))?;
+        // Temp files of a process that died mid-write are never read: remove them.
+        for stale in [
+            dir.join("checkpoints/latest.ckpt.tmp"),
+            dir.join("status.json.tmp"),
+        ] {
+            let _ = std::fs::remove_file(stale);
+        }
+        Ok(Self {
+            root: dir.to_path_buf(),
+            _lock: file,
+            last: Cell::new((0, 0)),
+            started: Cell::new(false),
+        })
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.root
+    }
+
+    /// `checkpoints/latest.ckpt`.
+    pub fn latest(&self) -> PathBuf {
+        self.root.join("checkpoints").join("latest.ckpt")
+    }
+
+    /// The `k`-th older checkpoint: `previous.ckpt` for 1, `previous-K.ckpt` above.
+    pub fn previous(&self, k: u64) -> PathBuf {
+        let name = if k == 1 {
+            "previous.ckpt".to_string()
+        } else {
+            format!("previous-{k}.ckpt")
+        };
+        self.root.join("checkpoints").join(name)
+    }
+
+    /// Record the loop's step for the final state.
+    pub fn at(&self, global_step: u64, total: u64) {
+        self.last.set((global_step, total));
+    }
+
+    /// Write `status.json` atomically; `pid` lets a reader tell a dead run from a live one.
+    pub fn status(
+        &self,
+        state: RunState,
+        global_step: u64,
+        total: u64,
+        message: &str,
+    ) -> Result<()> {
+        self.last.set((global_step, total));
+        if state == RunState::Running {
+            self.started.set(true);
+        }
+        let updated = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_secs());
+        let s = serde_json::json!({
+            "state": state.as_str(), "global_step": global_step, "total_steps": total,
+            "message": message, "pid": std::process::id(), "updated_unix": updated,
+        });
+        let path = self.root.join("status.json");
+        write_atomic(&path, s.to_string().as_bytes())
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// The final state after an error: `failed` (or `interrupted`) with the message, at the
+    /// last step written. Best effort: the error that got us here is the one reported.
+    pub fn finish_with(&self, state: RunState, message: &str) {
+        if !self.started.get() {
+            // Refused before training (a bad --resume): the run's own status stays as it was.
+            return;
+        }
+        let (step, total) = self.last.get();
+        if let Err(e) = self.status(state, step, total, message) {
+            tracing::error!("could not record the run's final state: {e:#}");
+        }
+    }
+
+    /// Save `ck` as `latest.ckpt`, first moving the current one to `previous.ckpt` (and so on,
+    /// keeping `keep` older ones). Every step is a rename, so a crash at any point leaves the
+    /// old latest or the new one, or (between the renames) only the older ones, which `--resume`
+    /// falls back to.
+    pub fn save_checkpoint(&self, ck: &Checkpoint, keep: u64) -> Result<()> {
+        let latest = self.latest();
+        let bytes = ck
+            .to_bytes()
+            .with_context(|| format!("serialising checkpoint {}", latest.display()))?;
+        let tmp = latest.with_extension("ckpt.tmp");
+        crate::checkpoint::write_durable(&tmp, &bytes)?;
+        fault::point("checkpoint.written");
+        let rename = |from: &Path, to: &Path| {
+            std::fs::rename(from, to)
+                .with_context(|| format!("renaming {} to {}", from.display(), to.display()))
+        };
+        if keep > 0 && latest.exists() {
+            for k in (1..keep).rev() {
+                let from = self.previous(k);
+                if from.exists() {
+                    rename(&from, &self.previous(k + 1))?;
+                }
+            }
+            rename(&latest, &self.previous(1))?;
+            fault::point("checkpoint.rotated");
+        }
+        if let Err(e) = rename(&tmp, &latest) {
+            let _ = std::fs::remove_file(&tmp);
+            return Err(e);
+        }
+        // Make the renames durable (power loss); a kill alone cannot undo them.
+        if let Ok(d) = File::open(self.root.join("checkpoints")) {
+            let _ = d.sync_all();
+        }
+        Ok(())
+    }
+
+    /// The newest checkpoint that loads: `latest.ckpt`, else `previous.ckpt`, `previous-2.ckpt`,
+    /// ... (with a warning for each one skipped, and the corrupt ones renamed `*.corrupt` so
+    /// they are not rotated as good ones). `None` if there is none at all.
+    pub fn resumable(&self) -> Result<Option<Resumable>> {
+        // latest, previous, then every previous-K there is (a crash mid-rotation leaves gaps).
+        let mut older: Vec<u64> = std::fs::read_dir(self.root.join("checkpoints"))
+            .map(|d| {
+                d.filter_map(|e| {
+                    let name = e.ok()?.file_name().into_string().ok()?;
+                    name.strip_prefix("previous-")?
+                        .strip_suffix(".ckpt")?
+                        .parse()
+                        .ok()
+                })
+                .collect()
+            })
+            .unwrap_or_default();
+        older.sort_unstable();
+        let mut candidates = vec![self.latest(), self.previous(1)];
+        candidates.extend(
+            older
+                .into_iter()
+                .filter(|k| *k > 1)
+                .map(|k| self.previous(k)),
+        );
+        let mut skipped = Vec::new();
+        for path in candidates {
+            if !path.exists() {
+                skipped.push(format!("{}: missing", path.display()));
+                continue;
+            }
+            match Checkpoint::load(&path) {
+                Ok(checkpoint) => {
+                    for s in &skipped {
+                        tracing::warn!("--resume: skipped {s}");
+                    }
+                    if !skipped.is_empty() {
+                        tracing::warn!("--resume: falling back to {}", path.display());
+                    }
+                    return Ok(Some(Resumable {
+                        checkpoint,
+                        path,
+                        skipped,
+                    }));
+                }
+                Err(e @ crate::checkpoint::CheckpointError::Io { .. }) => {
+                    skipped.push(e.to_string());
+                }
+                Err(e) => {
+                    let aside = path.with_extension("ckpt.corrupt");
+                    let _ = std::fs::rename(&path, &aside);
+                    skipped.push(format!("{e} (moved to {})", aside.display()));
+                }
+            }
+        }
+        if skipped.iter().all(|s| s.ends_with(": missing")) {
+            // Never checkpointed: nothing to resume (the caller decides whether that is fine).
+            return Ok(None);
+        }
+        bail!(
+            "--resume: no usable checkpoint in {}: {}; retrain with another --out",
+            self.root.display(),
+            skipped.join("; ")
+        )
+    }
+}
