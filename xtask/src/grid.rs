@@ -3,25 +3,25 @@
 
 use std::collections::VecDeque;
 use std::fs::{self, OpenOptions};
-use std::io::{IsTerminal, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::{Mutex, mpsc};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result, anyhow, bail};
-use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
+pub use crate::progress::Progress;
 use crate::fsutil::{tail, write_atomic};
 use crate::runs::{self, RunSpec};
 
 /// Lines of a failed run's log shown on the terminal.
-const LOG_TAIL_LINES: usize = 20;
+pub const LOG_TAIL_LINES: usize = 20;
 /// How often the progress is refreshed.
-const TICK: Duration = Duration::from_millis(1000);
+pub const TICK: Duration = Duration::from_millis(1000);
 /// How often a progress line is printed when stderr is not a terminal (logs, CI).
-const LINE_EVERY: Duration = Duration::from_secs(60);
+pub const LINE_EVERY: Duration = Duration::from_secs(60);
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -32,15 +32,15 @@ pub enum RunState {
     Failed,
 }
 
-#[derive(Debug, Serialize)]
-struct ManifestEntry {
-    name: String,
-    algo: String,
-    env: String,
-    seed: u64,
-    state: RunState,
+#[derive(Debug, Clone, Serialize)]
+pub struct ManifestEntry {
+    pub name: String,
+    pub algo: String,
+    pub env: String,
+    pub seed: u64,
+    pub state: RunState,
     /// Environment steps of the run so far (from its `status.json`, updated while it runs).
-    global_step: u64,
+    pub global_step: u64,
 }
 
 #[derive(Debug, Serialize)]
@@ -96,7 +96,7 @@ pub fn read_timing(out_dir: &Path) -> Option<GridTiming> {
     serde_json::from_str(&fs::read_to_string(timing_path(out_dir)).ok()?).ok()
 }
 
-fn write_timing(out_dir: &Path, timing: &GridTiming) -> Result<()> {
+pub fn write_timing(out_dir: &Path, timing: &GridTiming) -> Result<()> {
     let json = serde_json::to_string_pretty(timing).context("cannot serialise the timing")?;
     write_atomic(&timing_path(out_dir), json.as_bytes())
 }
@@ -141,12 +141,26 @@ impl Drop for OutLock {
     }
 }
 
-/// Runs every run of `specs` that is not finished yet.
-pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
+/// A grid ready to run: its output directory's lock, the runs' states, and what is left to do.
+pub struct Prepared {
+    _lock: OutLock,
+    pub runs_dir: PathBuf,
+    pub entries: Vec<ManifestEntry>,
+    /// Indices of the runs that are not finished.
+    pub todo: VecDeque<usize>,
+    pub skipped: usize,
+    /// Each run's step before this invocation.
+    pub start_steps: Vec<u64>,
+    pub manifest_path: PathBuf,
+}
+
+/// Lock the output directory, refuse runs whose settings contradict the grid's (before anything
+/// runs or is submitted), and find the runs that are not finished.
+pub fn prepare(cfg: &GridConfig, specs: &[RunSpec]) -> Result<Prepared> {
     let runs_dir = runs_dir(cfg.out_dir);
     fs::create_dir_all(&runs_dir)
         .with_context(|| format!("cannot create {}", runs_dir.display()))?;
-    let _lock = OutLock::take(cfg.out_dir)?;
+    let lock = OutLock::take(cfg.out_dir)?;
 
     for s in specs {
         let dir = runs_dir.join(s.name());
@@ -170,13 +184,13 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
             );
         }
     }
-    let mut entries: Vec<ManifestEntry> = specs
+    let entries: Vec<ManifestEntry> = specs
         .iter()
         .map(|s| {
             let name = s.name();
             let dir = runs_dir.join(&name);
             // A run finished with a smaller budget is continued to the new one (`--resume`).
-            let state = if runs::is_finished(&dir) && runs::status_total(&dir) == Some(cfg.steps) {
+            let state = if finished_at(&dir, cfg.steps) {
                 RunState::Finished
             } else {
                 RunState::Pending
@@ -204,10 +218,75 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
     }
     let manifest_path = cfg.out_dir.join("manifest.json");
     write_manifest(&manifest_path, cfg, &entries)?;
+    let start_steps = entries.iter().map(|e| e.global_step).collect();
+    Ok(Prepared {
+        _lock: lock,
+        runs_dir,
+        entries,
+        todo,
+        skipped,
+        start_steps,
+        manifest_path,
+    })
+}
+
+/// Whether the run in `dir` finished with exactly `steps`.
+pub fn finished_at(dir: &Path, steps: u64) -> bool {
+    runs::is_finished(dir) && runs::status_total(dir) == Some(steps)
+}
+
+/// The `sa train` arguments of one run of the grid. `--resume` is always passed: on a new run
+/// directory it starts the run, on an existing one it continues it from its checkpoint.
+pub fn train_args(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> Vec<String> {
+    let mut args: Vec<String> = ["train", "--algo", &spec.algo, "--env", &spec.env]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    args.extend(["--steps".into(), cfg.steps.to_string()]);
+    args.extend(["--seed".into(), spec.seed.to_string()]);
+    args.extend([
+        "--out".into(),
+        runs_dir.join(spec.name()).display().to_string(),
+    ]);
+    for kv in cfg.sets {
+        args.extend(["--set".into(), kv.clone()]);
+    }
+    args.push("--resume".into());
+    args
+}
+
+/// `--dry-run`: the runs that are not finished, and the env steps they lack.
+pub fn dry_run(cfg: &GridConfig, specs: &[RunSpec]) -> Result<()> {
+    let p = prepare(cfg, specs)?;
+    let mut steps = 0;
+    for &i in &p.todo {
+        let left = cfg.steps.saturating_sub(p.start_steps[i]);
+        steps += left;
+        println!("{}  ({left} env steps to go)", specs[i].name());
+    }
+    println!(
+        "{} runs to do ({} already finished), {steps} env steps, {} at a time",
+        p.todo.len(),
+        p.skipped,
+        cfg.jobs
+    );
+    Ok(())
+}
+
+/// Runs every run of `specs` that is not finished yet, `cfg.jobs` at a time.
+pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
+    let Prepared {
+        _lock,
+        runs_dir,
+        mut entries,
+        todo,
+        skipped,
+        start_steps,
+        manifest_path,
+    } = prepare(cfg, specs)?;
 
     let total = todo.len();
     // Steps this invocation has to run: what each pending run lacks.
-    let start_steps: Vec<u64> = entries.iter().map(|e| e.global_step).collect();
     let mut todo_steps: u64 = todo
         .iter()
         .map(|&i| cfg.steps.saturating_sub(start_steps[i]))
@@ -343,27 +422,31 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
     } else {
         before
     };
-    let finished = specs
-        .iter()
-        .zip(&entries)
-        .filter(|(_, e)| e.state == RunState::Finished)
-        .map(|(s, _)| s.clone())
-        .collect();
     Ok(GridOutcome {
         wall_time: start.elapsed(),
         env_steps,
         skipped,
         failed,
-        finished,
+        finished: finished_specs(specs, &entries),
         total: total_timing,
     })
 }
 
-fn log_path(runs_dir: &Path, name: &str) -> PathBuf {
+/// The runs whose entry is finished.
+pub fn finished_specs(specs: &[RunSpec], entries: &[ManifestEntry]) -> Vec<RunSpec> {
+    specs
+        .iter()
+        .zip(entries)
+        .filter(|(_, e)| e.state == RunState::Finished)
+        .map(|(s, _)| s.clone())
+        .collect()
+}
+
+pub fn log_path(runs_dir: &Path, name: &str) -> PathBuf {
     runs_dir.join(format!("{name}.log"))
 }
 
-fn write_manifest(path: &Path, cfg: &GridConfig, entries: &[ManifestEntry]) -> Result<()> {
+pub fn write_manifest(path: &Path, cfg: &GridConfig, entries: &[ManifestEntry]) -> Result<()> {
     let manifest = Manifest {
         scale: cfg.scale,
         steps: cfg.steps,
@@ -374,7 +457,7 @@ fn write_manifest(path: &Path, cfg: &GridConfig, entries: &[ManifestEntry]) -> R
 }
 
 /// "12,345 env-steps/s, ETA 3m 20s, running: a, b".
-fn progress_text(done: u64, todo: u64, elapsed: Duration, entries: &[ManifestEntry]) -> String {
+pub fn progress_text(done: u64, todo: u64, elapsed: Duration, entries: &[ManifestEntry]) -> String {
     let secs = elapsed.as_secs_f64();
     let rate = if secs > 0.0 { done as f64 / secs } else { 0.0 };
     let eta = if rate > 0.0 && done > 0 {
@@ -411,27 +494,11 @@ pub fn format_duration(secs: f64) -> String {
 fn run_one(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> Result<u64> {
     let name = spec.name();
     let run_dir = runs_dir.join(&name);
-    let resume = run_dir.exists();
     // The step it resumes from: the last checkpoint's, which status.json records.
-    let already = if resume {
-        runs::status_step(&run_dir).unwrap_or(0)
-    } else {
-        0
-    };
+    let already = runs::status_step(&run_dir).unwrap_or(0);
 
     let mut cmd = Command::new(cfg.sa_bin);
-    cmd.arg("train")
-        .args(["--algo", &spec.algo, "--env", &spec.env])
-        .args(["--steps", &cfg.steps.to_string()])
-        .args(["--seed", &spec.seed.to_string()])
-        .arg("--out")
-        .arg(&run_dir);
-    for kv in cfg.sets {
-        cmd.args(["--set", kv]);
-    }
-    if resume {
-        cmd.arg("--resume");
-    }
+    cmd.args(train_args(cfg, runs_dir, spec));
     cmd.env("RAYON_NUM_THREADS", "1").stdin(Stdio::null());
 
     let log = log_path(runs_dir, &name);
@@ -463,56 +530,6 @@ fn run_one(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> Result<u64> {
         ));
     }
     Ok(cfg.steps.saturating_sub(already))
-}
-
-/// Progress output: an indicatif bar when stderr is a terminal, plain lines otherwise.
-struct Progress {
-    bar: Option<ProgressBar>,
-}
-
-impl Progress {
-    fn new(total: u64) -> Self {
-        let bar = (std::io::stderr().is_terminal() && total > 0).then(|| {
-            let bar = ProgressBar::new(total);
-            if let Ok(style) =
-                ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} runs  {msg}")
-            {
-                bar.set_style(style.progress_chars("=> "));
-            }
-            bar.enable_steady_tick(Duration::from_millis(500));
-            bar
-        });
-        Progress { bar }
-    }
-
-    fn line(&self, text: &str) {
-        match &self.bar {
-            Some(bar) => bar.println(text),
-            None => eprintln!("{text}"),
-        }
-    }
-
-    fn message(&self, text: &str) {
-        if let Some(bar) = &self.bar {
-            bar.set_message(text.to_owned());
-        }
-    }
-
-    fn is_bar(&self) -> bool {
-        self.bar.is_some()
-    }
-
-    fn inc(&self) {
-        if let Some(bar) = &self.bar {
-            bar.inc(1);
-        }
-    }
-
-    fn finish(&self) {
-        if let Some(bar) = &self.bar {
-            bar.finish_and_clear();
-        }
-    }
 }
 
 #[cfg(test)]

@@ -6,8 +6,9 @@
 //!   existing run directories.
 //! - `cargo xtask analyze --checkpoint PATH --out DIR`: the skill analysis of
 //!   an SA checkpoint (paper §4.2-4.3): figures and `analysis.md`.
-//! - `cargo xtask paper-table --reference FILE.csv`: regenerate
-//!   `xtask/paper_1m.csv`, the paper's numbers at 1M steps.
+//! - `cargo xtask paper-table [--reference FILE.csv[.gz]]`: regenerate
+//!   `xtask/paper_1m.csv`, the paper's numbers at 1M steps (by default from the
+//!   authors' curves shipped in `xtask/data/reference/`).
 //! - `cargo xtask bench`: env-steps per second of whole training runs, one
 //!   thread each, per algorithm and backend (results/bench/bench.md).
 
@@ -19,11 +20,14 @@ mod mujoco_setup;
 mod mujoco_speed;
 mod plot;
 mod presets;
+mod progress;
 mod reference;
 mod report;
 mod runs;
 mod sa_bin;
 mod skills;
+mod slurm;
+mod slurm_local;
 mod stats;
 
 use std::collections::BTreeSet;
@@ -34,7 +38,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Parser, Subcommand};
 
 use crate::presets::Suite;
-use crate::reference::{PaperNumber, Reference};
+use crate::reference::{PaperNumber, Reference, Shipped};
 use crate::report::{Request, Settings, SkillSection, Timing};
 use crate::runs::{RunSpec, file_safe};
 
@@ -54,6 +58,11 @@ enum Cmd {
     ReproducePaper(ReproduceArgs),
     /// Write the report (report.md, summary.json, figures) from existing runs.
     Plot(PlotArgs),
+    /// Rewrite a grid's report from its run directories (`plot --runs DIR/runs --out DIR`),
+    /// wherever they were trained (a cluster's shared file system, a copy).
+    Report(ReportArgs),
+    /// A single-node Slurm on this machine (for the Slurm executor's tests and trials).
+    SlurmLocal(slurm_local::SlurmLocalArgs),
     /// Build `sa` and measure env-steps/s of whole training runs per algorithm and backend.
     Bench(bench::BenchArgs),
     /// Install the pinned mujoco and gymnasium wheels into `.mujoco/` and prepare linking.
@@ -84,8 +93,9 @@ struct AnalyzeArgs {
 #[derive(Args)]
 struct PaperTableArgs {
     /// The SA authors' curves (columns env, algorithm, variant, run, step, return_last20_mean,
-    /// episodes), e.g. ../shared/reference/sa_paper_mujoco_curves.csv.
-    #[arg(long, value_name = "FILE.csv")]
+    /// episodes; plain or gzip-compressed), or `paper` for the shipped
+    /// xtask/data/reference/sa_paper_mujoco_curves.csv.gz.
+    #[arg(long, value_name = "FILE.csv[.gz]|paper", default_value = reference::SHIPPED_WORD)]
     reference: PathBuf,
     /// The step of the table.
     #[arg(long, default_value = "1e6", value_parser = presets::parse_steps)]
@@ -125,13 +135,38 @@ struct ReproduceArgs {
     /// Use this training binary instead of building `sa` with cargo.
     #[arg(long, value_name = "PATH")]
     sa_bin: Option<PathBuf>,
-    /// Published curves to draw dashed beside ours, from a CSV with the columns env, algorithm,
-    /// variant, run, step, return_last20_mean, episodes.
-    #[arg(long, value_name = "FILE.csv")]
+    /// Published curves to draw dashed beside ours, from a CSV (plain or gzip-compressed) with
+    /// the columns env, algorithm, variant, run, step, return_last20_mean, episodes; `paper`: the
+    /// SA authors' curves shipped in xtask/data/reference/.
+    #[arg(long, value_name = "FILE.csv[.gz]|paper")]
     reference: Option<PathBuf>,
     /// Skip the skill analysis of one SA run per env.
     #[arg(long)]
     no_skill_analysis: bool,
+    /// Where the runs train: local processes, or one Slurm job array.
+    #[arg(long, value_enum, default_value = "local")]
+    executor: Executor,
+    #[command(flatten)]
+    slurm: slurm::SlurmArgs,
+    /// Print the runs still to do (and, with --executor slurm, the array script), then stop.
+    #[arg(long)]
+    dry_run: bool,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Executor {
+    Local,
+    Slurm,
+}
+
+#[derive(Args)]
+struct ReportArgs {
+    /// The grid's output directory (holding runs/).
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// Published curves to draw dashed beside ours (see reproduce-paper --reference).
+    #[arg(long, value_name = "FILE.csv[.gz]|paper")]
+    reference: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -145,8 +180,9 @@ struct PlotArgs {
     /// Steps per run, for the grid spacing [default: the last logged step].
     #[arg(long, value_name = "N", value_parser = presets::parse_steps)]
     steps: Option<u64>,
-    /// Published curves to draw dashed beside ours (see reproduce-paper --reference).
-    #[arg(long, value_name = "FILE.csv")]
+    /// Published curves to draw dashed beside ours (see reproduce-paper --reference; `paper`:
+    /// the shipped ones).
+    #[arg(long, value_name = "FILE.csv[.gz]|paper")]
     reference: Option<PathBuf>,
 }
 
@@ -155,6 +191,13 @@ fn main() {
     let result = match cli.command {
         Cmd::ReproducePaper(args) => reproduce(args),
         Cmd::Plot(args) => plot_existing(args),
+        Cmd::Report(args) => plot_existing(PlotArgs {
+            runs: grid::runs_dir(&args.out),
+            out: args.out,
+            steps: None,
+            reference: args.reference,
+        }),
+        Cmd::SlurmLocal(args) => slurm_local::run(args),
         Cmd::Bench(args) => bench::run(args),
         Cmd::SetupMujoco(args) => mujoco_setup::run(args),
         Cmd::Analyze(args) => analyze(args),
@@ -214,7 +257,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             args.suite.name()
         )),
     };
-    let reference = args.reference.as_deref().map(Reference::load).transpose()?;
+    let reference = load_reference(args.reference.as_deref())?;
     let (paper, paper_source) = paper_numbers(reference.as_ref())?;
     fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
 
@@ -237,6 +280,10 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         );
     }
 
+    if args.executor == Executor::Slurm {
+        // Bad Slurm settings are refused before the build and before anything is submitted.
+        slurm::check_args(&args.slurm)?;
+    }
     let sa = match &args.sa_bin {
         Some(path) => absolute(path)?,
         // Gymnasium's MuJoCo envs (`*-v5`) need `sa` built with the `mujoco` feature.
@@ -253,17 +300,19 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         out.display()
     );
 
-    let outcome = grid::run_grid(
-        &grid::GridConfig {
-            sa_bin: &sa,
-            scale: &args.scale,
-            steps,
-            jobs,
-            out_dir: &out,
-            sets: &preset_sets,
-        },
-        &specs,
-    )?;
+    let grid_cfg = grid::GridConfig {
+        sa_bin: &sa,
+        scale: &args.scale,
+        steps,
+        jobs,
+        out_dir: &out,
+        sets: &preset_sets,
+    };
+    let outcome = match args.executor {
+        Executor::Slurm => slurm::run(&grid_cfg, &specs, &args.slurm, args.dry_run)?,
+        Executor::Local if args.dry_run => return grid::dry_run(&grid_cfg, &specs),
+        Executor::Local => grid::run_grid(&grid_cfg, &specs)?,
+    };
     let wall = outcome.wall_time.as_secs_f64();
     eprintln!(
         "grid done in {wall:.1} s ({} env steps): {} finished ({} already before), {} failed",
@@ -326,7 +375,7 @@ fn plot_existing(args: PlotArgs) -> Result<()> {
     let runs_dir = absolute(&args.runs)?;
     let out = absolute(&args.out)?;
     // A bad reference file is refused before anything is read or drawn.
-    let reference = args.reference.as_deref().map(Reference::load).transpose()?;
+    let reference = load_reference(args.reference.as_deref())?;
     let (paper, paper_source) = paper_numbers(reference.as_ref())?;
     let entries = fs::read_dir(&runs_dir)
         .with_context(|| format!("cannot read the runs directory {}", runs_dir.display()))?;
@@ -425,6 +474,12 @@ fn plot_existing(args: PlotArgs) -> Result<()> {
     Ok(())
 }
 
+/// The `--reference` curves of `reproduce-paper` and `plot` (MuJoCo ones for `paper`), if given.
+fn load_reference(arg: Option<&Path>) -> Result<Option<Reference>> {
+    arg.map(|a| Reference::load(&reference::resolve(a, Shipped::Mujoco)?))
+        .transpose()
+}
+
 /// The paper's numbers at 1M: from `reference` when given, else the embedded table.
 fn paper_numbers(reference: Option<&Reference>) -> Result<(Vec<PaperNumber>, String)> {
     Ok(match reference {
@@ -434,7 +489,8 @@ fn paper_numbers(reference: Option<&Reference>) -> Result<(Vec<PaperNumber>, Str
         ),
         None => (
             reference::embedded_paper_table()?,
-            "`xtask/paper_1m.csv`, computed from the authors' logs by `cargo xtask paper-table`"
+            "`xtask/paper_1m.csv`, computed from the authors' logs \
+             (`xtask/data/reference/sa_paper_mujoco_curves.csv.gz`) by `cargo xtask paper-table`"
                 .to_owned(),
         ),
     })
@@ -585,7 +641,7 @@ fn sa_features_for_checkpoint(checkpoint: &Path) -> Vec<&'static str> {
 }
 
 fn paper_table(args: PaperTableArgs) -> Result<()> {
-    let reference = Reference::load(&absolute(&args.reference)?)?;
+    let reference = Reference::load(&reference::resolve(&args.reference, Shipped::Mujoco)?)?;
     let table = reference::paper_table(&reference, args.step as f64);
     let out = match &args.out {
         Some(p) => absolute(p)?,

@@ -1,23 +1,102 @@
-//! Published learning curves (`--reference FILE.csv`) and the paper's own numbers at 1M steps.
+//! Published learning curves (`--reference FILE.csv[.gz]` or `--reference paper`) and the
+//! paper's own numbers at 1M steps.
 //!
 //! The CSV has the columns `env, algorithm, variant, run, step, return_last20_mean, episodes`:
 //! per published run, the mean of its last 20 training episodes at each logged step (the form
-//! of the SA authors' runs, `../shared/reference/sa_paper_mujoco_curves.csv`). Our environments
+//! of the SA authors' runs, shipped gzip-compressed in `xtask/data/reference/`, see its
+//! README.md; a gzip file is read as such whatever its name). Our environments
 //! and algorithms are matched to its cells by task name (`rapier/HalfCheetah-v0`,
 //! `HalfCheetah-v5` and `HalfCheetah-v2` are all `HalfCheetah`) and by [`paper_label`].
 //! Every variant of a cell is pooled (for example the SA authors' 1- and 4-worker Hopper runs).
 //!
 //! `xtask/paper_1m.csv` is this module's [`at_step`] over the SA authors' file at 1M steps,
-//! written by `cargo xtask paper-table` (reference.md §5.1 lists the same numbers); reports
-//! use it when no `--reference` is given.
+//! written by `cargo xtask paper-table` (docs/decisions.md §5.1 lists the same numbers);
+//! reports use it when no `--reference` is given.
 
 use std::collections::BTreeMap;
-use std::path::Path;
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
+use crate::sa_bin;
 use crate::stats::{self, Band, Curve};
+
+/// Where the shipped curves are, relative to the workspace root.
+pub const SHIPPED_DIR: &str = "xtask/data/reference";
+
+/// The word that `--reference` takes for the shipped curves.
+pub const SHIPPED_WORD: &str = "paper";
+
+/// The published curves shipped in [`SHIPPED_DIR`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shipped {
+    /// The MuJoCo figures' runs (column `env`).
+    Mujoco,
+    /// The transfer figure's runs (column `pair`, e.g. `walker-walk->backward`).
+    Transfer,
+}
+
+impl Shipped {
+    pub fn file_name(self) -> &'static str {
+        match self {
+            Shipped::Mujoco => "sa_paper_mujoco_curves.csv.gz",
+            Shipped::Transfer => "sa_paper_transfer_curves.csv.gz",
+        }
+    }
+
+    /// The shipped file under the workspace root `root`.
+    pub fn path_in(self, root: &Path) -> PathBuf {
+        root.join(SHIPPED_DIR).join(self.file_name())
+    }
+
+    /// The shipped file of this checkout (found at run time, [`sa_bin::workspace_root`]).
+    pub fn path(self) -> PathBuf {
+        self.path_in(&sa_bin::workspace_root())
+    }
+}
+
+/// A `--reference` argument as a path: the word [`SHIPPED_WORD`] is this checkout's shipped
+/// file of `kind` ([`Shipped::path`]); anything else is a path, relative ones to the current
+/// directory.
+pub fn resolve(arg: &Path, kind: Shipped) -> Result<PathBuf> {
+    if arg == Path::new(SHIPPED_WORD) {
+        return Ok(kind.path());
+    }
+    std::path::absolute(arg).with_context(|| format!("invalid path {}", arg.display()))
+}
+
+/// Opens `path`, decompressing it when it starts with the gzip magic bytes.
+fn open_maybe_gz(path: &Path) -> Result<Box<dyn Read>> {
+    let file = File::open(path).with_context(|| {
+        let mut msg = format!("cannot open the reference curves {}", path.display());
+        if path.ends_with(Path::new(SHIPPED_DIR).join(Shipped::Mujoco.file_name()))
+            || path.ends_with(Path::new(SHIPPED_DIR).join(Shipped::Transfer.file_name()))
+        {
+            msg.push_str(" (the curves shipped with the repository; is the checkout complete?)");
+        }
+        msg
+    })?;
+    let mut reader = BufReader::new(file);
+    let head = std::io::BufRead::fill_buf(&mut reader)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(if head.starts_with(&[0x1f, 0x8b]) {
+        Box::new(BufReader::new(flate2::bufread::MultiGzDecoder::new(reader)))
+    } else {
+        Box::new(reader)
+    })
+}
+
+/// `path` as the report names it: relative to the workspace root when inside it.
+fn display_source(path: &Path) -> String {
+    let root = sa_bin::workspace_root();
+    match path.strip_prefix(&root) {
+        Ok(rel) if !rel.as_os_str().is_empty() => rel.display().to_string(),
+        _ => path.display().to_string(),
+    }
+}
 
 /// The paper's labels for our algorithm names.
 pub fn paper_label(algo: &str) -> Option<&'static str> {
@@ -65,12 +144,12 @@ pub struct Reference {
 }
 
 impl Reference {
-    /// Reads a reference CSV, with an error naming the file, the row and the expected columns.
+    /// Reads a reference CSV, plain or gzip-compressed, with an error naming the file, the row
+    /// and the expected columns.
     pub fn load(path: &Path) -> Result<Reference> {
         let mut reader = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
-            .from_path(path)
-            .with_context(|| format!("cannot open the reference curves {}", path.display()))?;
+            .from_reader(open_maybe_gz(path)?);
         let headers = reader
             .headers()
             .with_context(|| format!("cannot read the header of {}", path.display()))?
@@ -115,7 +194,7 @@ impl Reference {
             cells.entry((t, algo)).or_default().push(curve);
         }
         Ok(Reference {
-            source: path.display().to_string(),
+            source: display_source(path),
             env_ids,
             cells,
         })
@@ -325,6 +404,93 @@ mod tests {
             "{e}"
         );
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn reference_argument_resolves_the_word_paper_to_the_shipped_files() {
+        let root = Path::new("/some/checkout");
+        assert_eq!(
+            Shipped::Mujoco.path_in(root),
+            root.join("xtask/data/reference/sa_paper_mujoco_curves.csv.gz")
+        );
+        assert_eq!(
+            Shipped::Transfer.path_in(root),
+            root.join("xtask/data/reference/sa_paper_transfer_curves.csv.gz")
+        );
+        let here = sa_bin::workspace_root();
+        for kind in [Shipped::Mujoco, Shipped::Transfer] {
+            assert_eq!(
+                resolve(Path::new("paper"), kind).unwrap(),
+                kind.path_in(&here)
+            );
+            // This checkout ships both files.
+            assert!(
+                kind.path().is_file(),
+                "{} is missing",
+                kind.path().display()
+            );
+        }
+        // Anything else is a path; relative ones are from the current directory.
+        assert_eq!(
+            resolve(Path::new("/x/paper"), Shipped::Mujoco).unwrap(),
+            Path::new("/x/paper")
+        );
+        assert_eq!(
+            resolve(Path::new("ref.csv.gz"), Shipped::Mujoco).unwrap(),
+            std::env::current_dir().unwrap().join("ref.csv.gz")
+        );
+    }
+
+    #[test]
+    fn gzip_reference_is_read_and_bad_files_are_refused() {
+        use std::io::Write;
+        let dir = std::env::temp_dir().join(format!("xtask-ref-gz-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let csv = "env,algorithm,variant,run,step,return_last20_mean,episodes\n\
+                   Toy-v2,PPO,,0,0,1,0\nToy-v2,PPO,,0,1000000,5,9\n";
+        let mut gz = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::best());
+        gz.write_all(csv.as_bytes()).unwrap();
+        let gz = gz.finish().unwrap();
+        let path = dir.join("ref.csv.gz");
+        std::fs::write(&path, &gz).unwrap();
+        let r = Reference::load(&path).unwrap();
+        assert_eq!(
+            at_step(r.runs("Toy", "ppo").unwrap(), 1e6),
+            Some((1, 5.0, 0.0))
+        );
+        assert_eq!(r.source, path.display().to_string());
+
+        // Truncated gzip: an error naming the file.
+        std::fs::write(&path, &gz[..gz.len() / 2]).unwrap();
+        let e = format!("{:#}", Reference::load(&path).unwrap_err());
+        assert!(e.contains("ref.csv.gz"), "{e}");
+        // Missing file, shipped or not.
+        let e = format!("{:#}", Reference::load(&dir.join("none.csv")).unwrap_err());
+        assert!(e.contains("cannot open the reference curves"), "{e}");
+        let missing = Shipped::Mujoco.path_in(&dir);
+        let e = format!("{:#}", Reference::load(&missing).unwrap_err());
+        assert!(e.contains("shipped with the repository"), "{e}");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    /// The shipped gzip holds the data `xtask/paper_1m.csv` was computed from (by
+    /// `cargo xtask paper-table` over the uncompressed file): the table regenerates byte for byte.
+    #[test]
+    fn shipped_mujoco_curves_regenerate_the_embedded_paper_table() {
+        let path = Shipped::Mujoco.path();
+        let r = Reference::load(&path).unwrap();
+        assert_eq!(
+            r.source,
+            "xtask/data/reference/sa_paper_mujoco_curves.csv.gz"
+        );
+        let table = paper_table(&r, 1e6);
+        assert_eq!(table, embedded_paper_table().unwrap());
+        assert_eq!(
+            table_csv(&table).unwrap(),
+            include_str!("../paper_1m.csv"),
+            "xtask/paper_1m.csv differs from the table of {}",
+            path.display()
+        );
     }
 
     #[test]

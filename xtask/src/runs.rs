@@ -123,6 +123,13 @@ pub fn is_finished(run_dir: &Path) -> bool {
     json.get("state").and_then(|s| s.as_str()) == Some("finished")
 }
 
+/// The `state` recorded in a run's `status.json` (running, finished, failed, interrupted).
+pub fn status_state(run_dir: &Path) -> Option<String> {
+    let text = fs::read_to_string(status_path(run_dir)).ok()?;
+    let json: serde_json::Value = serde_json::from_str(&text).ok()?;
+    Some(json.get("state")?.as_str()?.to_string())
+}
+
 /// The `global_step` recorded in a run's `status.json`, if it can be read.
 pub fn status_step(run_dir: &Path) -> Option<u64> {
     status_field(run_dir, "global_step")

@@ -1,4 +1,4 @@
-//! AHP+PPO (reference.md §2.3; DAC's `AHP_PPO_agent.py`): the option framework as one
+//! AHP+PPO (docs/decisions.md §2.3; DAC's `AHP_PPO_agent.py`): the option framework as one
 //! augmented MDP whose action is `(b, o, a)`: stop or continue, the option, the primitive
 //! action, learned with one PPO objective on their joint probability. Its value is
 //! `V(s_t, o_{t-1}) = U(s_t)[o_{t-1}]` (`U(s_t)[M]` at an episode start).

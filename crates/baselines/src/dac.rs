@@ -1,4 +1,4 @@
-//! DAC+PPO (reference.md §2.2; DAC's `ASquaredC_PPO_agent.py`): the option framework as two
+//! DAC+PPO (docs/decisions.md §2.2; DAC's `ASquaredC_PPO_agent.py`): the option framework as two
 //! augmented MDPs on one option network, each learned with PPO.
 //!
 //! - high MDP: state `(s_t, o_{t-1})`, action `o_t ~ pi_hat(. | s_t, o_{t-1})`, value

@@ -1,5 +1,5 @@
 //! The baselines of the Skill-Action paper, each as the DAC code base runs it
-//! (reference.md §2): flat [`PpoAgent`] (§2.1), and on the shared option network (§2.0)
+//! (docs/decisions.md §2): flat [`PpoAgent`] (§2.1), and on the shared option network (§2.0)
 //! [`DacAgent`] (DAC+PPO, §2.2), [`AhpAgent`] (AHP+PPO, §2.3), [`PpocAgent`] (PPOC, §2.4) and
 //! [`OcAgent`] (OC, §2.5). Each algorithm reads top to bottom in its own file.
 //!

@@ -1,4 +1,4 @@
-//! OC, the option-critic (reference.md §2.5; DAC's `OC_agent.py`): an A2C-style n-step
+//! OC, the option-critic (docs/decisions.md §2.5; DAC's `OC_agent.py`): an A2C-style n-step
 //! learner, 4 workers x 5-step rollouts and one gradient step per rollout. Options are chosen
 //! epsilon-greedily over `Q_Omega(s, .)` and continued with `pi_hat` over that epsilon-greedy
 //! policy; the n-step targets bootstrap from a target network copied every `oc_target_every`

@@ -1,5 +1,5 @@
 //! Flat PPO as the DAC code base runs it (`ppo_continuous`, `GaussianActorCriticNet`;
-//! reference.md §2.1): separate actor and critic, `FCBody(S -> 64 -> 64, tanh)`, orthogonal
+//! docs/decisions.md §2.1): separate actor and critic, `FCBody(S -> 64 -> 64, tanh)`, orthogonal
 //! init with output layers scaled by 1e-3, mean `tanh(Linear)`, state-independent std
 //! `softplus(param)`, entropy weight 0, `1/2 (R - V)^2` without value clipping.
 

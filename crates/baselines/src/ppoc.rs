@@ -1,4 +1,4 @@
-//! PPOC (reference.md §2.4; DAC's `PPOC_agent.py`): option-critic with PPO inside the
+//! PPOC (docs/decisions.md §2.4; DAC's `PPOC_agent.py`): option-critic with PPO inside the
 //! options. Options come from `pi_hat(. | s, o_prev)`; the critic is `Q_Omega(s, o)`. Per
 //! minibatch the loss is the sum of the intra-option PPO clip objective, the termination
 //! gradient with the regulariser xi, the critic's squared error, and the master policy's plain

@@ -48,7 +48,7 @@ impl SkillCriticConfig {
     }
 
     pub fn init_with(&self, rng: &mut Rng, device: &Device) -> SkillCritic {
-        // Orthogonal layers, the output layer scaled by 1e-3 (reference.md "Decisions").
+        // Orthogonal layers, the output layer scaled by 1e-3 (docs/decisions.md §0.4).
         let init = Init::Orthogonal { gain: 1.0 };
         let mut sizes = vec![self.obs_dim + self.embed_dim];
         sizes.extend(&self.hidden);

@@ -11,7 +11,7 @@ use skill_action::SaConfig;
 /// The algorithms `train --algo` knows.
 pub const ALGOS: &[&str] = &["sa", "ppo", "dac", "ahp", "ppoc", "oc"];
 
-/// The option baselines (continuous actions only, reference.md §2.0).
+/// The option baselines (continuous actions only, docs/decisions.md §2.0).
 pub const OPTION_ALGOS: &[&str] = &["dac", "ahp", "ppoc", "oc"];
 
 /// The settings a resumed run may change (applied and recorded in its `config.toml`); any
@@ -91,7 +91,7 @@ fn yes() -> bool {
 }
 
 impl TrainConfig {
-    /// The defaults for `algo`: reference.md §2.6. OC runs 4 workers x 5-step rollouts; the
+    /// The defaults for `algo`: docs/decisions.md §2.6. OC runs 4 workers x 5-step rollouts; the
     /// others 1 x 2048.
     pub fn defaults_for(algo: &str) -> Self {
         let mut cfg = Self {

@@ -23,7 +23,7 @@ pub enum ActionScaling {
     Rescale,
 }
 
-/// Rollout, advantage and optimisation settings (defaults: DAC/SA, reference.md §2.6).
+/// Rollout, advantage and optimisation settings (defaults: DAC/SA, docs/decisions.md §2.6).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PpoConfig {

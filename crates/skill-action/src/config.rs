@@ -1,4 +1,4 @@
-//! SA's hyperparameters (paper A.8 and reference.md "Decisions").
+//! SA's hyperparameters (paper A.8; docs/decisions.md §4.3 and §0.1).
 
 use sa_ppo::{ConfigError, PpoConfig};
 use serde::{Deserialize, Serialize};

@@ -1,4 +1,4 @@
-//! The SA loss of one minibatch (Algorithm 1, lines 24-27; reference.md "Decisions").
+//! The SA loss of one minibatch (Algorithm 1, lines 24-27; docs/decisions.md §4.2 and §0.1).
 
 use crate::config::SaConfig;
 use crate::net::SaNet;

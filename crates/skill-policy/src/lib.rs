@@ -82,8 +82,8 @@ impl SkillPolicyConfig {
         self.init_with(&mut seeded(self.seed, 0x5c11), device)
     }
 
-    /// Initialise from an explicit generator, with the workspace's convention (reference.md
-    /// "Decisions"): orthogonal linear layers, the logits layer scaled by 1e-3 (uniform skill
+    /// Initialise from an explicit generator, with the workspace's convention (docs/decisions.md
+    /// §0.1): orthogonal linear layers, the logits layer scaled by 1e-3 (uniform skill
     /// probabilities at the start), `W_S` with orthonormal rows and a unit-norm start vector.
     pub fn init_with(&self, rng: &mut Rng, device: &Device) -> SkillPolicy {
         let (m, e) = (self.num_skills, self.embed_dim);

@@ -1,5 +1,5 @@
-//! The option-continuation distribution `pi_hat(o | s, o_prev)` (reference.md §2.0 and
-//! "Decisions"): keep the previous option unless it terminates, then pick from a master policy.
+//! The option-continuation distribution `pi_hat(o | s, o_prev)` (docs/decisions.md §2.0
+//! and §0.3): keep the previous option unless it terminates, then pick from a master policy.
 
 use burn::tensor::{Device, Tensor, TensorData};
 

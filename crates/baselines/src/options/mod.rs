@@ -18,7 +18,7 @@ use sa_ppo::util::sample_classes;
 use sa_ppo::{GaeInput, Outcome, PpoConfig, ValueTarget, gae, normalize};
 use serde::{Deserialize, Serialize};
 
-/// Settings of the option baselines (reference.md §2.6; the shared PPO ones are in
+/// Settings of the option baselines (docs/decisions.md §2.6; the shared PPO ones are in
 /// [`PpoConfig`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -29,7 +29,7 @@ pub struct OptionsConfig {
     pub hidden: Vec<usize>,
     /// Reproduce the DAC code's quirks: element-wise beta in the continuation distribution,
     /// `log(p + 1e-5)` instead of exact log-densities, AHP's beta at the current option and at
-    /// forced starts (reference.md §2.0, §2.3). Off: the maths as written.
+    /// forced starts (docs/decisions.md §2.0, §2.3). Off: the maths as written.
     pub dac_compat: bool,
     /// DAC+PPO: epochs per augmented MDP (5).
     pub dac_epochs: usize,

@@ -1,9 +1,9 @@
 //! The shared option network of the DAC code base, `OptionGaussianActorCriticNet`
-//! (reference.md §2.0): a master policy `pi_Omega(o|s)`, one critic body with a `Q_Omega(s, .)`
-//! head and a `U(s, .)` head (M + 1 entries, AHP only), and per option its own policy MLP with
-//! a `tanh` mean, its own state-independent `std = softplus(param)` and its own termination MLP
-//! `beta_o(s) = sigmoid(.)`. All bodies are `FCBody(S -> 64 -> 64, tanh)`, orthogonal init, output
-//! layers scaled by 1e-3.
+//! (docs/decisions.md §2.0): a master policy `pi_Omega(o|s)`, one critic body with a
+//! `Q_Omega(s, .)` head and a `U(s, .)` head (M + 1 entries, AHP only), and per option its own
+//! policy MLP with a `tanh` mean, its own state-independent `std = softplus(param)` and its own
+//! termination MLP `beta_o(s) = sigmoid(.)`. All bodies are `FCBody(S -> 64 -> 64, tanh)`,
+//! orthogonal init, output layers scaled by 1e-3.
 //!
 //! The M option MLPs are separate networks, stored stacked (`[M, in, out]` weights) so that all
 //! M run in one batched matmul per layer instead of M small ones.
