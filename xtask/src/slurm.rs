@@ -157,10 +157,19 @@ fn array_script(cfg: &GridConfig, args: &SlurmArgs, n_runs: usize) -> String {
          runs={runs}\n\
          first=$(( SLURM_ARRAY_TASK_ID * {k} + 1 ))\n\
          status=0\n\
+         # Slurm's SIGTERM (scancel, time limit, preemption) reaches every process of the job:\n\
+         # the running `sa` checkpoints and exits, and this script waits for it (were the script\n\
+         # to exit first, Slurm would kill `sa` before its checkpoint), then starts no other run.\n\
+         stopping=0\n\
+         trap 'stopping=1' TERM INT\n\
          for line in $(seq \"$first\" $(( first + {k} - 1 ))); do\n\
          \x20 cmd=$(sed -n \"${{line}}p\" \"$runs\")\n\
          \x20 [ -z \"$cmd\" ] && continue\n\
-         \x20 eval \"$cmd\" || status=1\n\
+         \x20 eval \"$cmd\" &\n\
+         \x20 run=$!\n\
+         \x20 while :; do wait \"$run\"; rc=$?; kill -0 \"$run\" 2>/dev/null || break; done\n\
+         \x20 [ \"$rc\" = 0 ] || status=1\n\
+         \x20 [ \"$stopping\" = 1 ] && break\n\
          done\n\
          exit \"$status\"\n",
         scale = cfg.scale,
@@ -170,7 +179,8 @@ fn array_script(cfg: &GridConfig, args: &SlurmArgs, n_runs: usize) -> String {
     )
 }
 
-/// One line of `runs.txt`: the run's `sa train` command, appending to its log.
+/// One line of `runs.txt`: the run's `sa train` command, appending to its log (`exec`, so that
+/// the script waits for `sa` itself).
 fn run_line(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> String {
     let log = quote(&grid::log_path(runs_dir, &spec.name()).display().to_string());
     let cmd: Vec<String> = std::iter::once(cfg.sa_bin.display().to_string())
@@ -178,7 +188,7 @@ fn run_line(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> String {
         .map(|a| quote(&a))
         .collect();
     format!(
-        "echo \"=== xtask: starting at unix time $(date +%s) in Slurm task ${{SLURM_ARRAY_JOB_ID}}_${{SLURM_ARRAY_TASK_ID}}: {}\" >> {log}; {} >> {log} 2>&1",
+        "echo \"=== xtask: starting at unix time $(date +%s) in Slurm task ${{SLURM_ARRAY_JOB_ID}}_${{SLURM_ARRAY_TASK_ID}}: {}\" >> {log}; exec {} >> {log} 2>&1",
         cmd.join(" ").replace('\'', ""),
         cmd.join(" ")
     )

@@ -123,7 +123,7 @@ fn metrics(run: &Path) -> String {
 }
 
 #[test]
-fn slurm_grids_match_local_ones_survive_scancel_and_refuse_bad_input() {
+fn slurm_grids_match_local_ones_survive_scancel_and_requeue_and_refuse_bad_input() {
     let Some(cluster) = Cluster::start() else {
         return;
     };
@@ -220,8 +220,9 @@ fn slurm_grids_match_local_ones_survive_scancel_and_refuse_bad_input() {
     );
     let code = child.wait().unwrap();
     assert!(!code.success(), "the follower reports the cancelled run");
-    // scancel's SIGTERM: the run stopped cleanly at a checkpoint.
+    // scancel's SIGTERM: the run stopped cleanly at a checkpoint (the array script waits).
     let s = status("ppo__Pendulum-v1__s1").unwrap();
+    assert_eq!(s["state"], "interrupted", "{s}");
     assert!(
         s["state"] == "interrupted" || s["state"] == "running",
         "{s}"
@@ -245,6 +246,81 @@ fn slurm_grids_match_local_ones_survive_scancel_and_refuse_bad_input() {
         json(&cluster.root.join("two-local/summary.json"))["envs"],
         json(&cluster.root.join("two/summary.json"))["envs"]
     );
+
+    // 2b. With --requeue, a task requeued mid-run (as preemption does) runs again and its run
+    // resumes from the checkpoint of its clean stop; the grid ends as an uninterrupted one.
+    let requeued = [
+        &two[..],
+        &["--executor", "slurm", "--max-parallel", "1", "--requeue"],
+    ]
+    .concat();
+    let mut child = cluster
+        .grid("requeue", &requeued)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let runs = cluster.root.join("requeue/runs");
+    let status = |run: &str| -> Option<serde_json::Value> {
+        std::fs::read_to_string(runs.join(run).join("status.json"))
+            .ok()
+            .and_then(|t| serde_json::from_str(&t).ok())
+    };
+    wait_until(
+        "the requeued grid's second run's first checkpoint",
+        Duration::from_secs(300),
+        || {
+            status("ppo__Pendulum-v1__s1")
+                .is_some_and(|s| s["state"] == "running" && s["global_step"].as_u64() > Some(0))
+        },
+        &mut child,
+    );
+    let job = json(&cluster.root.join("requeue/slurm/array.json"))["job_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let task = format!("{job}_1");
+    let scontrol = |args: &[&str]| {
+        let ok = Command::new("scontrol")
+            .args(args)
+            .env("SLURM_CONF", &cluster.conf)
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "scontrol {args:?}");
+    };
+    scontrol(&["requeue", &task]);
+    wait_until(
+        "the requeued run's clean stop",
+        Duration::from_secs(60),
+        || status("ppo__Pendulum-v1__s1").is_some_and(|s| s["state"] == "interrupted"),
+        &mut child,
+    );
+    // Slurm holds a requeued job for two minutes once it is pending again; let it start now.
+    wait_until(
+        "the requeued task to be pending",
+        Duration::from_secs(60),
+        || {
+            let o = Command::new("squeue")
+                .args(["-h", "-j", &task, "-o", "%T"])
+                .env("SLURM_CONF", &cluster.conf)
+                .output()
+                .unwrap();
+            String::from_utf8_lossy(&o.stdout).trim() == "PENDING"
+        },
+        &mut child,
+    );
+    scontrol(&["update", &format!("JobId={task}"), "StartTime=now"]);
+    assert!(child.wait().unwrap().success(), "the requeued grid failed");
+    let log = std::fs::read_to_string(runs.join("ppo__Pendulum-v1__s1.log")).unwrap();
+    assert_eq!(log.matches("=== xtask: starting").count(), 2, "{log}");
+    for run in ["sa__Pendulum-v1__s1", "ppo__Pendulum-v1__s1"] {
+        assert_eq!(
+            metrics(&cluster.root.join("two-local/runs").join(run)),
+            metrics(&runs.join(run)),
+            "{run}: the requeued grid differs from the uninterrupted one"
+        );
+    }
 
     // 3. Bad input: a clear error, nothing submitted.
     let before = cluster.squeue();
