@@ -2,14 +2,13 @@
 
 mod common;
 
-use common::{deterministic_metrics, sa, stderr};
-use std::path::{Path, PathBuf};
+use common::{Tmp, deterministic_metrics, sa, stderr};
+use std::path::Path;
 use std::process::Output;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sa-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+/// A run directory removed when the test ends.
+fn tmp(name: &str) -> Tmp {
+    Tmp::new(&format!("cli-{name}"))
 }
 
 const SMALL: [&str; 6] = [

@@ -6,6 +6,9 @@
 //! after 200k); it is checked on rapier/Reacher-v0 instead: 100k steps with its defaults, at
 //! least 10 better (random play about -43 per 50-step episode; our run went -59 -> -32).
 
+mod common;
+
+use common::Tmp;
 use std::path::Path;
 use std::process::Command;
 
@@ -28,19 +31,14 @@ fn train_all(runs: &[(&str, &str, &str, &[&str])]) -> Vec<Vec<f64>> {
     let children: Vec<_> = runs
         .iter()
         .map(|(algo, env, steps, extra)| {
-            let out = std::env::temp_dir().join(format!(
-                "sa-learn-{}-{algo}-{}",
-                std::process::id(),
-                env.replace('/', "_")
-            ));
-            let _ = std::fs::remove_dir_all(&out);
+            let out = Tmp::new(&format!("learn-{algo}-{}", env.replace('/', "_")));
             let child = Command::new(env!("CARGO_BIN_EXE_sa"))
                 .args([
                     "train", "--algo", algo, "--env", env, "--steps", steps, "--seed", "1",
                 ])
                 .args(*extra)
                 .arg("--out")
-                .arg(&out)
+                .arg(&*out)
                 .env("RAYON_NUM_THREADS", "1")
                 .spawn()
                 .unwrap();
@@ -88,14 +86,13 @@ fn sa_and_ppo_learn_pendulum() {
     );
     let mut children = Vec::new();
     for algo in ["sa", "ppo"] {
-        let out = std::env::temp_dir().join(format!("sa-learn-{}-{algo}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&out);
+        let out = Tmp::new(&format!("learn-{algo}"));
         let child = Command::new(env!("CARGO_BIN_EXE_sa"))
             .args([
                 "train", "--algo", algo, "--steps", "80000", "--seed", "1", "--config", config,
             ])
             .arg("--out")
-            .arg(&out)
+            .arg(&*out)
             .env("RAYON_NUM_THREADS", "1")
             .spawn()
             .unwrap();

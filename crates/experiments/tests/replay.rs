@@ -1,16 +1,17 @@
 //! `sa env replay` end to end: real files in, the real `sa` binary, real envs; with the
 //! `mujoco` feature, against Gymnasium's own Python env.
 
+mod common;
+
+use common::Tmp;
 use sa_core::Env;
 use serde_json::{Value, json};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("sa-replay-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A directory removed when the test ends.
+fn tmp(name: &str) -> Tmp {
+    Tmp::new(&format!("replay-{name}"))
 }
 
 fn replay(env: &str, init: Option<&Path>, actions: &Path, out: &Path) -> Output {
@@ -215,13 +216,6 @@ fn bad_replay_inputs_are_errors_that_name_the_problem() {
 }
 
 /// A temp dir removed when dropped (also when the test fails).
-struct TmpDir(PathBuf);
-
-impl Drop for TmpDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 /// A failed replay that ended cleanly (no panic) and wrote nothing.
 fn refused(o: &Output, out: &Path) -> String {
@@ -234,7 +228,7 @@ fn refused(o: &Output, out: &Path) -> String {
 
 #[test]
 fn non_finite_initial_states_and_actions_are_refused_before_stepping() {
-    let d = TmpDir(tmp("nonfinite"));
+    let d = tmp("nonfinite");
     let p = |name: &str| d.0.join(name);
     write(&p("a.json"), "[[0.0], [0.5]]");
     write(&p("nan.csv"), "a0\n0.5\nNaN\n");
@@ -266,7 +260,7 @@ fn non_finite_initial_states_and_actions_are_refused_before_stepping() {
 /// (its forward velocity) at step 1.
 #[test]
 fn a_finite_state_that_drives_the_env_to_non_finite_numbers_is_an_error() {
-    let d = TmpDir(tmp("overflow"));
+    let d = tmp("overflow");
     let p = |name: &str| d.0.join(name);
     write(&p("a.json"), "[[0.0], [0.5], [1.0]]");
     write(&p("init.json"), r#"{"qpos": [0.5], "qvel": [1e308]}"#);
@@ -305,7 +299,7 @@ fn a_finite_state_that_drives_the_env_to_non_finite_numbers_is_an_error() {
 #[cfg(feature = "mujoco")]
 #[test]
 fn a_mujoco_state_of_1e308_stops_the_replay_with_an_error() {
-    let d = TmpDir(tmp("mujoco-overflow"));
+    let d = tmp("mujoco-overflow");
     let p = |name: &str| d.0.join(name);
     let id = "HalfCheetah-v5";
     let mut env = sa_envs::make(id).unwrap();
