@@ -12,8 +12,8 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 
-pub use crate::progress::Progress;
 use crate::fsutil::{tail, write_atomic};
+pub use crate::progress::Progress;
 use crate::runs::{self, RunSpec};
 
 /// Lines of a failed run's log shown on the terminal.
