@@ -13,6 +13,7 @@
 //!   thread each, per algorithm and backend (results/bench/bench.md).
 
 mod bench;
+mod cli;
 mod env_speed;
 mod fsutil;
 mod grid;
@@ -35,156 +36,13 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
-use clap::{Args, Parser, Subcommand};
+use clap::Parser;
 
-use crate::presets::Suite;
+use crate::cli::{AnalyzeArgs, Cli, Cmd, Executor, PaperTableArgs, PlotArgs, ReproduceArgs};
+
 use crate::reference::{PaperNumber, Reference, Shipped};
 use crate::report::{Request, Settings, SkillSection, Timing};
 use crate::runs::{RunSpec, file_safe};
-
-#[derive(Parser)]
-#[command(
-    name = "xtask",
-    about = "Developer tasks for the skill-action workspace"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Cmd,
-}
-
-#[derive(Subcommand)]
-enum Cmd {
-    /// Build `sa`, train the grid of runs of a preset, and write the report.
-    ReproducePaper(ReproduceArgs),
-    /// Write the report (report.md, summary.json, figures) from existing runs.
-    Plot(PlotArgs),
-    /// Rewrite a grid's report from its run directories (`plot --runs DIR/runs --out DIR`),
-    /// wherever they were trained (a cluster's shared file system, a copy).
-    Report(ReportArgs),
-    /// A single-node Slurm on this machine (for the Slurm executor's tests and trials).
-    SlurmLocal(slurm_local::SlurmLocalArgs),
-    /// Build `sa` and measure env-steps/s of whole training runs per algorithm and backend.
-    Bench(bench::BenchArgs),
-    /// Install the pinned mujoco and gymnasium wheels into `.mujoco/` and prepare linking.
-    SetupMujoco(mujoco_setup::SetupMujocoArgs),
-    /// The skill analysis of an SA checkpoint: skill timelines, W_S heatmap, perturbation
-    /// analysis (and durations over training when the run's metrics.csv is beside it).
-    Analyze(AnalyzeArgs),
-    /// Regenerate xtask/paper_1m.csv (the paper's numbers at 1M steps) from a reference CSV.
-    PaperTable(PaperTableArgs),
-}
-
-#[derive(Args)]
-struct AnalyzeArgs {
-    /// An SA checkpoint, e.g. RUN/checkpoints/latest.ckpt.
-    #[arg(long, value_name = "PATH")]
-    checkpoint: PathBuf,
-    /// Where to write skills.json, the figures and analysis.md.
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
-    /// Independent episodes for the skill timelines.
-    #[arg(long, default_value_t = 4)]
-    episodes: usize,
-    /// Use this training binary instead of building `sa` with cargo.
-    #[arg(long, value_name = "PATH")]
-    sa_bin: Option<PathBuf>,
-}
-
-#[derive(Args)]
-struct PaperTableArgs {
-    /// The SA authors' curves (columns env, algorithm, variant, run, step, return_last20_mean,
-    /// episodes; plain or gzip-compressed), or `paper` for the shipped
-    /// xtask/data/reference/sa_paper_mujoco_curves.csv.gz.
-    #[arg(long, value_name = "FILE.csv[.gz]|paper", default_value = reference::SHIPPED_WORD)]
-    reference: PathBuf,
-    /// The step of the table.
-    #[arg(long, default_value = "1e6", value_parser = presets::parse_steps)]
-    step: u64,
-    /// Output [default: xtask/paper_1m.csv].
-    #[arg(long, value_name = "FILE.csv")]
-    out: Option<PathBuf>,
-}
-
-#[derive(Args)]
-struct ReproduceArgs {
-    /// Preset from xtask/presets.toml (smoke, quick, pendulum, paper).
-    #[arg(long, default_value = "smoke")]
-    scale: String,
-    /// Environment suite: rapier (embedded, no system libraries) or mujoco (Gymnasium v5;
-    /// `cargo xtask setup-mujoco` first).
-    #[arg(long, value_enum, default_value = "rapier")]
-    suite: Suite,
-    /// Algorithms, comma-separated (overrides the preset).
-    #[arg(long, value_name = "A,B")]
-    algos: Option<String>,
-    /// Environment ids, comma-separated (overrides the preset).
-    #[arg(long, value_name = "E1,E2")]
-    envs: Option<String>,
-    /// Number of seeds; runs use seeds 1..=N (overrides the preset).
-    #[arg(long, value_name = "N")]
-    seeds: Option<u64>,
-    /// Environment steps per run, e.g. 20480 or 2e6 (overrides the preset).
-    #[arg(long, value_name = "N", value_parser = presets::parse_steps)]
-    steps: Option<u64>,
-    /// Runs in parallel [default: number of cores].
-    #[arg(long, value_name = "N")]
-    jobs: Option<usize>,
-    /// Output directory [default: <workspace>/results/<scale>-<suite>].
-    #[arg(long, value_name = "DIR")]
-    out: Option<PathBuf>,
-    /// Use this training binary instead of building `sa` with cargo.
-    #[arg(long, value_name = "PATH")]
-    sa_bin: Option<PathBuf>,
-    /// Published curves to draw dashed beside ours, from a CSV (plain or gzip-compressed) with
-    /// the columns env, algorithm, variant, run, step, return_last20_mean, episodes; `paper`: the
-    /// SA authors' curves shipped in xtask/data/reference/.
-    #[arg(long, value_name = "FILE.csv[.gz]|paper")]
-    reference: Option<PathBuf>,
-    /// Skip the skill analysis of one SA run per env.
-    #[arg(long)]
-    no_skill_analysis: bool,
-    /// Where the runs train: local processes, or one Slurm job array.
-    #[arg(long, value_enum, default_value = "local")]
-    executor: Executor,
-    #[command(flatten)]
-    slurm: slurm::SlurmArgs,
-    /// Print the runs still to do (and, with --executor slurm, the array script), then stop.
-    #[arg(long)]
-    dry_run: bool,
-}
-
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-enum Executor {
-    Local,
-    Slurm,
-}
-
-#[derive(Args)]
-struct ReportArgs {
-    /// The grid's output directory (holding runs/).
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
-    /// Published curves to draw dashed beside ours (see reproduce-paper --reference).
-    #[arg(long, value_name = "FILE.csv[.gz]|paper")]
-    reference: Option<PathBuf>,
-}
-
-#[derive(Args)]
-struct PlotArgs {
-    /// Directory holding run directories named ALGO__ENV__sSEED.
-    #[arg(long, value_name = "DIR")]
-    runs: PathBuf,
-    /// Where to write report.md, summary.json and figures/.
-    #[arg(long, value_name = "DIR")]
-    out: PathBuf,
-    /// Steps per run, for the grid spacing [default: the last logged step].
-    #[arg(long, value_name = "N", value_parser = presets::parse_steps)]
-    steps: Option<u64>,
-    /// Published curves to draw dashed beside ours (see reproduce-paper --reference; `paper`:
-    /// the shipped ones).
-    #[arg(long, value_name = "FILE.csv[.gz]|paper")]
-    reference: Option<PathBuf>,
-}
 
 fn main() {
     let cli = Cli::parse();
