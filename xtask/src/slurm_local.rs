@@ -119,6 +119,8 @@ fn node_line() -> Result<String> {
     }
 }
 
+/// The cluster's `slurm.conf`. Both daemons are addressed at 127.0.0.1, so the machine's host
+/// name need not resolve.
 fn conf(dir: &Path, port: u16, node: &str) -> String {
     let d = dir.display();
     let host = node
@@ -128,7 +130,7 @@ fn conf(dir: &Path, port: u16, node: &str) -> String {
         .unwrap_or("localhost");
     format!(
         "# Written by `cargo xtask slurm-local up`: a single-node cluster for tests and trials.\n\
-         ClusterName=salocal\nSlurmctldHost={host}\nSlurmctldPort={port}\nSlurmdPort={}\n\
+         ClusterName=salocal\nSlurmctldHost={host}(127.0.0.1)\nSlurmctldPort={port}\nSlurmdPort={}\n\
          AuthType=auth/munge\nAuthInfo=socket={d}/munge/munge.socket.2\nCredType=cred/munge\n\
          SlurmUser=root\nSlurmdUser=root\n\
          StateSaveLocation={d}/state\nSlurmdSpoolDir={d}/spool\n\
@@ -138,7 +140,7 @@ fn conf(dir: &Path, port: u16, node: &str) -> String {
          SchedulerType=sched/backfill\nSelectType=select/cons_tres\nSelectTypeParameters=CR_Core\n\
          JobAcctGatherType=jobacct_gather/none\nAccountingStorageType=accounting_storage/none\n\
          JobCompType=jobcomp/none\nKillWait=30\nMinJobAge=300\n\
-         {node} State=UNKNOWN\n\
+         {node} NodeAddr=127.0.0.1 State=UNKNOWN\n\
          PartitionName=debug Nodes=ALL Default=YES MaxTime=INFINITE State=UP\n",
         port + 1
     )
