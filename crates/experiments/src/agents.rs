@@ -1,6 +1,6 @@
 //! Building an agent from a config: the one place that knows every algorithm.
 
-use crate::config::TrainConfig;
+use crate::config::{Algo, TrainConfig};
 use sa_core::Space;
 use sa_core::rng::seeded;
 use sa_ppo::Agent;
@@ -10,8 +10,8 @@ pub fn make_agent(cfg: &TrainConfig, obs_dim: usize, action_space: &Space) -> Bo
     let device = cfg.backend.device();
     let mut rng = seeded(cfg.seed, 3);
     let (space, opt, ppo) = (action_space.clone(), cfg.options.clone(), cfg.ppo.clone());
-    match cfg.algo.as_str() {
-        "ppo" => Box::new(sa_baselines::PpoAgent::new(
+    match cfg.algo {
+        Algo::Ppo => Box::new(sa_baselines::PpoAgent::new(
             obs_dim,
             space,
             cfg.flat_ppo.clone(),
@@ -19,20 +19,19 @@ pub fn make_agent(cfg: &TrainConfig, obs_dim: usize, action_space: &Space) -> Bo
             &mut rng,
             &device,
         )),
-        "dac" => Box::new(sa_baselines::DacAgent::new(
+        Algo::Dac => Box::new(sa_baselines::DacAgent::new(
             obs_dim, space, opt, ppo, &mut rng, &device,
         )),
-        "ahp" => Box::new(sa_baselines::AhpAgent::new(
+        Algo::Ahp => Box::new(sa_baselines::AhpAgent::new(
             obs_dim, space, opt, ppo, &mut rng, &device,
         )),
-        "ppoc" => Box::new(sa_baselines::PpocAgent::new(
+        Algo::Ppoc => Box::new(sa_baselines::PpocAgent::new(
             obs_dim, space, opt, ppo, &mut rng, &device,
         )),
-        "oc" => Box::new(sa_baselines::OcAgent::new(
+        Algo::Oc => Box::new(sa_baselines::OcAgent::new(
             obs_dim, space, opt, ppo, &mut rng, &device,
         )),
-        // `validate` admits only known algorithms; "sa" is the default.
-        _ => Box::new(skill_action::SaAgent::new(
+        Algo::Sa => Box::new(skill_action::SaAgent::new(
             obs_dim,
             action_space.clone(),
             cfg.sa.clone(),

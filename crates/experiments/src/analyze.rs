@@ -94,7 +94,7 @@ pub fn analyze(
     }
     let (ck, mut env) = crate::eval::open(path)?;
     let cfg = ck.config.clone();
-    if cfg.algo != "sa" {
+    if cfg.algo != crate::config::Algo::Sa {
         bail!(
             "checkpoint {} is a `{}` run; the skill analysis needs an SA checkpoint (`sa train --algo sa`)",
             path.display(),

@@ -8,11 +8,7 @@ use sa_ppo::{ConfigError, PpoConfig};
 use serde::{Deserialize, Serialize};
 use skill_action::SaConfig;
 
-/// The algorithms `train --algo` knows.
-pub const ALGOS: &[&str] = &["sa", "ppo", "dac", "ahp", "ppoc", "oc"];
-
-/// The option baselines (continuous actions only, docs/decisions.md §2.0).
-pub const OPTION_ALGOS: &[&str] = &["dac", "ahp", "ppoc", "oc"];
+pub use crate::algo::Algo;
 
 /// The settings a resumed run may change (applied and recorded in its `config.toml`); any
 /// other difference from the run's own config is refused.
@@ -56,7 +52,7 @@ impl Backend {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrainConfig {
-    pub algo: String,
+    pub algo: Algo,
     pub env: String,
     pub total_steps: u64,
     pub seed: u64,
@@ -93,12 +89,12 @@ fn yes() -> bool {
 impl TrainConfig {
     /// The defaults for `algo`: docs/decisions.md §2.6. OC runs 4 workers x 5-step rollouts; the
     /// others 1 x 2048.
-    pub fn defaults_for(algo: &str) -> Self {
+    pub fn defaults_for(algo: Algo) -> Self {
         let mut cfg = Self {
-            algo: algo.to_string(),
+            algo,
             ..Self::default()
         };
-        if algo == "oc" {
+        if algo == Algo::Oc {
             cfg.ppo.num_envs = 4;
             cfg.ppo.rollout_length = 5;
             cfg.ppo.minibatch_size = 20; // one gradient step on the whole 4 x 5 batch
@@ -114,7 +110,7 @@ impl TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         Self {
-            algo: "sa".into(),
+            algo: Algo::Sa,
             env: "Pendulum-v1".into(),
             total_steps: 1_000_000,
             seed: 1,
@@ -149,7 +145,7 @@ pub enum ConfigLoadError {
     Type { key: String, message: String },
     #[error(transparent)]
     Invalid(#[from] ConfigError),
-    #[error("unknown algorithm `{0}`; known algorithms: {known}", known = ALGOS.join(", "))]
+    #[error("unknown algorithm `{0}`; known algorithms: {known}", known = Algo::known())]
     UnknownAlgo(String),
     #[error(transparent)]
     UnknownEnv(#[from] sa_envs::MakeError),
@@ -219,7 +215,9 @@ impl ConfigRequest {
                     .and_then(|(_, v)| named(Some(v)))
                     .or_else(|| named(file.as_ref().and_then(|f| f.get("algo"))))
                     .unwrap_or_else(|| "sa".into());
-                TrainConfig::defaults_for(&algo)
+                TrainConfig::defaults_for(
+                    Algo::from_name(&algo).ok_or(ConfigLoadError::UnknownAlgo(algo))?,
+                )
             }
         };
         let mut overrides: Vec<(String, toml::Value)> = Vec::new();
@@ -281,6 +279,12 @@ impl TrainConfig {
                 continue;
             }
             let v = keys::coerce(key, given.clone(), default)?;
+            if key == "algo"
+                && let Some(name) = v.as_str()
+                && Algo::from_name(name).is_none()
+            {
+                return Err(ConfigLoadError::UnknownAlgo(name.to_string()));
+            }
             keys::set_path(&mut value, key, v);
         }
         let cfg: TrainConfig =
@@ -332,14 +336,11 @@ impl TrainConfig {
                 }
             }
         }
-        if !ALGOS.contains(&self.algo.as_str()) {
-            return Err(ConfigLoadError::UnknownAlgo(self.algo.clone()));
-        }
         let env = sa_envs::make(&self.env)?;
-        if OPTION_ALGOS.contains(&self.algo.as_str()) && env.action_space().is_discrete() {
+        if self.algo.is_option_baseline() && env.action_space().is_discrete() {
             return Err(ConfigError::new(
                 "algo",
-                &self.algo,
+                self.algo,
                 &format!(
                     "the option baselines need a continuous (Box) action space and {} is discrete; use sa or ppo there",
                     self.env
@@ -360,7 +361,7 @@ impl TrainConfig {
             return Err(ConfigError::new("log_every", 0, "must be at least 1").into());
         }
         self.ppo.validate("ppo.")?;
-        if self.algo == "sa" {
+        if self.algo == Algo::Sa {
             self.sa.validate("sa.", &self.ppo)?;
         }
         crate::memory::check(self, env.observation_space().dim(), env.action_space())?;

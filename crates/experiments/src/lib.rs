@@ -12,6 +12,7 @@
 //! ```
 
 pub mod agents;
+pub mod algo;
 pub mod analyze;
 pub mod checkpoint;
 pub mod config;

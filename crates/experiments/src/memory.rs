@@ -2,7 +2,7 @@
 //! before anything is allocated (a 100,000-skill SA or a 10^12-step rollout is refused with the
 //! number, instead of aborting or never finishing).
 
-use crate::config::TrainConfig;
+use crate::config::{Algo, TrainConfig};
 use sa_core::Space;
 
 /// The memory a config needs at least, in bytes, by part.
@@ -53,8 +53,8 @@ pub fn estimate(cfg: &TrainConfig, obs_dim: usize, action_space: &Space) -> Esti
     let batch = cfg.ppo.num_envs as f64 * cfg.ppo.rollout_length as f64;
     let f32s = 4.0;
     let rollout = batch * ((obs_dim + act) as f64 * f32s + 24.0);
-    let (params, activations) = match cfg.algo.as_str() {
-        "sa" => {
+    let (params, activations) = match cfg.algo {
+        Algo::Sa => {
             let (m, e, h) = (cfg.sa.num_skills, cfg.sa.embed_dim, &cfg.sa.hidden);
             let params = (m * e + e) as f64
                 + mlp_params(obs_dim + e, h, e)
@@ -64,13 +64,13 @@ pub fn estimate(cfg: &TrainConfig, obs_dim: usize, action_space: &Space) -> Esti
             let width = (obs_dim + e + h.iter().sum::<usize>() + 1) as f64;
             (params, batch * m as f64 * width * f32s)
         }
-        "ppo" => {
+        Algo::Ppo => {
             let h = &cfg.flat_ppo.hidden;
             let params = mlp_params(obs_dim, h, 2 * act) + mlp_params(obs_dim, h, 1);
             let width = (obs_dim + 2 * h.iter().sum::<usize>() + act) as f64;
             (params, batch * width * f32s)
         }
-        _ => {
+        Algo::Dac | Algo::Ahp | Algo::Ppoc | Algo::Oc => {
             let (m, h) = (cfg.options.num_options, &cfg.options.hidden);
             let per_option = mlp_params(obs_dim, h, act) + 2.0 * mlp_params(obs_dim, h, 1);
             let params = m as f64 * per_option + 2.0 * mlp_params(obs_dim, h, m);
@@ -107,9 +107,9 @@ pub fn check(cfg: &TrainConfig, obs_dim: usize, action_space: &Space) -> Result<
         (est.networks, "the network sizes"),
         (
             est.activations,
-            match cfg.algo.as_str() {
-                "sa" => "sa.num_skills or the rollout (ppo.num_envs x ppo.rollout_length)",
-                "ppo" => "the rollout (ppo.num_envs x ppo.rollout_length)",
+            match cfg.algo {
+                Algo::Sa => "sa.num_skills or the rollout (ppo.num_envs x ppo.rollout_length)",
+                Algo::Ppo => "the rollout (ppo.num_envs x ppo.rollout_length)",
                 _ => "options.num_options or the rollout (ppo.num_envs x ppo.rollout_length)",
             },
         ),
@@ -142,15 +142,15 @@ mod tests {
 
     #[test]
     fn the_defaults_need_little_and_absurd_sizes_are_counted() {
-        for algo in crate::config::ALGOS {
+        for algo in Algo::ALL {
             let cfg = TrainConfig::defaults_for(algo);
             let est = estimate(&cfg, 348, &pendulum());
             assert!(est.total() < 1.0 * GIB, "{algo}: {est:?}");
         }
-        let mut cfg = TrainConfig::defaults_for("sa");
+        let mut cfg = TrainConfig::defaults_for(Algo::Sa);
         cfg.sa.num_skills = 100_000;
         assert!(estimate(&cfg, 3, &pendulum()).activations > 100.0 * GIB);
-        let mut cfg = TrainConfig::defaults_for("ppo");
+        let mut cfg = TrainConfig::defaults_for(Algo::Ppo);
         cfg.ppo.rollout_length = 1_000_000_000_000;
         assert!(estimate(&cfg, 3, &pendulum()).rollout > 1000.0 * GIB);
     }
