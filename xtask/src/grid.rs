@@ -32,7 +32,7 @@ pub enum RunState {
     Failed,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Serialize)]
 pub struct ManifestEntry {
     pub name: String,
     pub algo: String,
@@ -402,7 +402,12 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                 .filter(|(e, _)| e.state != RunState::Pending)
                 .map(|(e, &s0)| e.global_step.saturating_sub(s0))
                 .sum();
-            let status = progress_text(steps_now, todo_steps, start.elapsed(), &entries);
+            let running: Vec<&str> = entries
+                .iter()
+                .filter(|e| e.state == RunState::Running)
+                .map(|e| e.name.as_str())
+                .collect();
+            let status = progress_text(steps_now, todo_steps, start.elapsed(), &running);
             progress.message(&status);
             if !progress.is_bar() && last_line.elapsed() >= LINE_EVERY {
                 progress.line(&format!("[{done}/{total}] {status}"));
@@ -457,7 +462,7 @@ pub fn write_manifest(path: &Path, cfg: &GridConfig, entries: &[ManifestEntry]) 
 }
 
 /// "12,345 env-steps/s, ETA 3m 20s, running: a, b".
-pub fn progress_text(done: u64, todo: u64, elapsed: Duration, entries: &[ManifestEntry]) -> String {
+pub fn progress_text(done: u64, todo: u64, elapsed: Duration, running: &[&str]) -> String {
     let secs = elapsed.as_secs_f64();
     let rate = if secs > 0.0 { done as f64 / secs } else { 0.0 };
     let eta = if rate > 0.0 && done > 0 {
@@ -465,11 +470,6 @@ pub fn progress_text(done: u64, todo: u64, elapsed: Duration, entries: &[Manifes
     } else {
         "?".to_owned()
     };
-    let running: Vec<&str> = entries
-        .iter()
-        .filter(|e| e.state == RunState::Running)
-        .map(|e| e.name.as_str())
-        .collect();
     format!(
         "{rate:.0} env-steps/s, {done}/{todo} steps, ETA {eta}; running: {}",
         if running.is_empty() {

@@ -427,13 +427,10 @@ fn follow(
             .map(|(e, s0)| e.global_step.saturating_sub(*s0))
             .sum();
         // The runs a task is training now, for the progress line.
-        let running: Vec<grid::ManifestEntry> = entries
+        let running: Vec<&str> = entries
             .iter()
             .filter(|e| runs::status_state(&runs_dir.join(&e.name)).as_deref() == Some("running"))
-            .map(|e| grid::ManifestEntry {
-                state: RunState::Running,
-                ..e.clone()
-            })
+            .map(|e| e.name.as_str())
             .collect();
         let status = grid::progress_text(steps_now, todo_steps, start.elapsed(), &running);
         let line = format!(

@@ -113,6 +113,21 @@ fn wait_until(what: &str, timeout: Duration, mut ok: impl FnMut() -> bool, child
     }
 }
 
+/// A run's `status.json`, if it is there and whole.
+fn run_status(runs: &Path, run: &str) -> Option<serde_json::Value> {
+    std::fs::read_to_string(runs.join(run).join("status.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+}
+
+/// The job id of the array a grid's output directory submitted.
+fn array_job(out: &Path) -> String {
+    json(&out.join("slurm/array.json"))["job_id"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
 fn metrics(run: &Path) -> String {
     std::fs::read_to_string(run.join("metrics.csv"))
         .unwrap()
@@ -191,11 +206,7 @@ fn slurm_grids_match_local_ones_survive_scancel_and_requeue_and_refuse_bad_input
         .spawn()
         .unwrap();
     let runs = cluster.root.join("two/runs");
-    let status = |run: &str| -> Option<serde_json::Value> {
-        std::fs::read_to_string(runs.join(run).join("status.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok())
-    };
+    let status = |run: &str| run_status(&runs, run);
     wait_until(
         "the second run's first checkpoint",
         Duration::from_secs(300),
@@ -206,10 +217,7 @@ fn slurm_grids_match_local_ones_survive_scancel_and_requeue_and_refuse_bad_input
         },
         &mut child,
     );
-    let job = json(&cluster.root.join("two/slurm/array.json"))["job_id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let job = array_job(&cluster.root.join("two"));
     assert!(
         Command::new("scancel")
             .arg(&job)
@@ -261,11 +269,7 @@ fn slurm_grids_match_local_ones_survive_scancel_and_requeue_and_refuse_bad_input
         .spawn()
         .unwrap();
     let runs = cluster.root.join("requeue/runs");
-    let status = |run: &str| -> Option<serde_json::Value> {
-        std::fs::read_to_string(runs.join(run).join("status.json"))
-            .ok()
-            .and_then(|t| serde_json::from_str(&t).ok())
-    };
+    let status = |run: &str| run_status(&runs, run);
     wait_until(
         "the requeued grid's second run's first checkpoint",
         Duration::from_secs(300),
@@ -275,10 +279,7 @@ fn slurm_grids_match_local_ones_survive_scancel_and_requeue_and_refuse_bad_input
         },
         &mut child,
     );
-    let job = json(&cluster.root.join("requeue/slurm/array.json"))["job_id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let job = array_job(&cluster.root.join("requeue"));
     let task = format!("{job}_1");
     let scontrol = |args: &[&str]| {
         let ok = Command::new("scontrol")

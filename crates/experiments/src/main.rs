@@ -216,16 +216,17 @@ fn run(cli: Cli) -> Result<()> {
                     .collect(),
                 sets,
             };
-            // Without --out the directory follows from the settings, so resolve them first.
-            let fresh = request.resolve(None)?;
-            let out = out.unwrap_or_else(|| {
-                PathBuf::from(format!("runs/{}-{}-s{}", fresh.algo, fresh.env, fresh.seed))
-            });
-            // A resumed run starts from its own settings; the request changes them.
-            let cfg = match resume.then(|| stored_config(&out)).transpose()?.flatten() {
-                Some(stored) => request.resolve(Some(&stored))?,
-                None => fresh,
+            // Without --out the directory follows from the settings.
+            let out = match out {
+                Some(out) => out,
+                None => {
+                    let c = request.resolve(None)?;
+                    PathBuf::from(format!("runs/{}-{}-s{}", c.algo, c.env, c.seed))
+                }
             };
+            // A resumed run starts from its own settings; the request changes them.
+            let stored = if resume { stored_config(&out)? } else { None };
+            let cfg = request.resolve(stored.as_ref())?;
             sa_experiments::train::train(cfg, &out, resume)
         }
         Command::Eval {

@@ -182,23 +182,24 @@ pub fn truncate_after(dir: &Path, global_step: u64) -> std::io::Result<()> {
             Err(e) => Err(named(path, "read", e)),
         }
     };
-    let csv = dir.join("metrics.csv");
-    if let Some(text) = read(&csv)? {
-        let mut out = format!("{CSV_HEADER}\n");
-        for l in whole_lines(&text, |l| csv_step(l).is_some_and(|s| s <= global_step)) {
+    // Each file: its header (if any), then the whole lines its step reader accepts.
+    let files: [(&str, &str, fn(&str) -> Option<u64>); 2] = [
+        ("metrics.csv", CSV_HEADER, csv_step),
+        ("metrics.jsonl", "", jsonl_step),
+    ];
+    for (name, header, step_of) in files {
+        let path = dir.join(name);
+        let Some(text) = read(&path)? else { continue };
+        let mut out = if header.is_empty() {
+            String::new()
+        } else {
+            format!("{header}\n")
+        };
+        for l in whole_lines(&text, |l| step_of(l).is_some_and(|s| s <= global_step)) {
             out.push_str(l);
             out.push('\n');
         }
-        crate::checkpoint::write_atomic(&csv, out.as_bytes())?;
-    }
-    let jsonl = dir.join("metrics.jsonl");
-    if let Some(text) = read(&jsonl)? {
-        let mut out = String::new();
-        for l in whole_lines(&text, |l| jsonl_step(l).is_some_and(|s| s <= global_step)) {
-            out.push_str(l);
-            out.push('\n');
-        }
-        crate::checkpoint::write_atomic(&jsonl, out.as_bytes())?;
+        crate::checkpoint::write_atomic(&path, out.as_bytes())?;
     }
     if let Some(events) = tb::existing(dir) {
         let bytes = std::fs::read(&events).map_err(|e| named(&events, "read", e))?;
