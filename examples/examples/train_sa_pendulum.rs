@@ -5,8 +5,8 @@
 
 use burn::tensor::Device;
 use sa_core::rng::seeded;
-use sa_core::{ObsNormalizer, VecEnv};
-use skill_action::ppo::{Agent, Outcome, PpoConfig};
+use sa_core::{VecEnv, VecNormalize};
+use skill_action::ppo::{PpoConfig, Trainer};
 use skill_action::{SaAgent, SaConfig};
 
 fn main() {
@@ -20,39 +20,23 @@ fn main() {
     let envs = (0..ppo.num_envs)
         .map(|_| sa_envs::make("Pendulum-v1").expect("registered env"))
         .collect();
-    let mut venv = VecEnv::new(envs);
-    let (obs_dim, space) = (venv.obs_dim(), venv.action_space().clone());
-    let mut rng = seeded(1, 0);
-    let mut agent = SaAgent::new(
+    let envs = VecNormalize::new(VecEnv::new(envs));
+    let (obs_dim, space) = (envs.obs_dim(), envs.action_space().clone());
+    let agent = SaAgent::new(
         obs_dim,
         space,
         SaConfig::default(),
         ppo,
-        &mut rng,
+        &mut seeded(1, 3),
         &Device::flex(),
     );
-    let mut norm = ObsNormalizer::new(obs_dim);
-    let mut obs = norm.observe(venv.reset(Some(1)));
+    // The same loop `sa train` runs: rollout, normalised observations, update.
+    let mut trainer = Trainer::new(agent, envs, 1);
     for iteration in 1..=40 {
         let mut returns = Vec::new();
-        while !agent.rollout_full() {
-            let actions = agent.act(&obs, &mut rng);
-            let step = venv.step(&actions).expect("valid actions");
-            let final_obs: Vec<_> = step
-                .final_obs
-                .iter()
-                .map(|f| f.as_ref().map(|o| norm.normalize(o)))
-                .collect();
-            obs = norm.observe(&step.obs);
-            agent.record(&Outcome {
-                rewards: &step.rewards,
-                terminated: &step.terminated,
-                truncated: &step.truncated,
-                final_obs: &final_obs,
-            });
-            returns.extend(step.episodes.iter().map(|e| e.ret));
-        }
-        let metrics = agent.update(&obs, &mut rng).expect("finite loss");
+        let metrics = trainer
+            .iteration(|_step, episodes| returns.extend(episodes.iter().map(|e| e.ret)))
+            .expect("finite loss");
         let usage: Vec<String> = metrics
             .iter()
             .filter(|(k, _)| k.starts_with("skill/usage_"))

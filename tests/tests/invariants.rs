@@ -41,15 +41,66 @@ fn envs_does_not_depend_on_burn() {
     );
 }
 
-#[test]
-fn xtask_depends_on_no_workspace_crate_and_not_on_burn() {
-    let x = manifest("xtask/Cargo.toml");
-    for (name, _) in deps(&x) {
-        assert!(
-            !name.starts_with("burn") && !name.starts_with("sa-") && name != "skill-action",
-            "xtask depends on {name}"
-        );
+/// The workspace crates' manifests by package name (from `[workspace.dependencies]` paths).
+fn workspace_crate(name: &str) -> Option<toml::Table> {
+    let root = manifest("Cargo.toml");
+    let path = root["workspace"]["dependencies"]
+        .get(name)?
+        .get("path")?
+        .as_str()?;
+    Some(manifest(&format!("{path}/Cargo.toml")))
+}
+
+/// Every dependency `rel` pulls in by default: its non-optional dependencies and, through the
+/// workspace crates among them, theirs (features turned on across crates are checked where
+/// they matter, e.g. sa-core's `tensor` above).
+fn default_dependency_closure(rel: &str) -> Vec<String> {
+    let mut seen: Vec<String> = Vec::new();
+    let mut todo = vec![manifest(rel)];
+    while let Some(m) = todo.pop() {
+        for (name, spec) in deps(&m) {
+            let optional = spec.get("optional").and_then(|o| o.as_bool()) == Some(true);
+            if optional || seen.contains(&name) {
+                continue;
+            }
+            if let Some(inner) = workspace_crate(&name) {
+                todo.push(inner);
+            }
+            seen.push(name);
+        }
     }
+    seen
+}
+
+/// The goal is a fast build of the tools and the report: none of them compiles burn.
+#[test]
+fn sa_run_sa_report_and_xtask_do_not_depend_on_burn() {
+    for rel in [
+        "crates/run/Cargo.toml",
+        "crates/report/Cargo.toml",
+        "xtask/Cargo.toml",
+    ] {
+        let all = default_dependency_closure(rel);
+        for name in &all {
+            assert!(!name.starts_with("burn"), "{rel} pulls in {name}");
+        }
+        // Only the burn-free workspace crates.
+        for name in all.iter().filter(|n| workspace_crate(n).is_some()) {
+            assert!(
+                name == "sa-run" || name == "sa-report",
+                "{rel} depends on the workspace crate {name}"
+            );
+        }
+    }
+    // sa-run is the contract: no workspace crate below it.
+    assert!(
+        default_dependency_closure("crates/run/Cargo.toml")
+            .iter()
+            .all(|n| workspace_crate(n).is_none())
+    );
+    // sa-envs' closure (sa-core without `tensor`, sa-run) has no burn either.
+    let envs = default_dependency_closure("crates/envs/Cargo.toml");
+    assert!(envs.iter().all(|n| !n.starts_with("burn")), "{envs:?}");
 }
 
 #[test]

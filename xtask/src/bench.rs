@@ -12,21 +12,21 @@ use std::fs::{self, File};
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::time::{Instant, SystemTime, UNIX_EPOCH};
+use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::Serialize;
 
 use crate::env_speed::{EnvSpeed, env_speeds, render_env_speed};
-use crate::fsutil::{tail, write_atomic};
+use crate::fsutil::tail;
+pub use crate::machine::{Machine, machine};
 use crate::runs::{self, MetricRow};
-use crate::{absolute, check_names, mujoco_speed, presets, sa_bin};
+use crate::{absolute, check_algos, check_names, mujoco_speed, presets, sa_bin};
+use sa_run::write_atomic;
 
 /// Metric names read from `metrics.csv` (one row per PPO iteration).
-const ROLLOUT_SECONDS: &str = "perf/rollout_seconds";
-const UPDATE_SECONDS: &str = "perf/update_seconds";
-const SPS: &str = "charts/SPS";
+use sa_run::metrics::{ROLLOUT_SECONDS, SPS, UPDATE_SECONDS};
 /// The seed of every benchmark run.
 const SEED: u64 = 1;
 /// Lines of a failed run's log shown in the error.
@@ -44,7 +44,7 @@ pub struct BenchArgs {
     #[arg(long, value_name = "ENV", default_value = "Pendulum-v1")]
     env: String,
     /// Environment steps per run, e.g. 20480 or 1e5.
-    #[arg(long, value_name = "N", default_value = "20480", value_parser = presets::parse_steps)]
+    #[arg(long, value_name = "N", default_value = "20480", value_parser = sa_run::parse_steps)]
     steps: u64,
     /// Runs per (algorithm, backend); repeats are interleaved.
     #[arg(long, value_name = "N", default_value_t = 1)]
@@ -55,6 +55,10 @@ pub struct BenchArgs {
     /// Use this training binary instead of building `sa` with cargo.
     #[arg(long, value_name = "PATH")]
     sa_bin: Option<PathBuf>,
+    /// Also time this other `sa` binary (e.g. built from an older commit), interleaved run by
+    /// run with the current one: before/after numbers from one invocation (`build` column).
+    #[arg(long, value_name = "PATH")]
+    baseline_bin: Option<PathBuf>,
     /// Random-action steps per env for the env-speed table (`sa env-speed`); 0 skips it.
     #[arg(long, value_name = "N", default_value = "20000", value_parser = crate::env_speed::parse_steps_or_zero)]
     env_speed_steps: u64,
@@ -148,6 +152,8 @@ pub fn read_perf(metrics_csv: &Path) -> Result<Perf> {
 pub struct RunResult {
     pub algo: String,
     pub backend: String,
+    /// `current`, or `baseline` for `--baseline-bin`.
+    pub build: String,
     pub repeat: u32,
     pub run_dir: String,
     /// Wall time of the `sa train` process, start to exit.
@@ -162,6 +168,7 @@ pub struct RunResult {
 pub struct Row {
     pub algo: String,
     pub backend: String,
+    pub build: String,
     pub runs: usize,
     pub env_steps: f64,
     pub wall_s: f64,
@@ -183,11 +190,11 @@ fn ratio(num: f64, den: f64) -> Option<f64> {
     (den > 0.0 && num.is_finite() && den.is_finite()).then(|| num / den)
 }
 
-/// Aggregates the runs of one (algorithm, backend); `None` when there are none.
-pub fn aggregate(algo: &str, backend: &str, results: &[RunResult]) -> Option<Row> {
+/// Aggregates the runs of one (algorithm, backend, build); `None` when there are none.
+pub fn aggregate(algo: &str, backend: &str, build: &str, results: &[RunResult]) -> Option<Row> {
     let mine: Vec<&RunResult> = results
         .iter()
-        .filter(|r| r.algo == algo && r.backend == backend)
+        .filter(|r| r.algo == algo && r.backend == backend && r.build == build)
         .collect();
     if mine.is_empty() {
         return None;
@@ -202,6 +209,7 @@ pub fn aggregate(algo: &str, backend: &str, results: &[RunResult]) -> Option<Row
     Some(Row {
         algo: algo.to_owned(),
         backend: backend.to_owned(),
+        build: build.to_owned(),
         runs: mine.len(),
         env_steps: steps / n,
         wall_s: wall / n,
@@ -216,14 +224,6 @@ pub fn aggregate(algo: &str, backend: &str, results: &[RunResult]) -> Option<Row
 }
 
 /// The machine and toolchain the numbers were measured on.
-#[derive(Debug, Clone, Serialize)]
-pub struct Machine {
-    pub cpu: String,
-    pub logical_cpus: usize,
-    pub rustc: String,
-    pub date_utc: String,
-}
-
 #[derive(Serialize)]
 struct BenchJson<'a> {
     machine: &'a Machine,
@@ -242,7 +242,7 @@ struct BenchJson<'a> {
 pub fn run(args: BenchArgs) -> Result<()> {
     let algos = presets::parse_list(&args.algos);
     let backends = presets::parse_list(&args.backends);
-    check_names("algorithm", &algos)?;
+    check_algos(&algos)?;
     check_names("backend", &backends)?;
     for (kind, list) in [("--algos", &algos), ("--backends", &backends)] {
         if let Some((i, dup)) = list
@@ -269,6 +269,14 @@ pub fn run(args: BenchArgs) -> Result<()> {
         Some(path) => absolute(path)?,
         None => sa_bin::build(if args.mujoco { &["mujoco"] } else { &[] })?,
     };
+    let mut builds = vec![("current", sa.clone())];
+    if let Some(path) = &args.baseline_bin {
+        let path = absolute(path)?;
+        if !path.is_file() {
+            bail!("--baseline-bin {}: no such file", path.display());
+        }
+        builds.push(("baseline", path));
+    }
     let machine = machine();
     let command = command_line(&args);
     let speeds = if args.env_speed_steps > 0 {
@@ -304,7 +312,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         eprintln!("wrote {}", out.join("env-speed.md").display());
         return Ok(());
     }
-    let total = algos.len() * backends.len() * args.repeats as usize;
+    let total = algos.len() * backends.len() * builds.len() * args.repeats as usize;
     eprintln!(
         "bench: {total} runs of {} steps on {}, one at a time, RAYON_NUM_THREADS=1, output in {}",
         args.steps,
@@ -315,15 +323,19 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let mut results = Vec::new();
     for repeat in 1..=args.repeats {
         for algo in &algos {
-            for backend in &backends {
+            for (backend, (build, bin)) in backends
+                .iter()
+                .flat_map(|b| builds.iter().map(move |build| (b, build)))
+            {
                 let done = results.len();
+                let suffix = if *build == "current" { "" } else { "-baseline" };
                 let name = format!(
-                    "{}-{}-r{repeat}",
+                    "{}-{}{suffix}-r{repeat}",
                     runs::file_safe(algo),
                     runs::file_safe(backend)
                 );
                 eprintln!("[{}/{total}] {name} ...", done + 1);
-                let result = run_one(&sa, &out, &name, algo, backend, repeat, &args)?;
+                let result = run_one(bin, &out, &name, (algo, backend, build), repeat, &args)?;
                 let p = &result.perf;
                 eprintln!(
                     "[{}/{total}] {name}: {} env steps in {:.1} s wall ({:.0} env-steps/s), rollout {:.1} s, update {:.1} s",
@@ -342,7 +354,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
     let rows: Vec<Row> = algos
         .iter()
         .flat_map(|a| backends.iter().map(move |b| (a, b)))
-        .filter_map(|(a, b)| aggregate(a, b, &results))
+        .flat_map(|(a, b)| builds.iter().map(move |(build, _)| (a, b, *build)))
+        .filter_map(|(a, b, build)| aggregate(a, b, build, &results))
         .collect();
     let run_command = format!(
         "RAYON_NUM_THREADS=1 sa train --algo A --env {} --steps {} --seed {SEED} --backend B --out {}/A-B-rK",
@@ -350,7 +363,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         args.steps,
         shell_quote(&out.display().to_string())
     );
-    let sa_desc = match &args.sa_bin {
+    let mut sa_desc = match &args.sa_bin {
         Some(_) => format!("`{}` (given by --sa-bin)", sa.display()),
         None => format!(
             "built by `cargo build -p sa-experiments --bin sa{}` (the optimised dev profile)",
@@ -361,6 +374,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
             }
         ),
     };
+    if let Some((_, path)) = builds.get(1) {
+        sa_desc.push_str(&format!(
+            "; build `baseline`: `{}` (given by --baseline-bin), run right after the current build's run of each (algorithm, backend)",
+            path.display()
+        ));
+    }
     let mut markdown = render_markdown(&machine, &command, &run_command, &sa_desc, &rows, &results);
     if !speed_md.is_empty() {
         markdown.push('\n');
@@ -397,8 +416,7 @@ fn run_one(
     sa: &Path,
     out: &Path,
     name: &str,
-    algo: &str,
-    backend: &str,
+    (algo, backend, build): (&str, &str, &str),
     repeat: u32,
     args: &BenchArgs,
 ) -> Result<RunResult> {
@@ -441,16 +459,17 @@ fn run_one(
             tail(&log, LOG_TAIL_LINES)
         );
     }
-    if !runs::is_finished(&run_dir) {
+    if !sa_run::is_finished(&run_dir) {
         bail!(
             "`sa train` for {name} exited successfully but {} does not say \"state\": \"finished\"",
-            runs::status_path(&run_dir).display()
+            sa_run::RunPaths::new(&run_dir).status().display()
         );
     }
-    let perf = read_perf(&runs::metrics_path(&run_dir))?;
+    let perf = read_perf(&sa_run::RunPaths::new(&run_dir).metrics_csv())?;
     Ok(RunResult {
         algo: algo.to_owned(),
         backend: backend.to_owned(),
+        build: build.to_owned(),
         repeat,
         run_dir: run_dir.display().to_string(),
         wall_s,
@@ -465,17 +484,18 @@ fn fmt_opt(value: Option<f64>, decimals: usize) -> String {
 /// The table header; `runs` names the third column.
 fn table_header(runs: &str) -> String {
     format!(
-        "| algo | backend | {runs} | env steps | wall s | env-steps/s (wall) | SPS (last charts/SPS) | rollout s | update s | update % | rollout env-steps/s | update ms/iter |\n\
-         |---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
+        "| algo | backend | build | {runs} | env steps | wall s | env-steps/s (wall) | SPS (last charts/SPS) | rollout s | update s | update % | rollout env-steps/s | update ms/iter |\n\
+         |---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n"
     )
 }
 
 /// A table line; `runs` is the third cell (the run count, or the repeat).
 fn table_line(row: &Row, runs: &str) -> String {
     format!(
-        "| {} | {} | {runs} | {:.0} | {:.2} | {} | {:.0} | {:.2} | {:.2} | {} | {} | {} |\n",
+        "| {} | {} | {} | {runs} | {:.0} | {:.2} | {} | {:.0} | {:.2} | {:.2} | {} | {} | {} |\n",
         row.algo,
         row.backend,
+        row.build,
         row.env_steps,
         row.wall_s,
         fmt_opt(row.wall_env_steps_per_s, 0),
@@ -518,65 +538,12 @@ pub fn render_markdown(
         md.push_str("\nSeconds and steps are means over the runs; rates and shares are ratios of sums.\n\n### Individual runs\n\n");
         md.push_str(&table_header("repeat"));
         for r in results {
-            if let Some(row) = aggregate(&r.algo, &r.backend, std::slice::from_ref(r)) {
+            if let Some(row) = aggregate(&r.algo, &r.backend, &r.build, std::slice::from_ref(r)) {
                 md.push_str(&table_line(&row, &format!("r{}", r.repeat)));
             }
         }
     }
     md
-}
-
-fn machine() -> Machine {
-    let cpu = fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|text| {
-            text.lines()
-                .filter_map(|l| l.split_once(':'))
-                .find(|(k, _)| k.trim() == "model name")
-                .map(|(_, v)| v.trim().to_owned())
-        })
-        .unwrap_or_else(|| "unknown CPU".to_owned());
-    let logical_cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let rustc = std::env::var_os("RUSTC").unwrap_or_else(|| "rustc".into());
-    let rustc = Command::new(&rustc)
-        .arg("-V")
-        .current_dir(sa_bin::workspace_root())
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_owned())
-        .unwrap_or_else(|| "unknown (`rustc -V` failed)".to_owned());
-    let secs = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    Machine {
-        cpu,
-        logical_cpus,
-        rustc,
-        date_utc: utc_timestamp(secs),
-    }
-}
-
-/// `YYYY-MM-DDTHH:MM:SSZ` for seconds since the Unix epoch.
-pub fn utc_timestamp(secs: u64) -> String {
-    let days = (secs / 86_400) as i64;
-    let rem = secs % 86_400;
-    // Howard Hinnant's civil_from_days.
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!(
-        "{year:04}-{month:02}-{day:02}T{:02}:{:02}:{:02}Z",
-        rem / 3600,
-        rem % 3600 / 60,
-        rem % 60
-    )
 }
 
 fn shell_quote(arg: &str) -> String {
@@ -617,6 +584,10 @@ fn command_line(args: &BenchArgs) -> String {
             "--sa-bin {}",
             shell_quote(&bin.display().to_string())
         ));
+    }
+    if let Some(bin) = &args.baseline_bin {
+        let bin = shell_quote(&bin.display().to_string());
+        parts.push(format!("--baseline-bin {bin}"));
     }
     parts.join(" ")
 }

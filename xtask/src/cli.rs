@@ -5,7 +5,8 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 use crate::presets::Suite;
-use crate::{bench, mujoco_setup, presets, reference, slurm, slurm_local};
+use crate::{bench, mujoco_setup, slurm, slurm_local};
+use sa_report::reference;
 
 #[derive(Parser)]
 #[command(
@@ -35,7 +36,7 @@ pub(crate) enum Cmd {
     /// The skill analysis of an SA checkpoint: skill timelines, W_S heatmap, perturbation
     /// analysis (and durations over training when the run's metrics.csv is beside it).
     Analyze(AnalyzeArgs),
-    /// Regenerate xtask/paper_1m.csv (the paper's numbers at 1M steps) from a reference CSV.
+    /// Regenerate crates/report/data/paper_1m.csv (the paper's numbers at 1M steps) from a reference CSV.
     PaperTable(PaperTableArgs),
 }
 
@@ -59,13 +60,13 @@ pub(crate) struct AnalyzeArgs {
 pub(crate) struct PaperTableArgs {
     /// The SA authors' curves (columns env, algorithm, variant, run, step, return_last20_mean,
     /// episodes; plain or gzip-compressed), or `paper` for the shipped
-    /// xtask/data/reference/sa_paper_mujoco_curves.csv.gz.
+    /// crates/report/data/reference/sa_paper_mujoco_curves.csv.gz.
     #[arg(long, value_name = "FILE.csv[.gz]|paper", default_value = reference::SHIPPED_WORD)]
     pub(crate) reference: PathBuf,
     /// The step of the table.
-    #[arg(long, default_value = "1e6", value_parser = presets::parse_steps)]
+    #[arg(long, default_value = "1e6", value_parser = sa_run::parse_steps)]
     pub(crate) step: u64,
-    /// Output [default: xtask/paper_1m.csv].
+    /// Output [default: crates/report/data/paper_1m.csv].
     #[arg(long, value_name = "FILE.csv")]
     pub(crate) out: Option<PathBuf>,
 }
@@ -89,7 +90,7 @@ pub(crate) struct ReproduceArgs {
     #[arg(long, value_name = "N")]
     pub(crate) seeds: Option<u64>,
     /// Environment steps per run, e.g. 20480 or 2e6 (overrides the preset).
-    #[arg(long, value_name = "N", value_parser = presets::parse_steps)]
+    #[arg(long, value_name = "N", value_parser = sa_run::parse_steps)]
     pub(crate) steps: Option<u64>,
     /// Runs in parallel [default: number of cores].
     #[arg(long, value_name = "N")]
@@ -102,7 +103,7 @@ pub(crate) struct ReproduceArgs {
     pub(crate) sa_bin: Option<PathBuf>,
     /// Published curves to draw dashed beside ours, from a CSV (plain or gzip-compressed) with
     /// the columns env, algorithm, variant, run, step, return_last20_mean, episodes; `paper`: the
-    /// SA authors' curves shipped in xtask/data/reference/.
+    /// SA authors' curves shipped in crates/report/data/reference/.
     #[arg(long, value_name = "FILE.csv[.gz]|paper")]
     pub(crate) reference: Option<PathBuf>,
     /// Skip the skill analysis of one SA run per env.
@@ -143,7 +144,7 @@ pub(crate) struct PlotArgs {
     #[arg(long, value_name = "DIR")]
     pub(crate) out: PathBuf,
     /// Steps per run, for the grid spacing [default: the last logged step].
-    #[arg(long, value_name = "N", value_parser = presets::parse_steps)]
+    #[arg(long, value_name = "N", value_parser = sa_run::parse_steps)]
     pub(crate) steps: Option<u64>,
     /// Published curves to draw dashed beside ours (see reproduce-paper --reference; `paper`:
     /// the shipped ones).

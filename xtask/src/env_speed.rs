@@ -79,6 +79,6 @@ pub fn parse_steps_or_zero(s: &str) -> Result<u64> {
     if s.trim() == "0" {
         Ok(0)
     } else {
-        crate::presets::parse_steps(s)
+        Ok(sa_run::parse_steps(s)?)
     }
 }

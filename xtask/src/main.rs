@@ -7,29 +7,28 @@
 //! - `cargo xtask analyze --checkpoint PATH --out DIR`: the skill analysis of
 //!   an SA checkpoint (paper §4.2-4.3): figures and `analysis.md`.
 //! - `cargo xtask paper-table [--reference FILE.csv[.gz]]`: regenerate
-//!   `xtask/paper_1m.csv`, the paper's numbers at 1M steps (by default from the
-//!   authors' curves shipped in `xtask/data/reference/`).
+//!   `crates/report/data/paper_1m.csv`, the paper's numbers at 1M steps (by default from the
+//!   authors' curves shipped in `crates/report/data/reference/`).
 //! - `cargo xtask bench`: env-steps per second of whole training runs, one
 //!   thread each, per algorithm and backend (results/bench/bench.md).
+//!
+//! The statistics, the report and the figures are `sa-report`'s; the run-directory contract is
+//! `sa-run`'s. xtask talks to `sa` through its command line and run directories.
 
 mod bench;
 mod cli;
 mod env_speed;
 mod fsutil;
 mod grid;
+mod machine;
 mod mujoco_setup;
 mod mujoco_speed;
-mod plot;
 mod presets;
 mod progress;
-mod reference;
-mod report;
 mod runs;
 mod sa_bin;
-mod skills;
 mod slurm;
 mod slurm_local;
-mod stats;
 
 use std::collections::BTreeSet;
 use std::fs;
@@ -37,12 +36,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Parser;
+use sa_report::reference::{self, Reference, Shipped};
+use sa_report::report::{self, Request, Settings, SkillSection, Timing};
+use sa_report::runs::RunSpec;
+use sa_report::skills;
+use sa_run::{Algo, RunPaths, write_atomic};
 
 use crate::cli::{AnalyzeArgs, Cli, Cmd, Executor, PaperTableArgs, PlotArgs, ReproduceArgs};
-
-use crate::reference::{PaperNumber, Reference, Shipped};
-use crate::report::{Request, Settings, SkillSection, Timing};
-use crate::runs::{RunSpec, file_safe};
 
 fn main() {
     let cli = Cli::parse();
@@ -69,6 +69,15 @@ fn main() {
 
 fn absolute(path: &Path) -> Result<PathBuf> {
     std::path::absolute(path).with_context(|| format!("invalid path {}", path.display()))
+}
+
+/// Every name must be an algorithm ([`Algo`]), and a valid part of a run directory's name.
+fn check_algos(names: &[String]) -> Result<()> {
+    check_names("algorithm", names)?;
+    for name in names {
+        name.parse::<Algo>()?;
+    }
+    Ok(())
 }
 
 fn check_names(kind: &str, names: &[String]) -> Result<()> {
@@ -99,7 +108,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     let jobs = args
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
-    check_names("algorithm", &algos)?;
+    check_algos(&algos)?;
     check_names("environment", &envs)?;
     if seeds == 0 {
         bail!("--seeds must be at least 1");
@@ -116,7 +125,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         )),
     };
     let reference = load_reference(args.reference.as_deref())?;
-    let (paper, paper_source) = paper_numbers(reference.as_ref())?;
+    let (paper, paper_source) = reference::paper_numbers(reference.as_ref())?;
     fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
 
     let specs: Vec<RunSpec> = envs
@@ -144,8 +153,8 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     }
     let sa = match &args.sa_bin {
         Some(path) => absolute(path)?,
-        // Gymnasium's MuJoCo envs (`*-v5`) need `sa` built with the `mujoco` feature.
-        None if envs.iter().any(|e| e.ends_with("-v5")) => sa_bin::build(&["mujoco"])?,
+        // Gymnasium's MuJoCo envs need `sa` built with the `mujoco` feature.
+        None if envs.iter().any(|e| sa_run::envs::needs_mujoco(e)) => sa_bin::build(&["mujoco"])?,
         None => sa_bin::build(&[])?,
     };
     eprintln!(
@@ -234,124 +243,29 @@ fn plot_existing(args: PlotArgs) -> Result<()> {
     let out = absolute(&args.out)?;
     // A bad reference file is refused before anything is read or drawn.
     let reference = load_reference(args.reference.as_deref())?;
-    let (paper, paper_source) = paper_numbers(reference.as_ref())?;
-    let entries = fs::read_dir(&runs_dir)
-        .with_context(|| format!("cannot read the runs directory {}", runs_dir.display()))?;
-    let mut specs = Vec::new();
-    for entry in entries {
-        let entry = entry.with_context(|| format!("cannot read {}", runs_dir.display()))?;
-        let path = entry.path();
-        if !path.is_dir() {
-            continue;
-        }
-        let Some(dir_name) = path.file_name().and_then(|n| n.to_str()) else {
-            continue;
-        };
-        let Some(parsed) = RunSpec::parse_name(dir_name) else {
-            continue;
-        };
-        // The config has the env id as given (`rapier/HalfCheetah-v0`, not `rapier-...`).
-        let spec = runs::spec_from_config(&path)
-            .filter(|s| s.name() == dir_name)
-            .unwrap_or(parsed);
-        if !runs::metrics_path(&path).is_file() {
-            eprintln!("warning: {} has no metrics.csv; skipped", path.display());
-            continue;
-        }
-        if !runs::is_finished(&path) {
-            eprintln!(
-                "note: {} is not finished; plotting what it has logged",
-                path.display()
-            );
-        }
-        specs.push(spec);
-    }
-    if specs.is_empty() {
-        bail!(
-            "no run directories (ALGO__ENV__sSEED with a metrics.csv) in {}",
-            runs_dir.display()
-        );
-    }
-    specs.sort();
-
-    let steps = match args.steps {
-        Some(s) => s,
-        None => specs
-            .iter()
-            .filter_map(|s| runs::max_global_step(&runs::metrics_path(&runs_dir.join(s.name()))))
-            .max()
-            .unwrap_or(0)
-            .max(1),
-    };
-    let uniq = |f: fn(&RunSpec) -> String| -> Vec<String> {
-        let mut v: Vec<String> = Vec::new();
-        for s in &specs {
-            let x = f(s);
-            if !v.contains(&x) {
-                v.push(x);
-            }
-        }
-        v
-    };
-    let seeds: BTreeSet<u64> = specs.iter().map(|s| s.seed).collect();
-    let mut algos = uniq(|s| s.algo.clone());
-    algos.sort_by_key(|a| report::algo_rank(a));
-    let settings = Settings {
-        scale: "plot (existing runs)".into(),
-        suite: None,
-        algos,
-        envs: uniq(|s| s.env.clone()),
-        seeds: seeds.into_iter().collect(),
-        steps,
-        jobs: None,
-        runs_dir: runs_dir.display().to_string(),
-        sets: Vec::new(),
-    };
-    fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    let summary = report::write_report(&Request {
-        settings: &settings,
-        runs_dir: &runs_dir,
-        runs: &specs,
-        failed: &[],
-        // The grid's own record, when the runs directory is a reproduce-paper output's.
-        timing: runs_dir
-            .parent()
-            .and_then(grid::read_timing)
-            .map(|t| Timing {
-                wall_time_s: t.wall_time_s,
-                env_steps: t.env_steps,
-                invocations: t.invocations,
-            }),
-        out_dir: &out,
-        reference: reference.as_ref(),
-        paper: &paper,
-        paper_source,
-        skills: &existing_skills(&runs_dir, &specs, &out),
-    })?;
+    // The grid's own record, when the runs directory is a reproduce-paper output's.
+    let timing = runs_dir
+        .parent()
+        .and_then(grid::read_timing)
+        .map(|t| Timing {
+            wall_time_s: t.wall_time_s,
+            env_steps: t.env_steps,
+            invocations: t.invocations,
+        });
+    let summary = report::report_existing(&runs_dir, &out, args.steps, reference.as_ref(), timing)?;
     print_summary(&summary, &out);
     Ok(())
 }
 
 /// The `--reference` curves of `reproduce-paper` and `plot` (MuJoCo ones for `paper`), if given.
 fn load_reference(arg: Option<&Path>) -> Result<Option<Reference>> {
-    arg.map(|a| Reference::load(&reference::resolve(a, Shipped::Mujoco)?))
-        .transpose()
+    arg.map(|a| reference_file(a, Shipped::Mujoco)).transpose()
 }
 
-/// The paper's numbers at 1M: from `reference` when given, else the embedded table.
-fn paper_numbers(reference: Option<&Reference>) -> Result<(Vec<PaperNumber>, String)> {
-    Ok(match reference {
-        Some(r) => (
-            reference::paper_table(r, 1e6),
-            format!("computed from `{}` at 1M steps", r.source),
-        ),
-        None => (
-            reference::embedded_paper_table()?,
-            "`xtask/paper_1m.csv`, computed from the authors' logs \
-             (`xtask/data/reference/sa_paper_mujoco_curves.csv.gz`) by `cargo xtask paper-table`"
-                .to_owned(),
-        ),
-    })
+/// Reads a `--reference` argument, named in the report relative to the workspace.
+fn reference_file(arg: &Path, kind: Shipped) -> Result<Reference> {
+    let root = sa_bin::workspace_root();
+    Reference::load_in(&reference::resolve(arg, kind, &root)?, &root)
 }
 
 /// The skill analysis of one SA run per env (the lowest seed that finished), into
@@ -362,24 +276,17 @@ fn analyse_sa_runs(
     finished: &[RunSpec],
     out: &Path,
 ) -> Vec<SkillSection> {
-    let mut chosen: Vec<&RunSpec> = Vec::new();
-    for run in finished.iter().filter(|r| r.algo == "sa") {
-        match chosen.iter_mut().find(|c| c.env == run.env) {
-            Some(c) if run.seed < c.seed => *c = run,
-            Some(_) => {}
-            None => chosen.push(run),
-        }
-    }
+    let chosen = skills::runs_to_analyse(finished);
     let mut sections = Vec::new();
     for run in chosen {
-        let run_dir = runs_dir.join(run.name());
-        let rel = format!("skills/{}", file_safe(&run.env));
+        let run_dir = RunPaths::new(runs_dir.join(run.name()));
+        let rel = skills::analysis_dir(&run.env);
         let dir = out.join(&rel);
         eprintln!("skill analysis of {} into {}", run.name(), dir.display());
-        let result = skills::run_sa_analyze(sa, &run_dir.join("checkpoints/latest.ckpt"), &dir, 4)
-            .and_then(|()| draw_analysis(&dir, Some(&runs::metrics_path(&run_dir))));
+        let result = sa_bin::run_sa_analyze(sa, &run_dir.latest(), &dir, 4)
+            .and_then(|()| skills::draw_analysis(&dir, Some(&run_dir.metrics_csv())));
         match result {
-            Ok(drawn) => sections.push(section(run, &rel, drawn)),
+            Ok(drawn) => sections.push(skills::section(run, &rel, drawn)),
             Err(e) => eprintln!(
                 "warning: the skill analysis of {} failed: {e:#}",
                 run.name()
@@ -387,71 +294,6 @@ fn analyse_sa_runs(
         }
     }
     sections
-}
-
-/// For `plot`: the analyses already under `OUT/skills/<env>/` (from an earlier reproduce-paper).
-fn existing_skills(runs_dir: &Path, specs: &[RunSpec], out: &Path) -> Vec<SkillSection> {
-    let mut sections = Vec::new();
-    let mut seen = BTreeSet::new();
-    for run in specs.iter().filter(|r| r.algo == "sa") {
-        let rel = format!("skills/{}", file_safe(&run.env));
-        let dir = out.join(&rel);
-        if !seen.insert(rel.clone()) || !dir.join("skills.json").is_file() {
-            continue;
-        }
-        let metrics = runs::metrics_path(&runs_dir.join(run.name()));
-        match draw_analysis(&dir, metrics.is_file().then_some(metrics.as_path())) {
-            Ok(drawn) => sections.push(section(run, &rel, drawn)),
-            Err(e) => eprintln!("warning: cannot redraw {}: {e:#}", dir.display()),
-        }
-    }
-    sections
-}
-
-/// The report shows the durations, timelines, W_S and the perturbation figure of the most
-/// used skill; `analysis.md` beside them has every figure.
-fn section(run: &RunSpec, rel: &str, drawn: skills::Drawn) -> SkillSection {
-    let mut notes = drawn.notes;
-    notes.push(format!(
-        "every figure, the perturbation of each skill included: [`{rel}/analysis.md`]({rel}/analysis.md)"
-    ));
-    SkillSection {
-        env: run.env.clone(),
-        run: run.name(),
-        figures: drawn
-            .figures
-            .into_iter()
-            .filter(|(_, file)| {
-                !file.starts_with("perturbation_") || Some(file) == drawn.main_perturbation.as_ref()
-            })
-            .map(|(caption, file)| (caption, format!("{rel}/{file}")))
-            .collect(),
-        notes,
-    }
-}
-
-/// Draws the figures of `dir/skills.json` and writes `dir/analysis.md`.
-fn draw_analysis(dir: &Path, metrics: Option<&Path>) -> Result<skills::Drawn> {
-    let data = skills::load(&dir.join("skills.json"))?;
-    let drawn = skills::draw_all(&data, metrics, dir)?;
-    let mut md = format!(
-        "# Skill analysis: {} at step {}
-
-",
-        data.env, data.global_step
-    );
-    for note in &drawn.notes {
-        md.push_str(&format!(
-            "- {note}
-"
-        ));
-    }
-    md.push('\n');
-    for (caption, file) in &drawn.figures {
-        md.push_str(&format!("![{caption}]({file})\n\n*{caption}*\n\n"));
-    }
-    fsutil::write_atomic(&dir.join("analysis.md"), md.as_bytes())?;
-    Ok(drawn)
 }
 
 fn analyze(args: AnalyzeArgs) -> Result<()> {
@@ -464,14 +306,12 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
         Some(path) => absolute(path)?,
         None => sa_bin::build(&sa_features_for_checkpoint(&checkpoint))?,
     };
-    skills::run_sa_analyze(&sa, &checkpoint, &out, args.episodes)?;
+    sa_bin::run_sa_analyze(&sa, &checkpoint, &out, args.episodes)?;
     // RUN/checkpoints/latest.ckpt -> RUN/metrics.csv, for the durations over training.
-    let metrics = checkpoint
-        .parent()
-        .and_then(Path::parent)
-        .map(runs::metrics_path)
+    let metrics = sa_run::paths::run_of_checkpoint(&checkpoint)
+        .map(|run| RunPaths::new(run).metrics_csv())
         .filter(|p| p.is_file());
-    let drawn = draw_analysis(&out, metrics.as_deref())?;
+    let drawn = skills::draw_analysis(&out, metrics.as_deref())?;
     for note in &drawn.notes {
         println!("{note}");
     }
@@ -479,33 +319,25 @@ fn analyze(args: AnalyzeArgs) -> Result<()> {
     Ok(())
 }
 
-/// `mujoco` when the checkpoint's run directory holds a `-v5` env's config.
+/// `mujoco` when the checkpoint's run directory holds a MuJoCo env's config.
 fn sa_features_for_checkpoint(checkpoint: &Path) -> Vec<&'static str> {
-    let config = checkpoint
-        .parent()
-        .and_then(Path::parent)
-        .map(|run| run.join("config.toml"));
-    let text = config
-        .and_then(|c| fs::read_to_string(c).ok())
+    let text = sa_run::paths::run_of_checkpoint(checkpoint)
+        .and_then(|run| fs::read_to_string(RunPaths::new(run).config()).ok())
         .unwrap_or_default();
-    if text
-        .lines()
-        .any(|l| l.starts_with("env =") && l.contains("-v5"))
-    {
-        vec!["mujoco"]
-    } else {
-        Vec::new()
+    match sa_run::config::identity(&text) {
+        Some((_, env, _)) if sa_run::envs::needs_mujoco(&env) => vec!["mujoco"],
+        _ => Vec::new(),
     }
 }
 
 fn paper_table(args: PaperTableArgs) -> Result<()> {
-    let reference = Reference::load(&reference::resolve(&args.reference, Shipped::Mujoco)?)?;
+    let reference = reference_file(&args.reference, Shipped::Mujoco)?;
     let table = reference::paper_table(&reference, args.step as f64);
     let out = match &args.out {
         Some(p) => absolute(p)?,
-        None => sa_bin::workspace_root().join("xtask").join("paper_1m.csv"),
+        None => sa_bin::workspace_root().join(reference::PAPER_TABLE),
     };
-    fsutil::write_atomic(&out, reference::table_csv(&table)?.as_bytes())?;
+    write_atomic(&out, reference::table_csv(&table)?.as_bytes())?;
     for p in &table {
         println!(
             "{:<28} {:<8} n={:<3} {:.1} ± {:.1}",

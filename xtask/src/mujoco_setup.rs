@@ -19,7 +19,7 @@ use std::process::Command;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use crate::fsutil::write_atomic;
+use sa_run::write_atomic;
 
 /// The pins (issue 4): `mujoco-rs 7.0.0+mj-3.17.0` checks that the linked library is 3.17.0.
 pub const MUJOCO_VERSION: &str = "3.17.0";

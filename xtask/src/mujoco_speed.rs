@@ -13,19 +13,8 @@ use crate::bench::Machine;
 use crate::env_speed::{EnvSpeed, env_speeds};
 use crate::sa_bin::workspace_root;
 
-/// Gymnasium's ten MuJoCo v5 envs, as registered by `sa-envs` with the `mujoco` feature.
-pub const MUJOCO_ENVS: [&str; 10] = [
-    "HalfCheetah-v5",
-    "Hopper-v5",
-    "Walker2d-v5",
-    "Swimmer-v5",
-    "Reacher-v5",
-    "Ant-v5",
-    "Humanoid-v5",
-    "HumanoidStandup-v5",
-    "InvertedPendulum-v5",
-    "InvertedDoublePendulum-v5",
-];
+/// Gymnasium's ten MuJoCo v5 envs, as `sa-envs` registers them (`sa-run`'s env table).
+pub use sa_run::envs::MUJOCO_IDS as MUJOCO_ENVS;
 
 /// One env's row.
 #[derive(Debug, Clone, Serialize)]

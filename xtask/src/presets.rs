@@ -1,5 +1,5 @@
-//! Experiment presets (`presets.toml`, embedded at compile time) and parsing
-//! of step counts given on the command line.
+//! Experiment presets (`presets.toml`, embedded at compile time) and lists given on the
+//! command line (step counts are `sa_run::parse_steps`).
 
 use std::collections::BTreeMap;
 
@@ -76,24 +76,6 @@ pub fn get(name: &str) -> Result<Preset> {
     }
 }
 
-/// Parses a positive step count: `20480`, `100_000`, `2e6` or `1.5e5`.
-pub fn parse_steps(text: &str) -> Result<u64> {
-    let cleaned: String = text.trim().chars().filter(|&c| c != '_').collect();
-    if let Ok(n) = cleaned.parse::<u64>() {
-        if n == 0 {
-            bail!("the number of steps must be positive, got {text:?}");
-        }
-        return Ok(n);
-    }
-    let value: f64 = cleaned
-        .parse()
-        .with_context(|| format!("{text:?} is not a number of steps (examples: 20480, 2e6)"))?;
-    if !value.is_finite() || value < 1.0 || value.fract() != 0.0 || value > u64::MAX as f64 {
-        bail!("the number of steps must be a positive whole number, got {text:?}");
-    }
-    Ok(value as u64)
-}
-
 /// Parses a comma-separated list, dropping blanks.
 pub fn parse_list(text: &str) -> Vec<String> {
     text.split(',')
@@ -109,7 +91,7 @@ mod tests {
 
     #[test]
     fn builtin_presets() {
-        let all_six = ["sa", "ppo", "dac", "ahp", "ppoc", "oc"];
+        let all_six = sa_run::Algo::ALL.map(sa_run::Algo::name);
         let smoke = get("smoke").unwrap();
         assert_eq!(smoke.algos, all_six);
         assert_eq!(
@@ -126,7 +108,24 @@ mod tests {
         let paper = get("paper").unwrap();
         assert_eq!((paper.seeds, paper.steps), (10, 1_000_000));
         assert_eq!(paper.envs(Suite::Mujoco).len(), 10);
-        assert!(paper.envs(Suite::Mujoco).iter().all(|e| e.ends_with("-v5")));
+        assert!(
+            paper
+                .envs(Suite::Mujoco)
+                .iter()
+                .all(|e| sa_run::envs::needs_mujoco(e))
+        );
+        // Every preset names registered envs (the pendulum preset runs Pendulum-v1 on both).
+        for p in all().unwrap().values() {
+            for env in p.envs(Suite::Rapier).iter().chain(p.envs(Suite::Mujoco)) {
+                assert!(sa_run::envs::family(env).is_some(), "{env}");
+            }
+            assert!(
+                p.envs(Suite::Rapier)
+                    .iter()
+                    .all(|e| !sa_run::envs::needs_mujoco(e))
+            );
+            assert!(p.algos.iter().all(|a| sa_run::Algo::from_name(a).is_some()));
+        }
         assert!(
             paper
                 .envs(Suite::Rapier)
@@ -136,18 +135,6 @@ mod tests {
         let pendulum = get("pendulum").unwrap();
         assert!(pendulum.sets.iter().any(|s| s == "ppo.gamma=0.9"));
         assert!(get("huge-nonexistent").is_err());
-    }
-
-    #[test]
-    fn steps_parsing() {
-        assert_eq!(parse_steps("20480").unwrap(), 20480);
-        assert_eq!(parse_steps("100_000").unwrap(), 100_000);
-        assert_eq!(parse_steps("2e6").unwrap(), 2_000_000);
-        assert_eq!(parse_steps("1.5e5").unwrap(), 150_000);
-        assert!(parse_steps("0").is_err());
-        assert!(parse_steps("-3").is_err());
-        assert!(parse_steps("1.5").is_err());
-        assert!(parse_steps("abc").is_err());
     }
 
     #[test]

@@ -1,4 +1,4 @@
-//! Building the training binary `sa` (package `sa-experiments`).
+//! Building the training binary `sa` (package `sa-experiments`), and running `sa analyze`.
 
 use std::env;
 use std::path::{Path, PathBuf};
@@ -113,6 +113,34 @@ pub fn build(features: &[&str]) -> Result<PathBuf> {
         bail!("cargo succeeded but {} does not exist", bin.display());
     }
     Ok(bin)
+}
+
+/// Runs `sa analyze` on `checkpoint` into `out_dir` (it writes `out_dir/skills.json`).
+pub fn run_sa_analyze(
+    sa_bin: &Path,
+    checkpoint: &Path,
+    out_dir: &Path,
+    episodes: usize,
+) -> Result<()> {
+    let output = Command::new(sa_bin)
+        .arg("analyze")
+        .arg("--checkpoint")
+        .arg(checkpoint)
+        .arg("--out")
+        .arg(out_dir)
+        .args(["--episodes", &episodes.to_string()])
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .with_context(|| format!("cannot start {}", sa_bin.display()))?;
+    if !output.status.success() {
+        bail!(
+            "`sa analyze --checkpoint {}` failed ({}): {}",
+            checkpoint.display(),
+            output.status,
+            String::from_utf8_lossy(&output.stderr).trim()
+        );
+    }
+    Ok(())
 }
 
 #[cfg(test)]

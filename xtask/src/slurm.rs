@@ -18,9 +18,9 @@ use anyhow::{Context, Result, bail};
 use clap::Args;
 use serde::{Deserialize, Serialize};
 
-use crate::fsutil::write_atomic;
 use crate::grid::{self, GridConfig, GridOutcome, GridTiming, Progress, RunState};
-use crate::runs::{self, RunSpec};
+use crate::runs::RunSpec;
+use sa_run::write_atomic;
 
 #[derive(Args, Debug, Clone)]
 pub struct SlurmArgs {
@@ -333,7 +333,9 @@ pub fn run(
             continue;
         }
         let run_dir = runs_dir.join(&e.name);
-        e.global_step = runs::status_step(&run_dir).unwrap_or(e.global_step);
+        e.global_step = sa_run::Status::of_run(&run_dir)
+            .map(|s| s.global_step)
+            .unwrap_or(e.global_step);
         env_steps += e.global_step.saturating_sub(*s0);
         if grid::finished_at(&run_dir, cfg.steps) {
             e.state = RunState::Finished;
@@ -416,7 +418,9 @@ fn follow(
         let mut done = 0;
         for e in entries.iter_mut().filter(|e| e.state == RunState::Running) {
             let run_dir = runs_dir.join(&e.name);
-            e.global_step = runs::status_step(&run_dir).unwrap_or(e.global_step);
+            e.global_step = sa_run::Status::of_run(&run_dir)
+                .map(|s| s.global_step)
+                .unwrap_or(e.global_step);
             done += usize::from(grid::finished_at(&run_dir, cfg.steps));
         }
         grid::write_manifest(manifest_path, cfg, entries)?;
@@ -429,7 +433,10 @@ fn follow(
         // The runs a task is training now, for the progress line.
         let running: Vec<&str> = entries
             .iter()
-            .filter(|e| runs::status_state(&runs_dir.join(&e.name)).as_deref() == Some("running"))
+            .filter(|e| {
+                sa_run::Status::of_run(&runs_dir.join(&e.name))
+                    .is_some_and(|s| s.state == sa_run::RunState::Running)
+            })
             .map(|e| e.name.as_str())
             .collect();
         let status = grid::progress_text(steps_now, todo_steps, start.elapsed(), &running);

@@ -1,4 +1,4 @@
-//! `--reference paper` and the shipped curves (`xtask/data/reference/`), through real `xtask`
+//! `--reference paper` and the shipped curves (`crates/report/data/reference/`), through real `xtask`
 //! processes: `plot` of a tiny fake runs directory, and `paper-table` with its default input.
 
 use std::path::{Path, PathBuf};
@@ -59,7 +59,7 @@ fn plot_accepts_reference_paper_and_draws_the_shipped_curves() {
         .unwrap();
     assert!(o.status.success(), "{}", text(&o));
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    let shipped = "xtask/data/reference/sa_paper_mujoco_curves.csv.gz";
+    let shipped = "crates/report/data/reference/sa_paper_mujoco_curves.csv.gz";
     assert!(
         md.contains(&format!(
             "Dashed curves: the published runs from `{shipped}`"
@@ -84,9 +84,10 @@ fn paper_table_defaults_to_the_shipped_curves_and_reproduces_paper_1m_csv() {
         .unwrap();
     assert!(o.status.success(), "{}", text(&o));
     let ours = std::fs::read_to_string(&out).unwrap();
-    let committed =
-        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("paper_1m.csv"))
-            .unwrap();
+    let committed = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../crates/report/data/paper_1m.csv"),
+    )
+    .unwrap();
     assert_eq!(ours, committed, "the shipped curves give another table");
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -136,7 +136,7 @@ fn no_file_points_outside_the_repository() {
          Files: {}\n\n\
          How to fix: cite facts from the paper or the reference code as \
          `docs/decisions.md §N` (add them there, in our own words, if they are missing), and \
-         ship any data a command or document needs inside the repository (e.g. under `xtask/`), \
+         ship any data a command or document needs inside the repository (e.g. under `crates/report/data/`), \
          referring to it by a path relative to the workspace root.",
         hits.len(),
         offending_files.len(),

@@ -4,15 +4,18 @@
 //! `V(s_t, o_{t-1}) = U(s_t)[o_{t-1}]` (`U(s_t)[M]` at an episode start).
 
 use crate::options::{
-    Core, OptionNet, OptionsConfig, advantages_and_returns, delegate_to_core, next_values, pick,
-    sample_actions, sample_options,
+    Core, OptionNet, OptionRollout, OptionsConfig, delegate_to_core, pick, sample_actions,
+    sample_options,
 };
 use burn::tensor::{Device, Tensor};
 use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
 use sa_core::rng::{Rng, uniform};
-use sa_ppo::util::{MeanMetrics, bootstrap_states, float1, float2, int1};
-use sa_ppo::{Agent, Metrics, PpoConfig, UpdateError, clipped_surrogate, minibatches};
+use sa_ppo::util::{float1, float2, int1};
+use sa_ppo::{
+    Agent, Epochs, Loss, Metrics, PPO_NAMES, PpoConfig, UpdateError, advantages_and_returns,
+    clipped_surrogate, next_values, value_loss,
+};
 
 /// `log p(b, o, a | s, o_prev)` of the augmented action, `[B]`:
 ///
@@ -166,24 +169,21 @@ impl Agent for AhpAgent {
     }
 
     fn update(&mut self, next_obs: &[f32], rng: &mut Rng) -> Result<Metrics, UpdateError> {
-        let buf = std::mem::take(&mut self.core.buf);
+        let OptionRollout {
+            base: buf,
+            prev,
+            option,
+        } = std::mem::take(&mut self.core.buf);
         let st = std::mem::take(&mut self.stored);
         let (s, m) = (self.core.obs_dim, self.core.m());
         let n = self.core.track.prev.len();
-        let len = buf.reward.len();
+        let len = buf.len();
         let aw = buf.action.len() / len.max(1);
         let actor = self.core.actor();
         let (ppo, compat) = (self.core.ppo.clone(), self.core.opt.dac_compat);
 
         // Bootstrap V(s', o_t) = U(s')[o_t]; GAE (§1.4) on V(s_t, o_{t-1}).
-        let (boot_obs, boot_at) = bootstrap_states(
-            &buf.final_obs,
-            &buf.terminated,
-            &buf.truncated,
-            next_obs,
-            n,
-            s,
-        );
+        let (boot_obs, boot_at) = buf.bootstrap_states(next_obs, n, s);
         let boot = if boot_at.is_empty() {
             Vec::new()
         } else {
@@ -191,10 +191,10 @@ impl Agent for AhpAgent {
             let u = actor.forward(float2(boot_obs, s, &dev)).u;
             to_vec(pick(
                 u,
-                int1(boot_at.iter().map(|i| buf.option[*i]).collect(), &dev),
+                int1(boot_at.iter().map(|i| option[*i]).collect(), &dev),
             ))
         };
-        let (terminated, done) = buf.flags(&ppo);
+        let (terminated, done) = buf.flags(ppo.truncation_as_termination);
         let (adv, returns) = advantages_and_returns(
             n,
             &buf.reward,
@@ -203,70 +203,35 @@ impl Agent for AhpAgent {
             &ppo,
         );
 
-        let d = &self.core.device.clone();
+        let d = &self.core.device();
         let obs_t = float2(buf.obs, s, d);
         let act_t = float2(buf.action, aw, d);
-        let opt_t = int1(buf.option.clone(), d);
-        let u_idx_t = int1(buf.prev.clone(), d);
-        let beta_idx_t = int1(beta_index(&buf.prev, &buf.option, m, compat), d);
-        let (stop_t, start_t) = (float1(st.stop, d), float1(starts(&buf.prev, m), d));
+        let opt_t = int1(option.clone(), d);
+        let u_idx_t = int1(prev.clone(), d);
+        let beta_idx_t = int1(beta_index(&prev, &option, m, compat), d);
+        let (stop_t, start_t) = (float1(st.stop, d), float1(starts(&prev, m), d));
         let (old_t, adv_t, ret_t) = (float1(st.log_p, d), float1(adv, d), float1(returns, d));
-        let mut net = self.core.net.take().expect("network present");
-        let mut stats = MeanMetrics::default();
-        let mut grad_norms = Vec::new();
-        let update = self.core.track.updates;
-        let mut failure = None;
-        'epochs: for epoch in 0..ppo.epochs {
-            for idx in minibatches(rng, len, ppo.minibatch_size) {
-                let ix = int1(idx.iter().map(|i| *i as i64).collect(), d);
-                let sel = |t: &Tensor<1>| t.clone().select(0, ix.clone());
-                let o_t = opt_t.clone().select(0, ix.clone());
-                let out = net.forward(obs_t.clone().select(0, ix.clone()));
-                // One PPO objective on the joint (b, o, a) with the stored b_t, o_{t-1}, o_t, a_t.
-                let log_p = ahp_log_joint(
-                    sel(&stop_t),
-                    sel(&start_t),
-                    pick(out.beta.clone(), beta_idx_t.clone().select(0, ix.clone())),
-                    pick(out.log_master.clone(), o_t.clone()),
-                    out.log_pi(act_t.clone().select(0, ix.clone()), o_t),
-                    compat,
-                );
-                let pg = clipped_surrogate(log_p, sel(&old_t), sel(&adv_t), ppo.clip);
-                let v = pick(out.u, u_idx_t.clone().select(0, ix.clone()));
-                let value = (v - sel(&ret_t)).square().mean().mul_scalar(0.5);
-                let loss = pg.loss.clone() + value.clone().mul_scalar(ppo.value_coef);
-                let (next, grad_norm) = self.core.adam.step(net, loss.backward());
-                net = next;
-                stats.add(vec![
-                    ("losses/loss", loss.detach()),
-                    ("losses/policy_loss", pg.loss.detach()),
-                    ("losses/value_loss", value.detach()),
-                    ("losses/approx_kl", pg.approx_kl),
-                    ("losses/clipfrac", pg.clipfrac),
-                ]);
-                grad_norms.push(grad_norm);
-                if !grad_norm.is_finite() {
-                    failure = Some(UpdateError::NonFinite {
-                        update,
-                        epoch,
-                        value: grad_norm,
-                    });
-                    break 'epochs;
-                }
-            }
-            if let Err(e) = stats.check(update, epoch) {
-                failure = Some(e);
-                break;
-            }
-        }
-        self.core.net = Some(net);
-        if let Some(e) = failure {
-            return Err(e);
-        }
-        let metrics = stats.into_metrics(update, ppo.epochs)?;
+        let plan = Epochs::of(&ppo, len, self.core.track.updates);
+        let phase = self.core.learner.epochs(rng, plan, |net, mb| {
+            let o_t = mb.take(&opt_t);
+            let out = net.forward(mb.take(&obs_t));
+            // One PPO objective on the joint (b, o, a) with the stored b_t, o_{t-1}, o_t, a_t.
+            let log_p = ahp_log_joint(
+                mb.take(&stop_t),
+                mb.take(&start_t),
+                pick(out.beta.clone(), mb.take(&beta_idx_t)),
+                pick(out.log_master.clone(), o_t.clone()),
+                out.log_pi(mb.take(&act_t), o_t),
+                compat,
+            );
+            let pg = clipped_surrogate(log_p, mb.take(&old_t), mb.take(&adv_t), ppo.clip);
+            let v = pick(out.u, mb.take(&u_idx_t));
+            let value = value_loss(v, mb.take(&ret_t));
+            Loss::actor_critic(pg, value, ppo.value_coef, PPO_NAMES)
+        })?;
         Ok(self
             .core
-            .finish_update(metrics, &grad_norms, &buf.prev, &buf.option))
+            .finish_update(phase.metrics, &phase.grad_norms, &prev, &option))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

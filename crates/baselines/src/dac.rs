@@ -11,15 +11,18 @@
 //! bootstrapped from `v_bar` (before it, the two were swapped; [`dac_targets`] guards this).
 
 use crate::options::{
-    Core, OptionNet, OptionsConfig, advantages_and_returns, continuation, delegate_to_core,
-    log_pi_all, next_values, pick, sample_actions, sample_options, stored_log,
+    Core, OptionNet, OptionRollout, OptionsConfig, continuation, delegate_to_core, log_pi_all,
+    pick, sample_actions, sample_options, stored_log,
 };
 use burn::tensor::{Device, Tensor};
 use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
 use sa_core::rng::{Rng, uniform};
-use sa_ppo::util::{MeanMetrics, bootstrap_states, float1, float2, int1};
-use sa_ppo::{Agent, Metrics, PpoConfig, UpdateError, clipped_surrogate, minibatches, normalize};
+use sa_ppo::util::{float1, float2, int1};
+use sa_ppo::{
+    Agent, Epochs, Loss, Metrics, PpoConfig, UpdateError, advantages_and_returns,
+    clipped_surrogate, next_values, normalize, value_loss,
+};
 
 /// Advantages and value targets of both augmented MDPs.
 #[derive(Debug, Clone, PartialEq)]
@@ -58,6 +61,29 @@ pub fn dac_targets(
         ret_hat,
         adv_bar,
         ret_bar,
+    }
+}
+
+/// The metric names of the two augmented MDPs' losses.
+const HIGH_NAMES: [&str; 4] = [
+    "losses/high_policy_loss",
+    "losses/high_value_loss",
+    "losses/high_approx_kl",
+    "losses/high_clipfrac",
+];
+const LOW_NAMES: [&str; 4] = [
+    "losses/low_policy_loss",
+    "losses/low_value_loss",
+    "losses/approx_kl",
+    "losses/clipfrac",
+];
+
+/// `log(p + 1e-5)` under `dac_compat` (the DAC code's form), else `log p`.
+fn log_of<const D: usize>(p: Tensor<D>, dac_compat: bool) -> Tensor<D> {
+    if dac_compat {
+        (p + 1e-5).log()
+    } else {
+        p.clamp_min(1e-30).log()
     }
 }
 
@@ -198,28 +224,25 @@ impl Agent for DacAgent {
     }
 
     fn update(&mut self, next_obs: &[f32], rng: &mut Rng) -> Result<Metrics, UpdateError> {
-        let buf = std::mem::take(&mut self.core.buf);
+        let OptionRollout {
+            base: buf,
+            prev,
+            option,
+        } = std::mem::take(&mut self.core.buf);
         let st = std::mem::take(&mut self.stored);
         let (s, m) = (self.core.obs_dim, self.core.m());
         let n = self.core.track.prev.len();
-        let len = buf.reward.len();
+        let len = buf.len();
         let aw = buf.action.len() / len.max(1);
         let actor = self.core.actor();
         let ppo = self.core.ppo.clone();
         let opt = self.core.opt.clone();
 
         // Bootstrap: v_hat(s', o_t) and v_bar(s', o' ~ pi_hat(. | s', o_t)).
-        let (boot_obs, boot_at) = bootstrap_states(
-            &buf.final_obs,
-            &buf.terminated,
-            &buf.truncated,
-            next_obs,
-            n,
-            s,
-        );
-        let boot_prev: Vec<i64> = boot_at.iter().map(|i| buf.option[*i]).collect();
+        let (boot_obs, boot_at) = buf.bootstrap_states(next_obs, n, s);
+        let boot_prev: Vec<i64> = boot_at.iter().map(|i| option[*i]).collect();
         let (boot_hat, boot_bar) = self.bootstrap(&actor, boot_obs, &boot_prev, rng);
-        let (terminated, done) = buf.flags(&ppo);
+        let (terminated, done) = buf.flags(ppo.truncation_as_termination);
         let mut t = dac_targets(
             n,
             &buf.reward,
@@ -234,164 +257,106 @@ impl Agent for DacAgent {
             normalize(&mut t.adv_bar);
         }
 
-        let d = &self.core.device.clone();
+        let d = &self.core.device();
         let obs_t = float2(buf.obs, s, d);
         let act_t = float2(buf.action, aw, d);
-        let opt_t = int1(buf.option.clone(), d);
+        let opt_t = int1(option.clone(), d);
         let pi_hat_old = float2(st.pi_hat, m, d);
         let (log_hat_old, log_pi_old) = (float1(st.log_pi_hat, d), float1(st.log_pi, d));
         let (adv_hat, ret_hat) = (float1(t.adv_hat, d), float1(t.ret_hat, d));
         let (adv_bar, ret_bar) = (float1(t.adv_bar, d), float1(t.ret_bar, d));
         let compat = opt.dac_compat;
-        let log_of = |p: Tensor<1>| {
-            if compat {
-                (p + 1e-5).log()
-            } else {
-                p.clamp_min(1e-30).log()
-            }
-        };
 
-        let mut net = self.core.net.take().expect("network present");
-        let (mut high, mut low) = (MeanMetrics::default(), MeanMetrics::default());
-        let mut grad_norms = Vec::new();
-        let update = self.core.track.updates;
-        let high_first = uniform(rng, 0.0, 1.0) < 0.5; // the two MDPs in random order
-        let mut failure = None;
-        'phases: for phase_high in [high_first, !high_first] {
-            for epoch in 0..opt.dac_epochs {
-                for idx in minibatches(rng, len, ppo.minibatch_size) {
-                    let prev_mb: Vec<i64> = idx.iter().map(|i| buf.prev[*i]).collect();
-                    let ix = int1(idx.iter().map(|i| *i as i64).collect(), d);
-                    let obs = obs_t.clone().select(0, ix.clone());
-                    let o_t = opt_t.clone().select(0, ix.clone());
-                    // Each MDP evaluates only the parts of the network its loss reads.
-                    let loss = if phase_high {
-                        // High MDP: PPO on pi_hat(o_t | s_t, o_{t-1}) with A^hat, entropy of pi_hat,
-                        // value sum_o pi_hat_old(o) Q(s_t, o) against R^hat.
-                        let q = net.q(obs.clone());
-                        let pi_hat = continuation(
-                            net.log_master(obs.clone()).exp(),
-                            net.betas(obs),
-                            &prev_mb,
-                            compat,
-                            d,
-                        );
-                        let pg = clipped_surrogate(
-                            log_of(pick(pi_hat.clone(), o_t)),
-                            log_hat_old.clone().select(0, ix.clone()),
-                            adv_hat.clone().select(0, ix.clone()),
-                            ppo.clip,
-                        );
-                        let logs = if compat {
-                            (pi_hat.clone() + 1e-5).log()
-                        } else {
-                            pi_hat.clone().clamp_min(1e-30).log()
-                        };
-                        let entropy = (pi_hat * logs).sum_dim(1).neg().mean();
-                        let b = idx.len();
-                        let v_hat = (pi_hat_old.clone().select(0, ix.clone()) * q)
-                            .sum_dim(1)
-                            .reshape([b]);
-                        let value = (v_hat - ret_hat.clone().select(0, ix))
-                            .square()
-                            .mean()
-                            .mul_scalar(0.5);
-                        let total = pg.loss.clone() + value.clone().mul_scalar(ppo.value_coef)
-                            - entropy.clone().mul_scalar(opt.dac_entropy_coef);
-                        high.add(vec![
-                            ("losses/loss", total.clone().detach()),
-                            ("losses/high_policy_loss", pg.loss.detach()),
-                            ("losses/high_value_loss", value.detach()),
-                            ("losses/option_entropy", entropy.detach()),
-                            ("losses/high_approx_kl", pg.approx_kl),
-                            ("losses/high_clipfrac", pg.clipfrac),
-                        ]);
-                        total
-                    } else {
-                        // Low MDP: PPO on pi_{o_t}(a_t | s_t) with A^bar, no entropy, value
-                        // Q(s_t, o_t) against R^bar.
-                        let log_pi = pick(
-                            log_pi_all(
-                                net.means(obs.clone()),
-                                net.std(),
-                                act_t.clone().select(0, ix.clone()),
-                            ),
-                            o_t.clone(),
-                        );
-                        let log_pi = if compat {
-                            (log_pi.exp() + 1e-5).log()
-                        } else {
-                            log_pi
-                        };
-                        let pg = clipped_surrogate(
-                            log_pi,
-                            log_pi_old.clone().select(0, ix.clone()),
-                            adv_bar.clone().select(0, ix.clone()),
-                            ppo.clip,
-                        );
-                        let v_bar = pick(net.q(obs), o_t);
-                        let value = (v_bar - ret_bar.clone().select(0, ix))
-                            .square()
-                            .mean()
-                            .mul_scalar(0.5);
-                        let total = pg.loss.clone() + value.clone().mul_scalar(ppo.value_coef);
-                        low.add(vec![
-                            ("losses/loss", total.clone().detach()),
-                            ("losses/low_policy_loss", pg.loss.detach()),
-                            ("losses/low_value_loss", value.detach()),
-                            ("losses/approx_kl", pg.approx_kl),
-                            ("losses/clipfrac", pg.clipfrac),
-                        ]);
-                        total
-                    };
-                    let (next, grad_norm) = self.core.adam.step(net, loss.backward());
-                    net = next;
-                    grad_norms.push(grad_norm);
-                    if !grad_norm.is_finite() {
-                        failure = Some(UpdateError::NonFinite {
-                            update,
-                            epoch,
-                            value: grad_norm,
-                        });
-                        break 'phases;
-                    }
-                }
-                let stats = if phase_high { &high } else { &low };
-                if let Err(e) = stats.check(update, epoch) {
-                    failure = Some(e);
-                    break 'phases;
-                }
-            }
-        }
-        self.core.net = Some(net);
-        if let Some(e) = failure {
-            return Err(e);
-        }
-        let mut metrics = Metrics::new();
-        let (mh, ml) = (high.into_metrics(update, 0)?, low.into_metrics(update, 0)?);
+        // High MDP: PPO on pi_hat(o_t | s_t, o_{t-1}) with A^hat, entropy of pi_hat, value
+        // sum_o pi_hat_old(o) Q(s_t, o) against R^hat. Each MDP evaluates only the parts of the
+        // network its loss reads.
+        let mut high = |net: &OptionNet, mb: &sa_ppo::Minibatch| {
+            let prev_mb: Vec<i64> = mb.indices.iter().map(|i| prev[*i]).collect();
+            let obs = mb.take(&obs_t);
+            let q = net.q(obs.clone());
+            let pi_hat = continuation(
+                net.log_master(obs.clone()).exp(),
+                net.betas(obs),
+                &prev_mb,
+                compat,
+                d,
+            );
+            let pg = clipped_surrogate(
+                log_of(pick(pi_hat.clone(), mb.take(&opt_t)), compat),
+                mb.take(&log_hat_old),
+                mb.take(&adv_hat),
+                ppo.clip,
+            );
+            let logs = log_of(pi_hat.clone(), compat);
+            let entropy = (pi_hat * logs).sum_dim(1).neg().mean();
+            let v_hat = (mb.take(&pi_hat_old) * q).sum_dim(1).reshape([mb.len()]);
+            let value = value_loss(v_hat, mb.take(&ret_hat));
+            Loss::actor_critic(pg, value, ppo.value_coef, HIGH_NAMES).minus_bonus(
+                "losses/option_entropy",
+                entropy,
+                opt.dac_entropy_coef,
+            )
+        };
+        // Low MDP: PPO on pi_{o_t}(a_t | s_t) with A^bar, no entropy, value Q(s_t, o_t) against
+        // R^bar.
+        let mut low = |net: &OptionNet, mb: &sa_ppo::Minibatch| {
+            let obs = mb.take(&obs_t);
+            let o_t = mb.take(&opt_t);
+            let log_pi = pick(
+                log_pi_all(net.means(obs.clone()), net.std(), mb.take(&act_t)),
+                o_t.clone(),
+            );
+            let log_pi = if compat {
+                (log_pi.exp() + 1e-5).log()
+            } else {
+                log_pi
+            };
+            let pg = clipped_surrogate(log_pi, mb.take(&log_pi_old), mb.take(&adv_bar), ppo.clip);
+            let v_bar = pick(net.q(obs), o_t);
+            let value = value_loss(v_bar, mb.take(&ret_bar));
+            Loss::actor_critic(pg, value, ppo.value_coef, LOW_NAMES)
+        };
+        let plan = Epochs {
+            epochs: opt.dac_epochs,
+            ..Epochs::of(&ppo, len, self.core.track.updates)
+        };
+        // The two MDPs, one after the other in random order.
+        let high_first = uniform(rng, 0.0, 1.0) < 0.5;
+        let learner = &mut self.core.learner;
+        let (mh, ml, grad_norms) = if high_first {
+            let h = learner.epochs(rng, plan, &mut high)?;
+            let l = learner.epochs(rng, plan, &mut low)?;
+            (h.metrics, l.metrics, [h.grad_norms, l.grad_norms].concat())
+        } else {
+            let l = learner.epochs(rng, plan, &mut low)?;
+            let h = learner.epochs(rng, plan, &mut high)?;
+            (h.metrics, l.metrics, [l.grad_norms, h.grad_norms].concat())
+        };
         let get = |ms: &Metrics, k: &str| {
             ms.iter()
                 .find(|(n, _)| n == k)
                 .map(|(_, v)| *v)
                 .unwrap_or(0.0)
         };
-        metrics.push((
-            "losses/loss".into(),
-            get(&mh, "losses/loss") + get(&ml, "losses/loss"),
-        ));
-        metrics.push((
-            "losses/policy_loss".into(),
-            get(&mh, "losses/high_policy_loss") + get(&ml, "losses/low_policy_loss"),
-        ));
-        metrics.push((
-            "losses/value_loss".into(),
-            get(&mh, "losses/high_value_loss") + get(&ml, "losses/low_value_loss"),
-        ));
+        let mut metrics = vec![
+            (
+                "losses/loss".to_string(),
+                get(&mh, "losses/loss") + get(&ml, "losses/loss"),
+            ),
+            (
+                "losses/policy_loss".into(),
+                get(&mh, "losses/high_policy_loss") + get(&ml, "losses/low_policy_loss"),
+            ),
+            (
+                "losses/value_loss".into(),
+                get(&mh, "losses/high_value_loss") + get(&ml, "losses/low_value_loss"),
+            ),
+        ];
         metrics.extend(mh.into_iter().filter(|(k, _)| k != "losses/loss"));
         metrics.extend(ml.into_iter().filter(|(k, _)| k != "losses/loss"));
         Ok(self
             .core
-            .finish_update(metrics, &grad_norms, &buf.prev, &buf.option))
+            .finish_update(metrics, &grad_norms, &prev, &option))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

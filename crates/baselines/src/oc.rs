@@ -5,17 +5,18 @@
 //! iterations (env steps per worker).
 
 use crate::options::{
-    Core, OptionNet, OptionsConfig, continuation, next_values, pick, sample_actions, sample_options,
+    Core, OptionNet, OptionRollout, OptionsConfig, continuation, pick, sample_actions,
+    sample_options,
 };
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
 use sa_core::rng::Rng;
-use sa_ppo::util::{MeanMetrics, bootstrap_states, float1, float2, int1};
+use sa_ppo::util::{float1, float2, int1};
 use sa_ppo::{
-    Agent, AgentState, GaeInput, Metrics, NamedTensor, Outcome, PpoConfig, UpdateError, gae,
-    load_snapshot, snapshot,
+    Agent, AgentState, GaeInput, Loss, Metrics, NamedTensor, Outcome, PpoConfig, UpdateError, gae,
+    load_snapshot, next_values, snapshot, value_loss,
 };
 use serde::{Deserialize, Serialize};
 
@@ -146,36 +147,33 @@ impl Agent for OcAgent {
     }
 
     fn update(&mut self, next_obs: &[f32], _rng: &mut Rng) -> Result<Metrics, UpdateError> {
-        let buf = std::mem::take(&mut self.core.buf);
+        let OptionRollout {
+            base: buf,
+            prev,
+            option,
+        } = std::mem::take(&mut self.core.buf);
         let (s, m) = (self.core.obs_dim, self.core.m());
         let n = self.core.track.prev.len();
-        let len = buf.reward.len();
+        let len = buf.len();
         let aw = buf.action.len() / len.max(1);
         let (ppo, opt) = (self.core.ppo.clone(), self.core.opt.clone());
 
         // Bootstrap with the target net: U(s', o) = (1 - beta_o(s')) Q^-(s', o) + beta_o(s') max Q^-(s', .),
         // o the option in force (o_t).
-        let (boot_obs, boot_at) = bootstrap_states(
-            &buf.final_obs,
-            &buf.terminated,
-            &buf.truncated,
-            next_obs,
-            n,
-            s,
-        );
+        let (boot_obs, boot_at) = buf.bootstrap_states(next_obs, n, s);
         let boot = if boot_at.is_empty() {
             Vec::new()
         } else {
             let dev = self.target.q_out.weight.val().device();
             let out = self.target.forward(float2(boot_obs, s, &dev));
-            let o = int1(boot_at.iter().map(|i| buf.option[*i]).collect(), &dev);
+            let o = int1(boot_at.iter().map(|i| option[*i]).collect(), &dev);
             let b = boot_at.len();
             let beta = pick(out.beta, o.clone());
             let q_max = out.q.clone().max_dim(1).reshape([b]);
             to_vec((beta.clone().neg() + 1.0) * pick(out.q, o) + beta * q_max)
         };
         // G_t = r_t + gamma m_t G_{t+1} (no GAE): the discounted returns with those bootstraps.
-        let (terminated, done) = buf.flags(&ppo);
+        let (terminated, done) = buf.flags(ppo.truncation_as_termination);
         let zeros = vec![0f32; len];
         let g = gae(&GaeInput {
             num_envs: n,
@@ -189,64 +187,50 @@ impl Agent for OcAgent {
         })
         .discounted_returns;
 
-        let d = &self.core.device.clone();
-        let mut net = self.core.net.take().expect("network present");
-        let out = net.forward(float2(buf.obs, s, d));
-        let o_t = int1(buf.option.clone(), d);
-        let not_start: Vec<f32> = buf
-            .prev
+        let d = &self.core.device();
+        let not_start: Vec<f32> = prev
             .iter()
             .map(|p| if (*p as usize) < m { 1.0 } else { 0.0 })
             .collect();
         let o_prev = int1(
-            buf.prev
-                .iter()
+            prev.iter()
                 .map(|p| if (*p as usize) < m { *p } else { 0 })
                 .collect(),
             d,
         );
-        let g_t = float1(g, d);
-        let q_o = pick(out.q.clone(), o_t.clone());
-        // adv_t = G_t - Q(s_t, o_t); A^beta_t = Q(s_t, o_{t-1}) - V_eps(s_t) + xi,
-        // V_eps = (1 - eps) max_o Q + eps mean_o Q; both detached.
-        let adv = (g_t.clone() - q_o.clone()).detach();
-        let eps = opt.oc_epsilon;
-        let q_d = out.q.clone().detach();
-        let v_eps = q_d.clone().max_dim(1).reshape([len]).mul_scalar(1.0 - eps)
-            + q_d.clone().mean_dim(1).reshape([len]).mul_scalar(eps);
-        let adv_beta = pick(q_d, o_prev.clone()) - v_eps + opt.xi;
-        let value = (q_o - g_t).square().mean().mul_scalar(0.5);
-        let log_pi = out.log_pi(float2(buf.action, aw, d), o_t.clone());
-        let entropy = out.entropy_per_option().select(0, o_t);
-        let policy = (log_pi * adv).neg().mean();
-        let policy_entropy = entropy.mean();
-        let termination = (pick(out.beta, o_prev) * adv_beta * float1(not_start, d)).mean();
-        let loss = value.clone().mul_scalar(ppo.value_coef) + policy.clone()
-            - policy_entropy.clone().mul_scalar(opt.oc_entropy_coef)
-            + termination.clone();
-        let (next, grad_norm) = self.core.adam.step(net, loss.backward());
-        net = next;
-        let mut stats = MeanMetrics::default();
-        stats.add(vec![
-            ("losses/loss", loss.detach()),
-            ("losses/policy_loss", policy.detach()),
-            ("losses/value_loss", value.detach()),
-            ("losses/entropy", policy_entropy.detach()),
-            ("losses/termination_loss", termination.detach()),
-        ]);
-        self.core.net = Some(net);
         let update = self.core.track.updates;
-        if !grad_norm.is_finite() {
-            return Err(UpdateError::NonFinite {
-                update,
-                epoch: 0,
-                value: grad_norm,
-            });
-        }
-        let metrics = stats.into_metrics(update, 0)?;
+        // One gradient step on the whole rollout.
+        let phase = self.core.learner.step_once(update, |net| {
+            let out = net.forward(float2(buf.obs, s, d));
+            let o_t = int1(option.clone(), d);
+            let g_t = float1(g, d);
+            let q_o = pick(out.q.clone(), o_t.clone());
+            // adv_t = G_t - Q(s_t, o_t); A^beta_t = Q(s_t, o_{t-1}) - V_eps(s_t) + xi,
+            // V_eps = (1 - eps) max_o Q + eps mean_o Q; both detached.
+            let adv = (g_t.clone() - q_o.clone()).detach();
+            let eps = opt.oc_epsilon;
+            let q_d = out.q.clone().detach();
+            let v_eps = q_d.clone().max_dim(1).reshape([len]).mul_scalar(1.0 - eps)
+                + q_d.clone().mean_dim(1).reshape([len]).mul_scalar(eps);
+            let adv_beta = pick(q_d, o_prev.clone()) - v_eps + opt.xi;
+            let value = value_loss(q_o, g_t);
+            let log_pi = out.log_pi(float2(buf.action, aw, d), o_t.clone());
+            let entropy = out.entropy_per_option().select(0, o_t);
+            let policy = (log_pi * adv).neg().mean();
+            let policy_entropy = entropy.mean();
+            let termination = (pick(out.beta, o_prev) * adv_beta * float1(not_start, d)).mean();
+            let total = value.clone().mul_scalar(ppo.value_coef) + policy.clone()
+                - policy_entropy.clone().mul_scalar(opt.oc_entropy_coef)
+                + termination.clone();
+            Loss::new(total)
+                .part("losses/policy_loss", policy)
+                .part("losses/value_loss", value)
+                .part("losses/entropy", policy_entropy)
+                .part("losses/termination_loss", termination)
+        })?;
         Ok(self
             .core
-            .finish_update(metrics, &[grad_norm], &buf.prev, &buf.option))
+            .finish_update(phase.metrics, &phase.grad_norms, &prev, &option))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

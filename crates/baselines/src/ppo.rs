@@ -11,13 +11,11 @@ use sa_core::Space;
 use sa_core::distributions::{CategoricalTensor, DiagGaussianTensor};
 use sa_core::nn::{Activation, Init, Mlp, linear, tensor2, to_vec};
 use sa_core::rng::Rng;
-use sa_ppo::util::{
-    MeanMetrics, bootstrap_states, float1, float2, sample_classes, sample_gaussian,
-};
+use sa_ppo::util::{float1, float2, sample_classes, sample_gaussian};
 use sa_ppo::{
-    Adam, Agent, AgentState, GaeInput, Metrics, Outcome, PpoConfig, UpdateError, ValueTarget,
-    check_snapshot, clipped_surrogate, env_actions, gae, load_snapshot, minibatches, normalize,
-    snapshot,
+    Agent, AgentState, Epochs, Learner, Loss, Metrics, Outcome, PPO_NAMES, PpoConfig, Rollout,
+    UpdateError, advantages_and_returns, clipped_surrogate, env_actions, mean_grad_norm,
+    next_values, value_loss,
 };
 use serde::{Deserialize, Serialize};
 
@@ -122,27 +120,13 @@ impl ActorCritic {
     }
 }
 
-#[derive(Default)]
-struct Rollout {
-    obs: Vec<f32>,
-    action: Vec<f32>,
-    reward: Vec<f32>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
-    final_obs: Vec<(usize, Vec<f32>)>,
-    steps: usize,
-}
-
 /// The flat PPO agent.
 pub struct PpoAgent {
-    net: Option<ActorCritic>,
-    actor: Option<ActorCritic>,
-    adam: Adam,
+    learner: Learner<ActorCritic>,
     pub cfg: FlatPpoConfig,
     pub ppo: PpoConfig,
     obs_dim: usize,
     action_space: Space,
-    device: Device,
     updates: u64,
     buf: Rollout,
 }
@@ -159,40 +143,24 @@ impl PpoAgent {
         let device = device.clone().autodiff();
         let net = ActorCritic::new(obs_dim, &action_space, &cfg, rng, &device);
         Self {
-            net: Some(net),
-            actor: None,
-            adam: Adam::new(ppo.adam()),
+            learner: Learner::new(net, ppo.adam(), device),
             cfg,
             ppo,
             obs_dim,
             action_space,
-            device,
             updates: 0,
             buf: Rollout::default(),
         }
     }
 
     pub fn net(&self) -> &ActorCritic {
-        self.net
-            .as_ref()
-            .expect("PpoAgent: network present between updates")
-    }
-
-    fn actor(&mut self) -> &ActorCritic {
-        if self.actor.is_none() {
-            self.actor = Some(self.net().valid());
-        }
-        self.actor.as_ref().expect("actor just set")
-    }
-
-    fn action_width(&self) -> usize {
-        self.action_space.action_len()
+        self.learner.net()
     }
 
     fn sample(&mut self, obs: &[f32], rng: &mut Rng, deterministic: bool) -> Vec<f32> {
         let s = self.obs_dim;
         let n = obs.len() / s;
-        let actor = self.actor();
+        let actor = self.learner.actor();
         let dev = actor.actor_out.weight.val().device();
         match actor.dist(tensor2(obs.to_vec(), n, s, &dev)) {
             Dist::Gaussian(g) => {
@@ -217,30 +185,12 @@ impl Agent for PpoAgent {
 
     fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f64> {
         let raw = self.sample(obs, rng, false);
-        self.buf.obs.extend_from_slice(obs);
-        self.buf.action.extend_from_slice(&raw);
+        self.buf.push(obs, &raw);
         env_actions(&raw, &self.action_space, self.ppo.action_scaling)
     }
 
     fn record(&mut self, o: &Outcome) {
-        let base = self.buf.reward.len();
-        for i in 0..o.rewards.len() {
-            self.buf.reward.push(o.rewards[i] as f32);
-            self.buf.terminated.push(o.terminated[i]);
-            self.buf.truncated.push(o.truncated[i]);
-            if o.terminated[i] || o.truncated[i] {
-                assert!(
-                    o.final_obs[i].is_some()
-                        || !o.truncated[i]
-                        || self.ppo.truncation_as_termination,
-                    "Outcome: env {i} was truncated but its final observation is missing (needed to bootstrap)"
-                );
-                if let Some(f) = &o.final_obs[i] {
-                    self.buf.final_obs.push((base + i, f.clone()));
-                }
-            }
-        }
-        self.buf.steps += 1;
+        self.buf.record(o, self.ppo.truncation_as_termination);
     }
 
     fn rollout_full(&self) -> bool {
@@ -249,12 +199,13 @@ impl Agent for PpoAgent {
 
     fn update(&mut self, next_obs: &[f32], rng: &mut Rng) -> Result<Metrics, UpdateError> {
         let buf = std::mem::take(&mut self.buf);
-        let len = buf.reward.len();
+        let len = buf.len();
         let n = len / buf.steps.max(1);
-        let (s, aw) = (self.obs_dim, self.action_width());
-        let actor = self.actor().clone();
+        let (s, aw) = (self.obs_dim, self.action_space.action_len());
+        let actor = self.learner.actor().clone();
         let dev = actor.actor_out.weight.val().device();
 
+        // V(s_t) and log pi_old(a_t | s_t), one batched pass over the rollout.
         let obs_all = float2(buf.obs.clone(), s, &dev);
         let values = to_vec(actor.value(obs_all.clone()));
         let old_logp = to_vec(
@@ -263,114 +214,47 @@ impl Agent for PpoAgent {
                 .log_prob(float2(buf.action.clone(), aw, &dev)),
         );
         // V of truncated episodes' final observations and of the observations after the rollout.
-        let (boot_obs, boot_at) = bootstrap_states(
-            &buf.final_obs,
-            &buf.terminated,
-            &buf.truncated,
-            next_obs,
-            n,
-            s,
-        );
+        let (boot_obs, boot_at) = buf.bootstrap_states(next_obs, n, s);
         let boot = if boot_at.is_empty() {
             Vec::new()
         } else {
             to_vec(actor.value(float2(boot_obs, s, &dev)))
         };
-        let mut next_values = vec![0f32; len];
-        next_values[..len - n].copy_from_slice(&values[n..]);
-        for (i, v) in boot_at.iter().zip(&boot) {
-            next_values[*i] = *v;
-        }
-        let tat = self.ppo.truncation_as_termination;
-        let terminated: Vec<bool> = (0..len)
-            .map(|i| buf.terminated[i] || (tat && buf.truncated[i]))
-            .collect();
-        let done: Vec<bool> = (0..len)
-            .map(|i| buf.terminated[i] || buf.truncated[i])
-            .collect();
-        let out = gae(&GaeInput {
-            num_envs: n,
-            rewards: &buf.reward,
-            values: &values,
-            next_values: &next_values,
-            terminated: &terminated,
-            done: &done,
-            gamma: self.ppo.gamma as f32,
-            lambda: self.ppo.gae_lambda as f32,
-        });
-        let mut adv = out.advantages;
-        if self.ppo.normalize_advantages {
-            normalize(&mut adv);
-        }
-        let returns = match self.ppo.value_target {
-            ValueTarget::LambdaReturn => out.lambda_returns,
-            ValueTarget::DiscountedReturn => out.discounted_returns,
-        };
+        let (terminated, done) = buf.flags(self.ppo.truncation_as_termination);
+        let (adv, returns) = advantages_and_returns(
+            n,
+            &buf.reward,
+            (&values, &next_values(&values, n, &boot_at, &boot)),
+            (&terminated, &done),
+            &self.ppo,
+        );
 
-        let d = &self.device;
+        let d = &self.learner.device().clone();
         let obs_t = float2(buf.obs, s, d);
         let act_t = float2(buf.action, aw, d);
-        let old_t = float1(old_logp, d);
-        let adv_t = float1(adv, d);
-        let ret_t = float1(returns, d);
-        let mut net = self.net.take().expect("network present");
-        let mut stats = MeanMetrics::default();
-        let mut grad_norms = Vec::new();
-        let mut failure = None;
-        'epochs: for epoch in 0..self.ppo.epochs {
-            for idx in minibatches(rng, len, self.ppo.minibatch_size) {
-                let idx = sa_ppo::util::int1(idx.into_iter().map(|i| i as i64).collect(), d);
-                let obs = obs_t.clone().select(0, idx.clone());
-                let dist = net.dist(obs.clone());
-                let pg = clipped_surrogate(
-                    dist.log_prob(act_t.clone().select(0, idx.clone())),
-                    old_t.clone().select(0, idx.clone()),
-                    adv_t.clone().select(0, idx.clone()),
-                    self.ppo.clip,
-                );
-                let v = net.value(obs);
-                let value_loss = (v - ret_t.clone().select(0, idx))
-                    .square()
-                    .mean()
-                    .mul_scalar(0.5);
-                let entropy = dist.entropy().mean();
-                let loss = pg.loss.clone() + value_loss.clone().mul_scalar(self.ppo.value_coef)
-                    - entropy.clone().mul_scalar(self.cfg.entropy_coef);
-                let (next, grad_norm) = self.adam.step(net, loss.backward());
-                net = next;
-                let parts = vec![
-                    ("losses/loss", loss.detach()),
-                    ("losses/policy_loss", pg.loss.detach()),
-                    ("losses/value_loss", value_loss.detach()),
-                    ("losses/entropy", entropy.detach()),
-                    ("losses/approx_kl", pg.approx_kl),
-                    ("losses/clipfrac", pg.clipfrac),
-                ];
-                stats.add(parts);
-                grad_norms.push(grad_norm);
-                if !grad_norm.is_finite() {
-                    failure = Some(UpdateError::NonFinite {
-                        update: self.updates,
-                        epoch,
-                        value: grad_norm,
-                    });
-                    break 'epochs;
-                }
-            }
-            if let Err(e) = stats.check(self.updates, epoch) {
-                failure = Some(e);
-                break;
-            }
-        }
-        if let Some(e) = failure {
-            self.net = Some(net);
-            return Err(e);
-        }
-        self.net = Some(net);
-        self.actor = None;
-        let mut metrics = stats.into_metrics(self.updates, self.ppo.epochs)?;
-        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
-        metrics.push(("losses/grad_norm".into(), gn));
+        let (old_t, adv_t, ret_t) = (float1(old_logp, d), float1(adv, d), float1(returns, d));
+        let (ppo, entropy_coef) = (&self.ppo, self.cfg.entropy_coef);
+        let plan = Epochs::of(&ppo, len, self.updates);
+        let phase = self.learner.epochs(rng, plan, |net, mb| {
+            let obs = mb.take(&obs_t);
+            let dist = net.dist(obs.clone());
+            let pg = clipped_surrogate(
+                dist.log_prob(mb.take(&act_t)),
+                mb.take(&old_t),
+                mb.take(&adv_t),
+                ppo.clip,
+            );
+            // 1/2 (V(s_t) - R_t)^2, no value clipping.
+            let value = value_loss(net.value(obs), mb.take(&ret_t));
+            let entropy = dist.entropy().mean();
+            Loss::actor_critic(pg, value, ppo.value_coef, PPO_NAMES).minus_bonus(
+                "losses/entropy",
+                entropy,
+                entropy_coef,
+            )
+        })?;
+        let mut metrics = phase.metrics;
+        metrics.push(("losses/grad_norm".into(), mean_grad_norm(&phase.grad_norms)));
         self.updates += 1;
         Ok(metrics)
     }
@@ -383,25 +267,18 @@ impl Agent for PpoAgent {
     fn episode_end(&mut self, _env_index: usize) {}
 
     fn state(&self) -> AgentState {
-        AgentState {
-            params: snapshot(self.net()),
-            adam: self.adam.state(),
-            extra: serde_json::json!({ "updates": self.updates }),
-        }
+        self.learner
+            .state(serde_json::json!({ "updates": self.updates }))
     }
 
     fn load_state(&mut self, state: &AgentState) -> Result<(), String> {
-        // Check first, so that a mismatched state leaves the agent as it was.
-        check_snapshot(self.net(), &state.params).map_err(|e| e.to_string())?;
-        let net = self.net.take().expect("network present");
-        self.net = Some(load_snapshot(net, &state.params).map_err(|e| e.to_string())?);
-        self.updates = state
+        let updates = state
             .extra
             .get("updates")
             .and_then(|v| v.as_u64())
             .ok_or("PPO agent state: missing `updates`")?;
-        self.adam = Adam::from_state(self.ppo.adam(), state.adam.clone());
-        self.actor = None;
+        self.learner.load_state(state)?;
+        self.updates = updates;
         Ok(())
     }
 }

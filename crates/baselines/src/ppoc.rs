@@ -5,15 +5,18 @@
 //! policy gradient with an entropy bonus.
 
 use crate::options::{
-    Core, OptionNet, OptionsConfig, advantages_and_returns, continuation, delegate_to_core,
-    next_values, pick, sample_actions, sample_options, stored_log,
+    Core, OptionNet, OptionRollout, OptionsConfig, continuation, delegate_to_core, pick,
+    sample_actions, sample_options, stored_log,
 };
-use burn::tensor::{Device, Tensor};
+use burn::tensor::Device;
 use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
 use sa_core::rng::Rng;
-use sa_ppo::util::{MeanMetrics, bootstrap_states, float1, float2, int1};
-use sa_ppo::{Agent, Metrics, PpoConfig, UpdateError, clipped_surrogate, minibatches};
+use sa_ppo::util::{float1, float2, int1};
+use sa_ppo::{
+    Agent, Epochs, Loss, Metrics, PpoConfig, UpdateError, advantages_and_returns,
+    clipped_surrogate, next_values, value_loss,
+};
 
 /// What PPOC stores per step besides the shared rollout.
 #[derive(Default)]
@@ -101,30 +104,27 @@ impl Agent for PpocAgent {
     }
 
     fn update(&mut self, next_obs: &[f32], rng: &mut Rng) -> Result<Metrics, UpdateError> {
-        let buf = std::mem::take(&mut self.core.buf);
+        let OptionRollout {
+            base: buf,
+            prev,
+            option,
+        } = std::mem::take(&mut self.core.buf);
         let st = std::mem::take(&mut self.stored);
         let (s, m) = (self.core.obs_dim, self.core.m());
         let n = self.core.track.prev.len();
-        let len = buf.reward.len();
+        let len = buf.len();
         let aw = buf.action.len() / len.max(1);
         let actor = self.core.actor();
         let (ppo, opt) = (self.core.ppo.clone(), self.core.opt.clone());
 
         // Bootstrap Q(s', o') with a fresh o' ~ pi_hat(. | s', o_t); GAE (§1.4) on Q(s_t, o_t).
-        let (boot_obs, boot_at) = bootstrap_states(
-            &buf.final_obs,
-            &buf.terminated,
-            &buf.truncated,
-            next_obs,
-            n,
-            s,
-        );
+        let (boot_obs, boot_at) = buf.bootstrap_states(next_obs, n, s);
         let boot = if boot_at.is_empty() {
             Vec::new()
         } else {
             let dev = actor.q_out.weight.val().device();
             let out = actor.forward(float2(boot_obs, s, &dev));
-            let prev: Vec<i64> = boot_at.iter().map(|i| buf.option[*i]).collect();
+            let prev: Vec<i64> = boot_at.iter().map(|i| option[*i]).collect();
             let pi_hat = continuation(out.log_master.exp(), out.beta, &prev, opt.dac_compat, &dev);
             let fresh = sample_options(&to_vec(pi_hat), m, rng, false);
             to_vec(pick(
@@ -132,7 +132,7 @@ impl Agent for PpocAgent {
                 int1(fresh.iter().map(|o| *o as i64).collect(), &dev),
             ))
         };
-        let (terminated, done) = buf.flags(&ppo);
+        let (terminated, done) = buf.flags(ppo.truncation_as_termination);
         let (adv, returns) = advantages_and_returns(
             n,
             &buf.reward,
@@ -141,103 +141,69 @@ impl Agent for PpocAgent {
             &ppo,
         );
 
-        let d = &self.core.device.clone();
+        let d = &self.core.device();
         let obs_t = float2(buf.obs, s, d);
         let act_t = float2(buf.action, aw, d);
-        let opt_t = int1(buf.option.clone(), d);
+        let opt_t = int1(option.clone(), d);
         // o_{t-1} as an index (0 at starts, where the termination term is masked out).
-        let not_start: Vec<f32> = buf
-            .prev
+        let not_start: Vec<f32> = prev
             .iter()
             .map(|p| if (*p as usize) < m { 1.0 } else { 0.0 })
             .collect();
         let prev_t = int1(
-            buf.prev
-                .iter()
+            prev.iter()
                 .map(|p| if (*p as usize) < m { *p } else { 0 })
                 .collect(),
             d,
         );
         let not_start_t = float1(not_start, d);
         let (old_t, adv_t, ret_t) = (float1(st.log_pi, d), float1(adv, d), float1(returns, d));
-        let mut net = self.core.net.take().expect("network present");
-        let mut stats = MeanMetrics::default();
-        let mut grad_norms = Vec::new();
-        let update = self.core.track.updates;
-        let mut failure = None;
-        'epochs: for epoch in 0..ppo.epochs {
-            for idx in minibatches(rng, len, ppo.minibatch_size) {
-                let ix = int1(idx.iter().map(|i| *i as i64).collect(), d);
-                let sel = |t: &Tensor<1>| t.clone().select(0, ix.clone());
-                let o_t = opt_t.clone().select(0, ix.clone());
-                let o_prev = prev_t.clone().select(0, ix.clone());
-                let out = net.forward(obs_t.clone().select(0, ix.clone()));
-                let adv = sel(&adv_t);
+        let plan = Epochs::of(&ppo, len, self.core.track.updates);
+        let phase = self.core.learner.epochs(rng, plan, |net, mb| {
+            let o_t = mb.take(&opt_t);
+            let o_prev = mb.take(&prev_t);
+            let out = net.forward(mb.take(&obs_t));
+            let adv = mb.take(&adv_t);
 
-                // 1. Intra-option PPO clip on pi_{o_t}(a_t | s_t).
-                let log_pi = out.log_pi(act_t.clone().select(0, ix.clone()), o_t.clone());
-                let log_pi = if opt.dac_compat {
-                    (log_pi.exp() + 1e-5).log()
-                } else {
-                    log_pi
-                };
-                let pg = clipped_surrogate(log_pi, sel(&old_t), adv.clone(), ppo.clip);
-                // 2. Termination: beta_{o_{t-1}}(s_t) [Q(s_t, o_{t-1}) - V(s_t) + xi], bracket detached,
-                //    V(s_t) = sum_o pi_Omega(o | s_t) Q(s_t, o).
-                let master = out.log_master.clone().exp();
-                let b = idx.len();
-                let v = (master.clone() * out.q.clone()).sum_dim(1).reshape([b]);
-                let adv_beta = (pick(out.q.clone(), o_prev.clone()) - v + opt.xi).detach();
-                let termination =
-                    (pick(out.beta.clone(), o_prev) * adv_beta * sel(&not_start_t)).mean();
-                // 3. Critic 1/2 (Q(s_t, o_t) - R_t)^2.
-                let value = (pick(out.q.clone(), o_t.clone()) - sel(&ret_t))
-                    .square()
-                    .mean()
-                    .mul_scalar(0.5);
-                // 4. Master policy: plain policy gradient with A_t on every step, entropy bonus.
-                let master_pg = (pick(out.log_master.clone(), o_t) * adv).mean().neg();
-                let master_entropy = (master * out.log_master).sum_dim(1).neg().mean();
-                let loss = pg.loss.clone()
-                    + termination.clone()
-                    + value.clone().mul_scalar(ppo.value_coef)
-                    + master_pg.clone()
-                    - master_entropy.clone().mul_scalar(opt.ppoc_entropy_coef);
-                let (next, grad_norm) = self.core.adam.step(net, loss.backward());
-                net = next;
-                stats.add(vec![
-                    ("losses/loss", loss.detach()),
-                    ("losses/policy_loss", pg.loss.detach()),
-                    ("losses/termination_loss", termination.detach()),
-                    ("losses/value_loss", value.detach()),
-                    ("losses/master_policy_loss", master_pg.detach()),
-                    ("losses/option_entropy", master_entropy.detach()),
-                    ("losses/approx_kl", pg.approx_kl),
-                    ("losses/clipfrac", pg.clipfrac),
-                ]);
-                grad_norms.push(grad_norm);
-                if !grad_norm.is_finite() {
-                    failure = Some(UpdateError::NonFinite {
-                        update,
-                        epoch,
-                        value: grad_norm,
-                    });
-                    break 'epochs;
-                }
-            }
-            if let Err(e) = stats.check(update, epoch) {
-                failure = Some(e);
-                break;
-            }
-        }
-        self.core.net = Some(net);
-        if let Some(e) = failure {
-            return Err(e);
-        }
-        let metrics = stats.into_metrics(update, ppo.epochs)?;
+            // 1. Intra-option PPO clip on pi_{o_t}(a_t | s_t).
+            let log_pi = out.log_pi(mb.take(&act_t), o_t.clone());
+            let log_pi = if opt.dac_compat {
+                (log_pi.exp() + 1e-5).log()
+            } else {
+                log_pi
+            };
+            let pg = clipped_surrogate(log_pi, mb.take(&old_t), adv.clone(), ppo.clip);
+            // 2. Termination: beta_{o_{t-1}}(s_t) [Q(s_t, o_{t-1}) - V(s_t) + xi], bracket detached,
+            //    V(s_t) = sum_o pi_Omega(o | s_t) Q(s_t, o).
+            let master = out.log_master.clone().exp();
+            let v = (master.clone() * out.q.clone())
+                .sum_dim(1)
+                .reshape([mb.len()]);
+            let adv_beta = (pick(out.q.clone(), o_prev.clone()) - v + opt.xi).detach();
+            let termination =
+                (pick(out.beta.clone(), o_prev) * adv_beta * mb.take(&not_start_t)).mean();
+            // 3. Critic 1/2 (Q(s_t, o_t) - R_t)^2.
+            let value = value_loss(pick(out.q.clone(), o_t.clone()), mb.take(&ret_t));
+            // 4. Master policy: plain policy gradient with A_t on every step, entropy bonus.
+            let master_pg = (pick(out.log_master.clone(), o_t) * adv).mean().neg();
+            let master_entropy = (master * out.log_master).sum_dim(1).neg().mean();
+            let total = pg.loss.clone()
+                + termination.clone()
+                + value.clone().mul_scalar(ppo.value_coef)
+                + master_pg.clone()
+                - master_entropy.clone().mul_scalar(opt.ppoc_entropy_coef);
+            Loss::new(total)
+                .part("losses/policy_loss", pg.loss)
+                .part("losses/termination_loss", termination)
+                .part("losses/value_loss", value)
+                .part("losses/master_policy_loss", master_pg)
+                .part("losses/option_entropy", master_entropy)
+                .part("losses/approx_kl", pg.approx_kl)
+                .part("losses/clipfrac", pg.clipfrac)
+        })?;
         Ok(self
             .core
-            .finish_update(metrics, &grad_norms, &buf.prev, &buf.option))
+            .finish_update(phase.metrics, &phase.grad_norms, &prev, &option))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

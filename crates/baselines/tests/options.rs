@@ -9,8 +9,8 @@ use sa_baselines::{
 };
 use sa_core::nn::to_vec;
 use sa_core::rng::{seeded, uniform};
-use sa_core::{Env, ObsNormalizer};
-use sa_ppo::{Agent, NamedTensor, Outcome, PpoConfig, snapshot};
+use sa_core::{Env, VecEnv, VecNormalize};
+use sa_ppo::{Agent, NamedTensor, PpoConfig, Trainer, snapshot};
 
 fn dev() -> Device {
     Device::flex()
@@ -205,39 +205,15 @@ fn make(algo: &str, opt: OptionsConfig, ppo: PpoConfig, seed: u64) -> Box<dyn Ag
     }
 }
 
-/// Fill one rollout on Pendulum envs (one per worker), then update; returns the metrics.
+/// Fill one rollout on Pendulum envs (one per worker), then update, by the library's training
+/// loop; returns the metrics.
 fn one_update(agent: &mut dyn Agent, envs: usize, seed: u64) -> sa_ppo::Metrics {
-    let mut env: Vec<_> = (0..envs)
+    let envs = (0..envs)
         .map(|_| sa_envs::make("Pendulum-v1").unwrap())
         .collect();
-    let mut norm = ObsNormalizer::new(3);
-    let mut rng = seeded(seed, 1);
-    let mut obs: Vec<f32> = Vec::new();
-    for (i, e) in env.iter_mut().enumerate() {
-        obs.extend(norm.observe(&e.reset(Some(seed + i as u64))));
-    }
-    while !agent.rollout_full() {
-        let a = agent.act(&obs, &mut rng);
-        let (mut r, mut term, mut trunc, mut fin, mut next) =
-            (vec![], vec![], vec![], vec![], vec![]);
-        for (i, e) in env.iter_mut().enumerate() {
-            let s = e.step(&a[i..i + 1]).unwrap();
-            let done = s.terminated || s.truncated;
-            fin.push(done.then(|| norm.normalize(&s.obs)));
-            next.extend(norm.observe(&if done { e.reset(None) } else { s.obs.clone() }));
-            r.push(s.reward);
-            term.push(s.terminated);
-            trunc.push(s.truncated);
-        }
-        agent.record(&Outcome {
-            rewards: &r,
-            terminated: &term,
-            truncated: &trunc,
-            final_obs: &fin,
-        });
-        obs = next;
-    }
-    agent.update(&obs, &mut rng).unwrap()
+    let mut t = Trainer::new(agent, VecNormalize::new(VecEnv::new(envs)), seed);
+    t.rollout(|_, _| {}).unwrap();
+    t.update().unwrap()
 }
 
 /// `name` -> values, for comparing parameters per option.

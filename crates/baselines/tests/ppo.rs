@@ -1,8 +1,8 @@
 use burn::tensor::Device;
 use sa_baselines::{FlatPpoConfig, PpoAgent};
 use sa_core::rng::seeded;
-use sa_core::{Env, ObsNormalizer};
-use sa_ppo::{Agent, Metrics, Outcome, PpoConfig};
+use sa_core::{Env, VecEnv, VecNormalize};
+use sa_ppo::{Metrics, PpoConfig, Trainer};
 
 fn get(m: &Metrics, k: &str) -> f64 {
     m.iter()
@@ -12,7 +12,7 @@ fn get(m: &Metrics, k: &str) -> f64 {
 }
 
 fn run(env_id: &str, lr: f64) -> Metrics {
-    let mut env = sa_envs::make(env_id).unwrap();
+    let env = sa_envs::make(env_id).unwrap();
     let d = env.observation_space().dim();
     let ppo = PpoConfig {
         rollout_length: 256,
@@ -20,7 +20,7 @@ fn run(env_id: &str, lr: f64) -> Metrics {
         lr,
         ..PpoConfig::default()
     };
-    let mut agent = PpoAgent::new(
+    let agent = PpoAgent::new(
         d,
         env.action_space().clone(),
         FlatPpoConfig::default(),
@@ -28,23 +28,9 @@ fn run(env_id: &str, lr: f64) -> Metrics {
         &mut seeded(0, 0),
         &Device::flex(),
     );
-    let mut rng = seeded(1, 0);
-    let mut norm = ObsNormalizer::new(d);
-    let mut obs = norm.observe(&env.reset(Some(1)));
-    while !agent.rollout_full() {
-        let a = agent.act(&obs, &mut rng);
-        let s = env.step(&a).unwrap();
-        let done = s.terminated || s.truncated;
-        let fin = [done.then(|| norm.normalize(&s.obs))];
-        obs = norm.observe(&if done { env.reset(None) } else { s.obs.clone() });
-        agent.record(&Outcome {
-            rewards: &[s.reward],
-            terminated: &[s.terminated],
-            truncated: &[s.truncated],
-            final_obs: &fin,
-        });
-    }
-    agent.update(&obs, &mut rng).unwrap()
+    let mut t = Trainer::new(agent, VecNormalize::new(VecEnv::new(vec![env])), 1);
+    t.rollout(|_, _| {}).unwrap();
+    t.update().unwrap()
 }
 
 #[test]

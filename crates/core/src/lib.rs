@@ -1,6 +1,7 @@
 //! Core pieces shared by every crate of the skill-action workspace: the [`Env`] trait with
 //! Gymnasium semantics, [`TimeLimit`], the vector env [`VecEnv`] with auto-reset and episode
-//! statistics, the running observation normaliser [`ObsNormalizer`], the seeded generator
+//! statistics, the running observation normaliser [`ObsNormalizer`] and the vector env that
+//! applies it [`VecNormalize`], the seeded generator
 //! [`rng::Rng`] and the policy [`distributions`].
 //!
 //! This crate does not depend on burn unless its `tensor` feature is on (the tensor forms of
@@ -43,11 +44,13 @@ pub mod rng;
 mod space;
 mod time_limit;
 mod vec_env;
+mod vec_normalize;
 
 pub use env::{Env, EnvError, Step, check_action, check_physical_state};
 pub use normalizer::ObsNormalizer;
 pub use space::{BoxSpace, Space};
 pub use time_limit::TimeLimit;
 pub use vec_env::{EpisodeInfo, EpisodeTracker, VecEnv, VecStep};
+pub use vec_normalize::{NormalizedStep, VecNormalize};
 #[cfg(feature = "tensor")]
 pub mod nn;

@@ -33,23 +33,24 @@ mod pendulum;
 pub mod planar;
 
 pub use cartpole::CartPole;
+
+/// What one step of a task produced, before its env wraps it into a [`sa_core::Step`]: the
+/// planar (rapier) and the MuJoCo tasks both return it.
+pub struct TaskOutcome {
+    pub reward: f64,
+    pub terminated: bool,
+    /// Reward terms and diagnostics, Gymnasium's names (`reward_forward`, `x_velocity`, ...).
+    pub info: Vec<(&'static str, f64)>,
+}
 pub use pendulum::{Pendulum, angle_normalize};
 
 use planar::PlanarEnv;
 use sa_core::{Env, TimeLimit};
 
-/// Which kind of environment a spec is, and so what a build needs to provide it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum EnvFamily {
-    /// The dependency-free classic-control tasks (`Pendulum-v1`, `CartPole-v1`).
-    ClassicControl,
-    /// The pure-Rust locomotion suite on rapier (`rapier/...-v0`).
-    Rapier,
-    /// Gymnasium's MuJoCo `-v5` envs ([`MUJOCO_IDS`]): registered in every build, built only
-    /// with the `mujoco` feature (without it their [`EnvSpec::make`] is
-    /// [`MakeError::Unavailable`]).
-    Mujoco,
-}
+/// Which kind of environment a spec is, and so what a build needs to provide it. Defined with
+/// the id table in `sa-run` ([`sa_run::envs`]), which tools that do not link the envs read;
+/// `tests/registry.rs` checks that the two agree.
+pub use sa_run::envs::EnvFamily;
 
 /// A registered environment: its id, its family and how to build it.
 pub struct EnvSpec {
@@ -73,18 +74,7 @@ impl EnvSpec {
 
 /// Gymnasium's ten MuJoCo `-v5` env ids, in registry order. They are registered in every build;
 /// with the `mujoco` feature each is built by its `mujoco::MjTask`, whose `ID` is the same.
-pub const MUJOCO_IDS: [&str; 10] = [
-    "HalfCheetah-v5",
-    "Hopper-v5",
-    "Walker2d-v5",
-    "Swimmer-v5",
-    "Reacher-v5",
-    "Ant-v5",
-    "Humanoid-v5",
-    "HumanoidStandup-v5",
-    "InvertedPendulum-v5",
-    "InvertedDoublePendulum-v5",
-];
+pub use sa_run::envs::MUJOCO_IDS;
 
 /// Why `make` gave no env.
 #[derive(Debug, thiserror::Error)]

@@ -87,3 +87,21 @@ fn a_misspelt_mujoco_version_is_still_an_unknown_id() {
         Ok(_) => panic!("HalfCheetah-v9 is not an env"),
     }
 }
+
+/// `sa-run`'s env table (what xtask and the report know without linking the envs) is the
+/// registry: the same ids, in the same order, with the same families.
+#[test]
+fn the_registry_agrees_with_sa_runs_env_table() {
+    let registered: Vec<(&str, EnvFamily)> = registry().iter().map(|s| (s.id, s.family)).collect();
+    let table: Vec<(&str, EnvFamily)> = sa_run::envs::catalogue().collect();
+    assert_eq!(registered, table);
+    for s in registry() {
+        assert_eq!(sa_run::envs::family(s.id), Some(s.family), "{}", s.id);
+        assert_eq!(
+            sa_run::envs::needs_mujoco(s.id),
+            s.needs_mujoco(),
+            "{}",
+            s.id
+        );
+    }
+}

@@ -17,7 +17,6 @@ use anyhow::{Context, Result, anyhow, bail};
 use sa_core::Env;
 use sa_core::rng::seeded;
 use sa_ppo::Agent;
-use serde::Serialize;
 use skill_action::SaAgent;
 use std::path::Path;
 
@@ -35,51 +34,8 @@ pub const MAX_EPISODE_STEPS: usize = 100_000;
 /// Dimensions listed per skill as "mattering most".
 pub const TOP_DIMS: usize = 5;
 
-#[derive(Debug, Serialize)]
-pub struct Episode {
-    pub seed: u64,
-    #[serde(rename = "return")]
-    pub ret: f64,
-    pub length: usize,
-    /// The skill chosen at every step.
-    pub skills: Vec<usize>,
-}
-
-#[derive(Debug, Serialize)]
-pub struct SkillPerturbation {
-    pub skill: usize,
-    /// How many states the actions are averaged over, and whether they are states where the
-    /// agent chose this skill (false: it never did; all visited states are used).
-    pub states: usize,
-    pub states_where_active: bool,
-    /// `actions[d][i][j]`: mean action dimension `j` with offset `i` on embedding dimension `d`.
-    pub actions: Vec<Vec<Vec<f32>>>,
-    /// Per embedding dimension: the action change from the lowest to the highest offset,
-    /// summed over action dimensions in absolute value.
-    pub effect: Vec<f32>,
-    /// The [`TOP_DIMS`] dimensions with the largest `effect`, largest first.
-    pub top_dims: Vec<usize>,
-}
-
-/// Everything `skills.json` holds.
-#[derive(Debug, Serialize)]
-pub struct SkillAnalysis {
-    pub env: String,
-    pub checkpoint: String,
-    pub global_step: u64,
-    pub num_skills: usize,
-    pub embed_dim: usize,
-    pub action_dim: usize,
-    pub deterministic: bool,
-    pub episodes: Vec<Episode>,
-    /// Per skill: mean length of its runs (consecutive steps) over the episodes; None if unused.
-    pub mean_duration: Vec<Option<f64>>,
-    /// Per skill: fraction of all steps.
-    pub usage: Vec<f64>,
-    pub w_s: Vec<Vec<f32>>,
-    pub offsets: Vec<f32>,
-    pub perturbation: Vec<SkillPerturbation>,
-}
+/// The schema of `skills.json`, shared with its readers (`sa-report`).
+pub use sa_run::skills::{Episode, SkillAnalysis, SkillPerturbation};
 
 /// Runs the analysis of the SA checkpoint at `path` and writes `out_dir/skills.json`.
 pub fn analyze(
@@ -238,7 +194,7 @@ pub fn analyze(
     std::fs::create_dir_all(out_dir)
         .with_context(|| format!("cannot create {}", out_dir.display()))?;
     let json = serde_json::to_string(&analysis).context("cannot serialise the analysis")?;
-    let target = out_dir.join("skills.json");
+    let target = out_dir.join(sa_run::paths::SKILLS_JSON);
     write_atomic(&target, json.as_bytes())
         .with_context(|| format!("cannot write {}", target.display()))?;
     Ok(analysis)

@@ -10,7 +10,6 @@ use sa_core::rng::Rng;
 use sa_core::{ObsNormalizer, Space};
 use sa_ppo::{AdamState, AgentState, NamedTensor};
 use serde::{Deserialize, Serialize};
-use std::io::Write;
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"SACKPT01";
@@ -220,32 +219,14 @@ impl Checkpoint {
     }
 }
 
-/// Write `bytes` to `path` and fsync it. On failure the partial file is removed, and the error
-/// names the path (a full disk says which file it could not write).
+/// Write `bytes` to `path` and fsync it ([`sa_run::write_durable`]). On failure the partial
+/// file is removed, and the error names the path (a full disk says which file it could not write).
 pub fn write_durable(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let result = (|| {
-        let mut f = std::fs::File::create(path)?;
-        f.write_all(bytes)?;
-        f.sync_all()
-    })();
-    result.map_err(|e| {
-        let _ = std::fs::remove_file(path);
-        std::io::Error::new(e.kind(), format!("cannot write {}: {e}", path.display()))
-    })
+    sa_run::write_durable(path, bytes).map_err(Into::into)
 }
 
-/// Write `bytes` to `path` via `path.tmp` + rename, so a reader never sees a partial file.
+/// Write `bytes` to `path` via `path.tmp` + rename, so a reader never sees a partial file
+/// ([`sa_run::write_atomic`]).
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
-    let tmp = path.with_extension(format!(
-        "{}.tmp",
-        path.extension().and_then(|e| e.to_str()).unwrap_or("")
-    ));
-    write_durable(&tmp, bytes)?;
-    std::fs::rename(&tmp, path).map_err(|e| {
-        let _ = std::fs::remove_file(&tmp);
-        std::io::Error::new(
-            e.kind(),
-            format!("cannot rename {} to {}: {e}", tmp.display(), path.display()),
-        )
-    })
+    sa_run::write_atomic(path, bytes).map_err(Into::into)
 }

@@ -130,19 +130,9 @@ enum EnvCommand {
     },
 }
 
-/// The largest `--steps`: every whole number up to 2^53 is exact in the f64 that `1e6` parses to.
-const MAX_STEPS: f64 = 9_007_199_254_740_992.0;
-
+/// `--steps`: a whole number from 1 to 2^53 ([`sa_run::parse_steps`]: `100000`, `100_000`, `1e6`).
 fn parse_steps(s: &str) -> Result<u64> {
-    let v: f64 = s
-        .parse()
-        .map_err(|_| anyhow::anyhow!("--steps {s}: not a number (use e.g. 100000 or 1e6)"))?;
-    if !(v >= 1.0 && v <= MAX_STEPS && v.fract() == 0.0) {
-        anyhow::bail!(
-            "--steps {s}: must be a whole number from 1 to 9007199254740992 (2^53), e.g. 1e6"
-        );
-    }
-    Ok(v as u64)
+    sa_run::parse_steps(s).map_err(|e| anyhow::anyhow!("--steps {s}: {e}"))
 }
 
 /// The explicit `train` flags as config keys (they win over `--config`, lose to `--set`).

@@ -8,6 +8,8 @@
 //! RUN/metrics.csv, .jsonl      the metrics (see metrics.rs)
 //! RUN/checkpoints/latest.ckpt  the newest checkpoint; previous.ckpt the one before, ...
 //! ```
+//!
+//! The names and the `status.json` schema are `sa-run`'s ([`sa_run::paths`], [`sa_run::Status`]).
 
 use crate::checkpoint::{Checkpoint, write_atomic};
 use crate::fault;
@@ -17,25 +19,10 @@ use std::fs::{File, TryLockError};
 use std::io::{Read, Seek, Write};
 use std::path::{Path, PathBuf};
 
-/// The state `status.json` reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum RunState {
-    Running,
-    Finished,
-    Failed,
-    Interrupted,
-}
+use sa_run::{RunPaths, Status};
 
-impl RunState {
-    pub fn as_str(self) -> &'static str {
-        match self {
-            RunState::Running => "running",
-            RunState::Finished => "finished",
-            RunState::Failed => "failed",
-            RunState::Interrupted => "interrupted",
-        }
-    }
-}
+/// The state `status.json` reports (defined with the file's schema in `sa-run`).
+pub use sa_run::RunState;
 
 /// A run directory, locked for this process while the value lives.
 pub struct RunDir {
@@ -59,9 +46,10 @@ impl RunDir {
     /// Create `dir` (and `dir/checkpoints`) and take its lock; another live process holding it
     /// is an error naming that process. The lock goes with the process, even on `kill -9`.
     pub fn lock(dir: &Path) -> Result<Self> {
-        std::fs::create_dir_all(dir.join("checkpoints"))
+        let paths = RunPaths::new(dir);
+        std::fs::create_dir_all(paths.checkpoints())
             .with_context(|| format!("creating run directory {}", dir.display()))?;
-        let path = dir.join(".lock");
+        let path = paths.lock();
         let mut file = File::options()
             .read(true)
             .write(true)
@@ -91,8 +79,8 @@ impl RunDir {
             .with_context(|| format!("writing {}", path.display()))?;
         // Temp files of a process that died mid-write are never read: remove them.
         for stale in [
-            dir.join("checkpoints/latest.ckpt.tmp"),
-            dir.join("status.json.tmp"),
+            sa_run::fs::tmp_path(&paths.latest()),
+            sa_run::fs::tmp_path(&paths.status()),
         ] {
             let _ = std::fs::remove_file(stale);
         }
@@ -110,17 +98,12 @@ impl RunDir {
 
     /// `checkpoints/latest.ckpt`.
     pub fn latest(&self) -> PathBuf {
-        self.root.join("checkpoints").join("latest.ckpt")
+        RunPaths::new(&self.root).latest()
     }
 
     /// The `k`-th older checkpoint: `previous.ckpt` for 1, `previous-K.ckpt` above.
     pub fn previous(&self, k: u64) -> PathBuf {
-        let name = if k == 1 {
-            "previous.ckpt".to_string()
-        } else {
-            format!("previous-{k}.ckpt")
-        };
-        self.root.join("checkpoints").join(name)
+        RunPaths::new(&self.root).previous(k)
     }
 
     /// Record the loop's step for the final state.
@@ -143,12 +126,16 @@ impl RunDir {
         let updated = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs());
-        let s = serde_json::json!({
-            "state": state.as_str(), "global_step": global_step, "total_steps": total,
-            "message": message, "pid": std::process::id(), "updated_unix": updated,
-        });
-        let path = self.root.join("status.json");
-        write_atomic(&path, s.to_string().as_bytes())
+        let s = Status {
+            global_step,
+            message: message.to_owned(),
+            pid: std::process::id(),
+            state,
+            total_steps: total,
+            updated_unix: updated,
+        };
+        let path = RunPaths::new(&self.root).status();
+        write_atomic(&path, s.to_json().as_bytes())
             .with_context(|| format!("writing {}", path.display()))
     }
 
@@ -196,7 +183,7 @@ impl RunDir {
             return Err(e);
         }
         // Make the renames durable (power loss); a kill alone cannot undo them.
-        if let Ok(d) = File::open(self.root.join("checkpoints")) {
+        if let Ok(d) = File::open(RunPaths::new(&self.root).checkpoints()) {
             let _ = d.sync_all();
         }
         Ok(())
@@ -207,14 +194,11 @@ impl RunDir {
     /// they are not rotated as good ones). `None` if there is none at all.
     pub fn resumable(&self) -> Result<Option<Resumable>> {
         // latest, previous, then every previous-K there is (a crash mid-rotation leaves gaps).
-        let mut older: Vec<u64> = std::fs::read_dir(self.root.join("checkpoints"))
+        let mut older: Vec<u64> = std::fs::read_dir(RunPaths::new(&self.root).checkpoints())
             .map(|d| {
                 d.filter_map(|e| {
                     let name = e.ok()?.file_name().into_string().ok()?;
-                    name.strip_prefix("previous-")?
-                        .strip_suffix(".ckpt")?
-                        .parse()
-                        .ok()
+                    sa_run::paths::parse_previous_name(&name)
                 })
                 .collect()
             })

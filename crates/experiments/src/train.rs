@@ -1,5 +1,6 @@
-//! The training loop: rollouts, updates, metrics, checkpoints, resume, clean stops.
-//! What survives which fault is written down in `docs/reliability.md`.
+//! `sa train`: the library's training iteration ([`sa_ppo::Trainer`]) inside a run directory,
+//! with metrics, checkpoints, resume and clean stops. What survives which fault is written
+//! down in `docs/reliability.md`.
 
 use crate::agents::make_agent;
 use crate::checkpoint::{Checkpoint, LoopState, write_atomic};
@@ -7,16 +8,17 @@ use crate::config::{CHANGEABLE_ON_RESUME, TrainConfig};
 use crate::fault;
 use crate::metrics::{MetricsWriter, truncate_after};
 use crate::progress::Progress;
-use crate::run_dir::{RunDir, RunState};
+use crate::run_dir::{Resumable, RunDir, RunState};
 use crate::signals::{self, StopRequest};
 use anyhow::{Result, anyhow, bail};
-use sa_core::rng::seeded;
-use sa_core::{Env, ObsNormalizer, VecEnv};
-use sa_ppo::Outcome;
+use sa_core::{Env, VecEnv, VecNormalize};
+use sa_ppo::{Agent, Metrics, TrainError, Trainer};
+use sa_run::config::config_header;
+use sa_run::metrics::{EPISODIC_LENGTH, EPISODIC_RETURN};
+use sa_run::paths::{CONFIG_TOML, METRICS_CSV};
 use std::collections::VecDeque;
 use std::panic::AssertUnwindSafe;
 use std::path::Path;
-use std::time::Instant;
 
 /// The commit the binary was built from (see build.rs).
 fn git_commit() -> &'static str {
@@ -85,11 +87,14 @@ fn resume_config(stored: &TrainConfig, asked: &TrainConfig, dir: &Path, step: u6
     Ok(())
 }
 
+/// The trainer of a run: its envs, agent, counters and generators.
+type RunTrainer = Trainer<Box<dyn Agent>, Box<dyn Env>>;
+
 /// Whether `metrics.csv` in `dir` holds any row (the run trained, so it had a checkpoint).
 fn has_metric_rows(dir: &Path) -> bool {
-    std::fs::read_to_string(dir.join("metrics.csv")).is_ok_and(|t| {
+    std::fs::read_to_string(dir.join(METRICS_CSV)).is_ok_and(|t| {
         t.lines()
-            .any(|l| !l.starts_with("global_step,") && !l.is_empty())
+            .any(|l| !l.starts_with(sa_run::metrics::CSV_HEADER) && !l.is_empty())
     })
 }
 
@@ -117,18 +122,14 @@ pub fn train(cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
     result
 }
 
-fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) -> Result<()> {
+/// The checkpoint to resume from, if any, after checking that `dir` may be trained into.
+fn resume_point(cfg: &TrainConfig, run: &RunDir, resume: bool) -> Result<Option<Resumable>> {
     let dir = run.path();
-    let resumed = if resume { run.resumable()? } else { None };
-    let resumed = match resumed {
+    match if resume { run.resumable()? } else { None } {
         Some(r) => {
-            resume_config(
-                &r.checkpoint.config,
-                &cfg,
-                dir,
-                r.checkpoint.state.global_step,
-            )?;
-            Some(r)
+            let step = r.checkpoint.state.global_step;
+            resume_config(&r.checkpoint.config, cfg, dir, step)?;
+            Ok(Some(r))
         }
         None if resume && has_metric_rows(dir) => bail!(
             "--resume: {} has metrics but no checkpoint ({} and {} are missing); nothing to resume from. Retrain with another --out, or delete the directory",
@@ -136,208 +137,200 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
             run.latest().display(),
             run.previous(1).display()
         ),
-        None if !resume && (dir.join("metrics.csv").exists() || run.latest().exists()) => bail!(
+        None if !resume && (dir.join(METRICS_CSV).exists() || run.latest().exists()) => bail!(
             "{} already holds a run; pass --resume to continue it, or choose another --out",
             dir.display()
         ),
-        None => None,
+        None => Ok(None),
+    }
+}
+
+/// The envs and the agent, fresh or as the checkpoint left them; the metric files are cut
+/// back to the checkpoint's step.
+fn start(cfg: &TrainConfig, dir: &Path, resumed: Option<Resumable>) -> Result<RunTrainer> {
+    let mut envs = VecNormalize::new(make_envs(cfg)?);
+    let (obs_dim, action_space) = (envs.obs_dim(), envs.action_space().clone());
+    let mut agent = make_agent(cfg, obs_dim, &action_space);
+    let Some(Resumable {
+        checkpoint: ck,
+        path,
+        ..
+    }) = resumed
+    else {
+        // A run that died before its first checkpoint starts over.
+        truncate_after(dir, 0)?;
+        return Ok(Trainer::new(agent, envs, cfg.seed));
     };
+    if ck.obs_dim != obs_dim || ck.action_space != action_space {
+        bail!(
+            "checkpoint {} was written for other observation/action sizes",
+            path.display()
+        );
+    }
+    agent
+        .load_state(&ck.agent)
+        .map_err(|e| anyhow!("checkpoint {}: {e}", path.display()))?;
+    let st = ck.state;
+    envs.normalizer = st.normalizer;
+    let obs = if st.envs.is_null() {
+        // The env cannot save its state: start fresh episodes (not bit-exact).
+        tracing::warn!(
+            "{} cannot restore its state; resuming with new episodes, so this run will not match an uninterrupted one exactly",
+            cfg.env
+        );
+        (0..envs.num_envs()).for_each(|i| agent.episode_end(i));
+        envs.reset(Some(cfg.seed.wrapping_add(st.global_step)))
+    } else {
+        envs.envs.load_state(&st.envs)?;
+        st.obs
+    };
+    truncate_after(dir, st.global_step)?;
+    tracing::info!(
+        "resumed {} at step {} from {}",
+        dir.display(),
+        st.global_step,
+        path.display()
+    );
+    let counters = (st.global_step, st.iteration, st.episodes);
+    let rngs = (st.rng_policy, st.rng_update);
+    Ok(Trainer::resume(agent, envs, obs, rngs, counters))
+}
+
+/// Write a checkpoint of `t`; every metric row its step covers is on disk before it is.
+fn save(
+    cfg: &TrainConfig,
+    run: &RunDir,
+    t: &RunTrainer,
+    metrics: Option<&mut MetricsWriter>,
+) -> Result<()> {
+    if let Some(m) = metrics {
+        m.sync()?;
+    }
+    let state = LoopState {
+        global_step: t.global_step,
+        iteration: t.iteration,
+        episodes: t.episodes,
+        rng_policy: t.rng_policy.clone(),
+        rng_update: t.rng_update.clone(),
+        obs: t.obs.clone(),
+        normalizer: t.envs.normalizer.clone(),
+        // An env without save_state gives a checkpoint that resumes with fresh episodes.
+        envs: t.envs.envs.save_state().unwrap_or(serde_json::Value::Null),
+    };
+    let ck = Checkpoint {
+        config: cfg.clone(),
+        obs_dim: t.envs.obs_dim(),
+        action_space: t.envs.action_space().clone(),
+        state,
+        agent: t.agent.state(),
+    };
+    run.save_checkpoint(&ck, cfg.keep_checkpoints)
+}
+
+/// What the loop keeps for the progress line: the last 20 episode returns.
+#[derive(Default)]
+struct Recent(VecDeque<f64>);
+
+impl Recent {
+    fn push(&mut self, ret: f64) {
+        if self.0.len() == 20 {
+            self.0.pop_front();
+        }
+        self.0.push_back(ret);
+    }
+
+    fn mean(&self) -> Option<f64> {
+        (!self.0.is_empty()).then(|| self.0.iter().sum::<f64>() / self.0.len() as f64)
+    }
+}
+
+/// The rows of one iteration: its episodes at the steps they ended, then (every `log_every`
+/// iterations and at the end) the update's metrics; flushed whole.
+fn log_iteration(
+    cfg: &TrainConfig,
+    t: &RunTrainer,
+    metrics: &mut MetricsWriter,
+    episodes: Vec<(u64, f64, usize)>,
+    m: &Metrics,
+    recent: &mut Recent,
+) -> Result<()> {
+    for (step, ret, length) in episodes {
+        recent.push(ret);
+        let row = [
+            (EPISODIC_RETURN.into(), ret),
+            (EPISODIC_LENGTH.into(), length as f64),
+        ];
+        metrics.write(step, &row)?;
+    }
+    if t.iteration % cfg.log_every == 0 || t.global_step >= cfg.total_steps {
+        metrics.write(t.global_step, m)?;
+    }
+    metrics.flush()?;
+    Ok(())
+}
+
+fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) -> Result<()> {
+    let dir = run.path();
+    let resumed = resume_point(&cfg, run, resume)?;
     // From here on the run is this process's: any error marks it `failed`.
     let resumed_at = resumed
         .as_ref()
         .map_or(0, |r| r.checkpoint.state.global_step);
     run.status(RunState::Running, resumed_at, cfg.total_steps, "")?;
-    let config_path = dir.join("config.toml");
-    let header = format!(
-        "# skill-action training run\n# git commit (of the build): {}\n# backend: {:?}\n",
-        git_commit(),
-        cfg.backend
-    );
+    let header = config_header(git_commit(), &format!("{:?}", cfg.backend));
     write_atomic(
-        &config_path,
+        &dir.join(CONFIG_TOML),
         format!("{header}{}", cfg.to_toml()).as_bytes(),
     )?;
-
-    let mut venv = make_envs(&cfg)?;
-    let obs_dim = venv.obs_dim();
-    let action_space = venv.action_space().clone();
-    let mut agent = make_agent(&cfg, obs_dim, &action_space);
-    let n = venv.num_envs();
-
-    let mut st = match resumed {
-        Some(r) => {
-            let (ck, ckpt_path) = (r.checkpoint, r.path);
-            if ck.obs_dim != obs_dim || ck.action_space != action_space {
-                bail!(
-                    "checkpoint {} was written for other observation/action sizes",
-                    ckpt_path.display()
-                );
-            }
-            agent
-                .load_state(&ck.agent)
-                .map_err(|e| anyhow!("checkpoint {}: {e}", ckpt_path.display()))?;
-            let mut state = ck.state;
-            if state.envs.is_null() {
-                // The env cannot save its state: start fresh episodes (not bit-exact).
-                tracing::warn!(
-                    "{} cannot restore its state; resuming with new episodes, so this run will not match an uninterrupted one exactly",
-                    cfg.env
-                );
-                let raw = venv
-                    .reset(Some(cfg.seed.wrapping_add(state.global_step)))
-                    .to_vec();
-                state.obs = state.normalizer.observe(&raw);
-                (0..n).for_each(|i| agent.episode_end(i));
-            } else {
-                venv.load_state(&state.envs)?;
-            }
-            truncate_after(dir, state.global_step)?;
-            tracing::info!(
-                "resumed {} at step {} from {}",
-                dir.display(),
-                state.global_step,
-                ckpt_path.display()
-            );
-            state
-        }
-        None => {
-            // A run that died before its first checkpoint starts over.
-            truncate_after(dir, 0)?;
-            let mut normalizer = ObsNormalizer::new(obs_dim);
-            let raw = venv.reset(Some(cfg.seed)).to_vec();
-            let obs = normalizer.observe(&raw);
-            LoopState {
-                global_step: 0,
-                iteration: 0,
-                episodes: 0,
-                rng_policy: seeded(cfg.seed, 1),
-                rng_update: seeded(cfg.seed, 2),
-                obs,
-                normalizer,
-                envs: serde_json::Value::Null,
-            }
-        }
-    };
-    let save = |st: &mut LoopState,
-                agent: &dyn sa_ppo::Agent,
-                venv: &VecEnv<Box<dyn Env>>,
-                metrics: Option<&mut MetricsWriter>|
-     -> Result<()> {
-        // Every row the checkpoint's step covers is on disk before the checkpoint is.
-        if let Some(m) = metrics {
-            m.sync()?;
-        }
-        // An env without save_state gives a checkpoint that resumes with fresh episodes.
-        st.envs = venv.save_state().unwrap_or(serde_json::Value::Null);
-        let ck = Checkpoint {
-            config: cfg.clone(),
-            obs_dim,
-            action_space: action_space.clone(),
-            state: st.clone(),
-            agent: agent.state(),
-        };
-        run.save_checkpoint(&ck, cfg.keep_checkpoints)
-    };
-    if st.iteration == 0 {
-        // The initial state is the first "last good" checkpoint.
-        save(&mut st, agent.as_ref(), &venv, None)?;
+    let mut t = start(&cfg, dir, resumed)?;
+    if t.iteration == 0 {
+        save(&cfg, run, &t, None)?; // the initial state is the first "last good" checkpoint
     }
     let mut metrics = MetricsWriter::open(dir, cfg.tensorboard)?;
     // TensorBoard's Text tab shows the settings this invocation ran with.
-    metrics.text(
-        st.global_step,
-        "config",
-        &format!("```toml\n{}```", cfg.to_toml()),
-    );
-    run.status(RunState::Running, st.global_step, cfg.total_steps, "")?;
-    let mut progress = Progress::new(cfg.total_steps, st.global_step);
-    let mut recent: VecDeque<f64> = VecDeque::with_capacity(20);
-    let start = Instant::now();
-    let start_step = st.global_step;
-
-    while st.global_step < cfg.total_steps {
-        let t_rollout = Instant::now();
-        while !agent.rollout_full() {
-            let actions = agent.act(&st.obs, &mut st.rng_policy);
-            let step = venv.step(&actions)?;
+    let settings = format!("```toml\n{}```", cfg.to_toml());
+    metrics.text(t.global_step, "config", &settings);
+    run.status(RunState::Running, t.global_step, cfg.total_steps, "")?;
+    let mut progress = Progress::new(cfg.total_steps, t.global_step);
+    let mut recent = Recent::default();
+    while t.global_step < cfg.total_steps {
+        let mut episodes = Vec::new();
+        let m = t.iteration(|step, eps| {
             fault::point("step");
-            // Update the statistics first, then normalise the next and the final observations
-            // with the same statistics (as SB3's VecNormalize does).
-            st.normalizer.update(&step.obs);
-            let final_obs: Vec<Option<Vec<f32>>> = step
-                .final_obs
-                .iter()
-                .map(|f| f.as_ref().map(|o| st.normalizer.normalize(o)))
-                .collect();
-            st.obs = st.normalizer.normalize(&step.obs);
-            agent.record(&Outcome {
-                rewards: &step.rewards,
-                terminated: &step.terminated,
-                truncated: &step.truncated,
-                final_obs: &final_obs,
-            });
-            st.global_step += n as u64;
-            for ep in &step.episodes {
-                st.episodes += 1;
-                if recent.len() == 20 {
-                    recent.pop_front();
-                }
-                recent.push_back(ep.ret);
-                metrics.write(
-                    st.global_step,
-                    &[
-                        ("charts/episodic_return".into(), ep.ret),
-                        ("charts/episodic_length".into(), ep.length as f64),
-                    ],
-                )?;
-            }
-        }
-        run.at(st.global_step, cfg.total_steps);
-        let act_s = t_rollout.elapsed().as_secs_f64();
-        let t_update = Instant::now();
-        let mut m = agent.update(&st.obs, &mut st.rng_update).map_err(|e| {
-            anyhow!(
+            episodes.extend(eps.iter().map(|ep| (step, ep.ret, ep.length)));
+        });
+        run.at(t.global_step, cfg.total_steps);
+        let m = m.map_err(|e| match e {
+            TrainError::Update(e) => anyhow!(
                 "training stopped at iteration {}: {e}. The last good checkpoint is {} (it is kept).",
-                st.iteration + 1,
+                t.iteration + 1,
                 run.latest().display()
-            )
+            ),
+            TrainError::Env(e) => e.into(),
         })?;
-        let update_s = t_update.elapsed().as_secs_f64();
-        st.iteration += 1;
-        let sps = (st.global_step - start_step) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-        m.push(("charts/SPS".into(), sps));
-        m.push(("perf/rollout_seconds".into(), act_s));
-        m.push(("perf/update_seconds".into(), update_s));
-        m.push(("charts/iteration".into(), st.iteration as f64));
-        if st.iteration % cfg.log_every == 0 || st.global_step >= cfg.total_steps {
-            metrics.write(st.global_step, &m)?;
-        }
-        metrics.flush()?;
+        log_iteration(&cfg, &t, &mut metrics, episodes, &m, &mut recent)?;
         fault::point("metrics.flushed");
-        let recent_ret =
-            (!recent.is_empty()).then(|| recent.iter().sum::<f64>() / recent.len() as f64);
-        progress.update(st.global_step, sps, recent_ret);
+        progress.update(t.global_step, t.steps_per_second(), recent.mean());
         let stopping = stop.signal();
-        if st.iteration % cfg.checkpoint_every == 0
-            || st.global_step >= cfg.total_steps
-            || stopping.is_some()
-        {
+        let last = t.global_step >= cfg.total_steps;
+        if t.iteration % cfg.checkpoint_every == 0 || last || stopping.is_some() {
             if stopping.is_some() {
                 fault::point("stopping");
             }
-            save(&mut st, agent.as_ref(), &venv, Some(&mut metrics))?;
-            run.status(RunState::Running, st.global_step, cfg.total_steps, "")?;
+            save(&cfg, run, &t, Some(&mut metrics))?;
+            run.status(RunState::Running, t.global_step, cfg.total_steps, "")?;
         }
         if let Some(signal) = stopping {
             progress.finish();
+            let step = t.global_step;
             let stopped = Interrupted {
                 signal,
-                step: st.global_step,
+                step,
                 dir: dir.display().to_string(),
             };
             run.status(
                 RunState::Interrupted,
-                st.global_step,
+                step,
                 cfg.total_steps,
                 &stopped.to_string(),
             )?;
@@ -345,14 +338,13 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
         }
     }
     progress.finish();
-    let sps = (st.global_step - start_step) as f64 / start.elapsed().as_secs_f64().max(1e-9);
-    run.status(RunState::Finished, st.global_step, cfg.total_steps, "")?;
+    run.status(RunState::Finished, t.global_step, cfg.total_steps, "")?;
     tracing::info!(
         "finished {}: {} steps, {} episodes, {:.0} SPS, checkpoint {}",
         dir.display(),
-        st.global_step,
-        st.episodes,
-        sps,
+        t.global_step,
+        t.episodes,
+        t.steps_per_second(),
         run.latest().display()
     );
     Ok(())

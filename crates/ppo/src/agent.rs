@@ -65,6 +65,43 @@ pub trait Agent {
     fn load_state(&mut self, state: &AgentState) -> Result<(), String>;
 }
 
+/// A boxed agent, or one borrowed mutably, is an agent (`sa train` picks the algorithm at run
+/// time; tests keep theirs to inspect it).
+macro_rules! delegate_agent {
+    ($($ty:ty),*) => {$(
+        impl<T: Agent + ?Sized> Agent for $ty {
+            fn algo(&self) -> &'static str {
+                (**self).algo()
+            }
+            fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f64> {
+                (**self).act(obs, rng)
+            }
+            fn record(&mut self, outcome: &Outcome) {
+                (**self).record(outcome)
+            }
+            fn rollout_full(&self) -> bool {
+                (**self).rollout_full()
+            }
+            fn update(&mut self, next_obs: &[f32], rng: &mut Rng) -> Result<Metrics, UpdateError> {
+                (**self).update(next_obs, rng)
+            }
+            fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {
+                (**self).act_eval(obs, deterministic, rng)
+            }
+            fn episode_end(&mut self, env_index: usize) {
+                (**self).episode_end(env_index)
+            }
+            fn state(&self) -> AgentState {
+                (**self).state()
+            }
+            fn load_state(&mut self, state: &AgentState) -> Result<(), String> {
+                (**self).load_state(state)
+            }
+        }
+    )*};
+}
+delegate_agent!(Box<T>, &mut T);
+
 /// Turn raw policy samples (`n x dim`) into env actions for `space`.
 pub fn env_actions(raw: &[f32], space: &Space, scaling: ActionScaling) -> Vec<f64> {
     match space {

@@ -1,5 +1,7 @@
 //! Generalised advantage estimation and the two value targets.
 
+use crate::config::{PpoConfig, ValueTarget};
+
 /// One rollout of `T` steps of `N` envs, laid out time-major (`index = t * N + n`).
 ///
 /// `next_values[i]` is the value of the state that followed step `i`: the next stored state
@@ -90,4 +92,47 @@ pub fn normalize(x: &mut [f32]) {
     for v in x.iter_mut() {
         *v = ((*v as f64 - mean) / (std + 1e-8)) as f32;
     }
+}
+
+/// The value of the next state for every step of a rollout (`len = steps x n`): `values[i + n]`
+/// inside the rollout, and `boot` at the indices `boot_at` (truncated episodes' final states
+/// and the states after the rollout).
+pub fn next_values(values: &[f32], n: usize, boot_at: &[usize], boot: &[f32]) -> Vec<f32> {
+    let len = values.len();
+    let mut next = vec![0f32; len];
+    next[..len.saturating_sub(n)].copy_from_slice(&values[n.min(len)..]);
+    for (i, v) in boot_at.iter().zip(boot) {
+        next[*i] = *v;
+    }
+    next
+}
+
+/// GAE (docs/decisions.md §1.4) over a rollout: the advantages (normalised if
+/// `ppo.normalize_advantages`) and the value target `ppo.value_target` selects.
+pub fn advantages_and_returns(
+    num_envs: usize,
+    rewards: &[f32],
+    (values, next): (&[f32], &[f32]),
+    (terminated, done): (&[bool], &[bool]),
+    ppo: &PpoConfig,
+) -> (Vec<f32>, Vec<f32>) {
+    let out = gae(&GaeInput {
+        num_envs,
+        rewards,
+        values,
+        next_values: next,
+        terminated,
+        done,
+        gamma: ppo.gamma as f32,
+        lambda: ppo.gae_lambda as f32,
+    });
+    let mut adv = out.advantages;
+    if ppo.normalize_advantages {
+        normalize(&mut adv);
+    }
+    let ret = match ppo.value_target {
+        ValueTarget::LambdaReturn => out.lambda_returns,
+        ValueTarget::DiscountedReturn => out.discounted_returns,
+    };
+    (adv, ret)
 }

@@ -1,6 +1,8 @@
-//! The PPO learner's pieces, shared by Skill-Action and the baselines: [`gae`] with both value
-//! targets, advantage [`normalize`], the [`clipped_surrogate`], seeded [`minibatches`], [`Adam`]
-//! with a global gradient-norm clip, and parameter [`snapshot`]s for checkpoints.
+//! The PPO learner's pieces, shared by Skill-Action and the baselines: the update engine
+//! [`Learner`] (minibatch epochs, [`Adam`] with a global gradient-norm clip, the non-finite
+//! stop, metric means), the training iteration [`Trainer`], the shared [`Rollout`] buffer, [`gae`] with both value targets and
+//! [`advantages_and_returns`], the [`clipped_surrogate`], seeded [`minibatches`], and parameter
+//! [`snapshot`]s for checkpoints.
 //!
 //! ```
 //! use sa_ppo::{GaeInput, gae};
@@ -24,15 +26,21 @@ mod adam;
 mod agent;
 mod config;
 mod gae;
+mod learner;
 mod loss;
 mod minibatch;
 mod params;
+mod rollout;
+mod trainer;
 pub mod util;
 
 pub use adam::{Adam, AdamConfig, AdamState};
 pub use agent::{Agent, AgentState, Metrics, Outcome, UpdateError, env_actions};
 pub use config::{ActionScaling, ConfigError, PpoConfig, ValueTarget};
-pub use gae::{GaeInput, GaeOutput, gae, normalize};
-pub use loss::{Surrogate, clipped_surrogate};
+pub use gae::{GaeInput, GaeOutput, advantages_and_returns, gae, next_values, normalize};
+pub use learner::{Epochs, Learner, Loss, Minibatch, PPO_NAMES, Phase, mean_grad_norm};
+pub use loss::{Surrogate, clipped_surrogate, value_loss};
 pub use minibatch::minibatches;
 pub use params::{NamedTensor, SnapshotError, check_snapshot, load_snapshot, snapshot};
+pub use rollout::Rollout;
+pub use trainer::{TrainError, Trainer};

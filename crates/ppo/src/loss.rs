@@ -1,4 +1,4 @@
-//! The PPO clipped surrogate objective (Schulman et al. 2017, Eq. 7).
+//! The PPO clipped surrogate objective (Schulman et al. 2017, Eq. 7) and the critic's loss.
 
 use burn::Tensor;
 
@@ -32,4 +32,10 @@ pub fn clipped_surrogate(
         approx_kl,
         clipfrac,
     }
+}
+
+/// The critic's loss `1/2 E[(v - target)^2]`, `[1]` (no value clipping, as in the DAC code and
+/// SA's released code).
+pub fn value_loss(v: Tensor<1>, target: Tensor<1>) -> Tensor<1> {
+    (v - target).square().mean().mul_scalar(0.5)
 }

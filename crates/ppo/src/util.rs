@@ -1,5 +1,5 @@
 //! Small helpers the agents share: tensors from rollout buffers, metric averaging, the
-//! finite-loss check.
+//! finite-loss check, sampling from the distributions' numbers.
 
 use crate::agent::{Metrics, UpdateError};
 use burn::tensor::{Device, Int, Tensor, TensorData};
@@ -116,35 +116,4 @@ pub fn sample_gaussian(
             x.into_iter().map(|v| v as f32)
         })
         .collect()
-}
-
-/// The states whose values bootstrap a rollout (`len = steps x n` rows, time-major): the final
-/// observation of every truncated (not terminated) episode, and the observation after the
-/// rollout for every env whose last step did not end an episode. Returns the rows (flattened,
-/// `obs_dim` each) and the rollout index each value belongs to.
-pub fn bootstrap_states(
-    final_obs: &[(usize, Vec<f32>)],
-    terminated: &[bool],
-    truncated: &[bool],
-    next_obs: &[f32],
-    n: usize,
-    obs_dim: usize,
-) -> (Vec<f32>, Vec<usize>) {
-    let len = terminated.len();
-    let mut rows = Vec::new();
-    let mut at = Vec::new();
-    for (i, f) in final_obs {
-        if truncated[*i] && !terminated[*i] {
-            rows.extend_from_slice(f);
-            at.push(*i);
-        }
-    }
-    for e in 0..n {
-        let i = len - n + e;
-        if !(terminated[i] || truncated[i]) {
-            rows.extend_from_slice(&next_obs[e * obs_dim..(e + 1) * obs_dim]);
-            at.push(i);
-        }
-    }
-    (rows, at)
 }

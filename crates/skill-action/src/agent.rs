@@ -1,38 +1,32 @@
 //! The SA agent: rollouts on the `valid()` networks, Algorithm 1's two advantages, PPO updates.
 
 use crate::config::SaConfig;
-use crate::loss::{Minibatch, sa_loss};
+use crate::loss::{Batch, sa_loss};
 use crate::net::SaNet;
-use burn::module::Module;
+use crate::targets::sa_targets;
+use burn::tensor::Device;
 use burn::tensor::activation::log_softmax;
-use burn::tensor::{Device, Int, Tensor};
 use sa_action_decoder::ActionDist;
 use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
 use sa_core::rng::Rng;
 use sa_critic::v_arrival;
-use sa_ppo::util::{
-    MeanMetrics, bootstrap_states, float1, float2, int1, sample_classes, sample_gaussian,
-};
+use sa_ppo::util::{float1, float2, int1, sample_classes, sample_gaussian};
 use sa_ppo::{
-    Adam, Agent, AgentState, GaeInput, Metrics, Outcome, PpoConfig, UpdateError, ValueTarget,
-    check_snapshot, env_actions, gae, load_snapshot, minibatches, normalize, snapshot,
+    Agent, AgentState, Epochs, Learner, Loss, Metrics, Outcome, PpoConfig, Rollout, UpdateError,
+    env_actions, mean_grad_norm, next_values,
 };
+use sa_run::metrics::{skill_duration, skill_usage};
 use serde::{Deserialize, Serialize};
 
-/// One rollout, time-major (`index = t * n_envs + env`).
+/// One rollout: the shared part and each step's previous and chosen skill, in the same order.
 #[derive(Default)]
-struct Rollout {
-    obs: Vec<f32>,
+struct SaRollout {
+    base: Rollout,
+    /// `o_{t-1}` (`M` at an episode start).
     prev_skill: Vec<i64>,
+    /// `o_t`.
     skill: Vec<i64>,
-    action: Vec<f32>,
-    reward: Vec<f32>,
-    terminated: Vec<bool>,
-    truncated: Vec<bool>,
-    /// `(flat index, normalised final observation)` of episodes that ended there.
-    final_obs: Vec<(usize, Vec<f32>)>,
-    steps: usize,
 }
 
 /// Per-env bookkeeping that survives across rollouts (and checkpoints).
@@ -47,18 +41,15 @@ struct EnvTrack {
 
 /// The Skill-Action agent (Algorithm 1, A.7).
 pub struct SaAgent {
-    net: Option<SaNet>,
-    actor: Option<SaNet>,
-    adam: Adam,
+    learner: Learner<SaNet>,
     pub sa: SaConfig,
     pub ppo: PpoConfig,
     obs_dim: usize,
     action_space: Space,
-    device: Device,
     track: EnvTrack,
     /// Finished skill runs in the current rollout: `(skill, length)`.
     durations: Vec<(usize, usize)>,
-    buf: Rollout,
+    buf: SaRollout,
 }
 
 impl SaAgent {
@@ -77,9 +68,7 @@ impl SaAgent {
         let m = sa.num_skills;
         let n = ppo.num_envs;
         Self {
-            net: Some(net),
-            actor: None,
-            adam: Adam::new(ppo.adam()),
+            learner: Learner::new(net, ppo.adam(), device),
             track: EnvTrack {
                 prev: vec![m; n],
                 run: vec![0; n],
@@ -89,25 +78,19 @@ impl SaAgent {
             ppo,
             obs_dim,
             action_space,
-            device,
             durations: Vec::new(),
-            buf: Rollout::default(),
+            buf: SaRollout::default(),
         }
     }
 
     /// The networks (on the autodiff device).
     pub fn net(&self) -> &SaNet {
-        self.net
-            .as_ref()
-            .expect("SaAgent: network present between updates")
+        self.learner.net()
     }
 
     /// The inference copy of the networks the rollout uses.
     pub fn actor(&mut self) -> &SaNet {
-        if self.actor.is_none() {
-            self.actor = Some(self.net().valid());
-        }
-        self.actor.as_ref().expect("actor just set")
+        self.learner.actor()
     }
 
     fn ensure_envs(&mut self, n: usize) {
@@ -245,41 +228,29 @@ impl Agent for SaAgent {
             self.buf.skill.push(k as i64);
             self.track.prev[i] = k;
         }
-        self.buf.obs.extend_from_slice(obs);
-        self.buf.action.extend_from_slice(&raw);
+        self.buf.base.push(obs, &raw);
         env_actions(&raw, &self.action_space, self.ppo.action_scaling)
     }
 
     fn record(&mut self, o: &Outcome) {
-        let base = self.buf.reward.len();
-        for i in 0..o.rewards.len() {
-            self.buf.reward.push(o.rewards[i] as f32);
-            self.buf.terminated.push(o.terminated[i]);
-            self.buf.truncated.push(o.truncated[i]);
-            if o.terminated[i] || o.truncated[i] {
-                assert!(
-                    o.final_obs[i].is_some()
-                        || !o.truncated[i]
-                        || self.ppo.truncation_as_termination,
-                    "Outcome: env {i} was truncated but its final observation is missing (needed to bootstrap)"
-                );
-                if let Some(f) = &o.final_obs[i] {
-                    self.buf.final_obs.push((base + i, f.clone()));
-                }
-                self.episode_end(i);
-            }
+        let tat = self.ppo.truncation_as_termination;
+        for i in self.buf.base.record(o, tat) {
+            self.episode_end(i);
         }
-        self.buf.steps += 1;
     }
 
     fn rollout_full(&self) -> bool {
-        self.buf.steps >= self.ppo.rollout_length
+        self.buf.base.steps >= self.ppo.rollout_length
     }
 
     fn update(&mut self, next_obs: &[f32], rng: &mut Rng) -> Result<Metrics, UpdateError> {
-        let buf = std::mem::take(&mut self.buf);
+        let SaRollout {
+            base: buf,
+            prev_skill,
+            skill,
+        } = std::mem::take(&mut self.buf);
         let n = self.track.prev.len();
-        let len = buf.reward.len();
+        let len = buf.len();
         let (s, m, aw) = (self.obs_dim, self.sa.num_skills, self.action_width());
         let actor = self.actor().clone();
         let dev = actor.skill_policy.w_s.val().device();
@@ -287,8 +258,8 @@ impl Agent for SaAgent {
         // Old log-probabilities and values, one batched pass over the rollout.
         let obs_all = float2(buf.obs.clone(), s, &dev);
         let table = actor.skill_policy.context_table();
-        let prev_all = int1(buf.prev_skill.clone(), &dev);
-        let skill_all = int1(buf.skill.clone(), &dev);
+        let prev_all = int1(prev_skill.clone(), &dev);
+        let skill_all = int1(skill.clone(), &dev);
         let log_p = log_softmax(
             actor
                 .skill_policy
@@ -313,134 +284,51 @@ impl Agent for SaAgent {
         );
 
         // Bootstrap values V[s', o_t] for truncated episodes' final observations and for the
-        // observations after the rollout.
-        let (boot_obs, boot_at) = bootstrap_states(
-            &buf.final_obs,
-            &buf.terminated,
-            &buf.truncated,
-            next_obs,
-            n,
-            s,
-        );
-        let boot_prev: Vec<i64> = boot_at.iter().map(|i| buf.skill[*i]).collect();
+        // observations after the rollout; V[s_{t+1}, o_hat_t] and Q_O[s_{t+1}, o_hat_{t+1}]
+        // inside it.
+        let (boot_obs, boot_at) = buf.bootstrap_states(next_obs, n, s);
+        let boot_prev: Vec<i64> = boot_at.iter().map(|i| skill[*i]).collect();
         let boot = self.v_arrival_of(&actor, boot_obs, boot_prev);
-        let mut next_v_skill = vec![0f32; len];
-        let mut next_q_action = vec![0f32; len];
-        for i in 0..len.saturating_sub(n) {
-            next_v_skill[i] = v_o[i + n]; // V[s_{t+1}, o_hat_t]
-            next_q_action[i] = q_taken[i + n]; // Q_O[s_{t+1}, o_hat_{t+1}]
-        }
-        for (i, v) in boot_at.iter().zip(&boot) {
-            next_v_skill[*i] = *v;
-            next_q_action[*i] = *v;
-        }
-        let tat = self.ppo.truncation_as_termination;
-        let terminated: Vec<bool> = (0..len)
-            .map(|i| buf.terminated[i] || (tat && buf.truncated[i]))
-            .collect();
-        let done: Vec<bool> = (0..len)
-            .map(|i| buf.terminated[i] || buf.truncated[i])
-            .collect();
-        let (gamma, lambda) = (self.ppo.gamma as f32, self.ppo.gae_lambda as f32);
-        let chain = |values: &[f32], next: &[f32]| {
-            gae(&GaeInput {
-                num_envs: n,
-                rewards: &buf.reward,
-                values,
-                next_values: next,
-                terminated: &terminated,
-                done: &done,
-                gamma,
-                lambda,
-            })
-        };
-        let skill_chain = chain(&v_o, &next_v_skill); // A^O (Algorithm 1, line 19)
-        let action_chain = chain(&q_taken, &next_q_action); // A^A (line 20)
-        let mut adv_skill = skill_chain.advantages;
-        let mut adv_action = action_chain.advantages;
-        if self.ppo.normalize_advantages {
-            normalize(&mut adv_skill);
-            normalize(&mut adv_action);
-        }
-        let returns = match self.ppo.value_target {
-            ValueTarget::LambdaReturn => action_chain.lambda_returns,
-            ValueTarget::DiscountedReturn => action_chain.discounted_returns,
-        };
+        let (terminated, done) = buf.flags(self.ppo.truncation_as_termination);
+        let t = sa_targets(
+            n,
+            &buf.reward,
+            (&v_o, &next_values(&v_o, n, &boot_at, &boot)),
+            (&q_taken, &next_values(&q_taken, n, &boot_at, &boot)),
+            (&terminated, &done),
+            &self.ppo,
+        );
 
         // The rollout, uploaded once to the training device; minibatches are `select`s of it.
-        let d = &self.device;
-        let all = Minibatch {
+        let d = &self.learner.device().clone();
+        let all = Batch {
             obs: float2(buf.obs, s, d),
-            prev_skill: int1(buf.prev_skill, d),
-            skill: int1(buf.skill.clone(), d),
+            prev_skill: int1(prev_skill, d),
+            skill: int1(skill.clone(), d),
             action: float2(buf.action, aw, d),
             old_logp_skill: float1(old_logp_skill, d),
             old_logp_action: float1(old_logp_action, d),
-            adv_skill: float1(adv_skill, d),
-            adv_action: float1(adv_action, d),
-            returns: float1(returns, d),
+            adv_skill: float1(t.adv_skill, d),
+            adv_action: float1(t.adv_action, d),
+            returns: float1(t.returns, d),
         };
-        let mut net = self.net.take().expect("network present");
-        let mut stats = MeanMetrics::default();
-        let mut grad_norms = Vec::new();
-        let mut failure = None;
-        let update = self.track.updates;
-        'epochs: for epoch in 0..self.ppo.epochs {
-            for idx in minibatches(rng, len, self.ppo.minibatch_size) {
-                let idx: Tensor<1, Int> = int1(idx.into_iter().map(|i| i as i64).collect(), d);
-                let mb = Minibatch {
-                    obs: all.obs.clone().select(0, idx.clone()),
-                    prev_skill: all.prev_skill.clone().select(0, idx.clone()),
-                    skill: all.skill.clone().select(0, idx.clone()),
-                    action: all.action.clone().select(0, idx.clone()),
-                    old_logp_skill: all.old_logp_skill.clone().select(0, idx.clone()),
-                    old_logp_action: all.old_logp_action.clone().select(0, idx.clone()),
-                    adv_skill: all.adv_skill.clone().select(0, idx.clone()),
-                    adv_action: all.adv_action.clone().select(0, idx.clone()),
-                    returns: all.returns.clone().select(0, idx),
-                };
-                let l = sa_loss(&net, mb, &self.sa, &self.ppo);
-                let grads = l.total.backward();
-                let (next, grad_norm) = self.adam.step(net, grads);
-                net = next;
-                let parts = vec![
-                    ("losses/loss", l.total.detach()),
-                    ("losses/skill_policy_loss", l.skill_policy.detach()),
-                    ("losses/action_policy_loss", l.action_policy.detach()),
-                    ("losses/value_loss", l.value.detach()),
-                    ("losses/entropy", l.action_entropy.detach()),
-                    ("losses/skill_entropy", l.skill_entropy.detach()),
-                    ("losses/approx_kl", l.action_approx_kl.detach()),
-                    ("losses/skill_approx_kl", l.skill_approx_kl.detach()),
-                    ("losses/clipfrac", l.action_clipfrac.detach()),
-                    ("losses/skill_clipfrac", l.skill_clipfrac.detach()),
-                ];
-                stats.add(parts);
-                grad_norms.push(grad_norm);
-                if !grad_norm.is_finite() {
-                    failure = Some(UpdateError::NonFinite {
-                        update: update,
-                        epoch,
-                        value: grad_norm,
-                    });
-                    break 'epochs;
-                }
-            }
-            if let Err(e) = stats.check(update, epoch) {
-                failure = Some(e);
-                break;
-            }
-        }
-        if let Some(e) = failure {
-            self.net = Some(net);
-            return Err(e);
-        }
-        self.net = Some(net);
-        self.actor = None;
-
-        let mut metrics = stats.into_metrics(self.track.updates, self.ppo.epochs)?;
-        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
-        metrics.push(("losses/grad_norm".into(), gn));
+        let plan = Epochs::of(&self.ppo, len, self.track.updates);
+        let (sa, ppo) = (&self.sa, &self.ppo);
+        let phase = self.learner.epochs(rng, plan, |net, mb| {
+            let l = sa_loss(net, all.take(mb), sa, ppo);
+            Loss::new(l.total)
+                .part("losses/skill_policy_loss", l.skill_policy)
+                .part("losses/action_policy_loss", l.action_policy)
+                .part("losses/value_loss", l.value)
+                .part("losses/entropy", l.action_entropy)
+                .part("losses/skill_entropy", l.skill_entropy)
+                .part("losses/approx_kl", l.action_approx_kl)
+                .part("losses/skill_approx_kl", l.skill_approx_kl)
+                .part("losses/clipfrac", l.action_clipfrac)
+                .part("losses/skill_clipfrac", l.skill_clipfrac)
+        })?;
+        let mut metrics = phase.metrics;
+        metrics.push(("losses/grad_norm".into(), mean_grad_norm(&phase.grad_norms)));
         self.track.updates += 1;
         let pl = metrics
             .iter()
@@ -464,12 +352,12 @@ impl Agent for SaAgent {
                 .collect();
             if !runs.is_empty() {
                 let mean = runs.iter().sum::<f64>() / runs.len() as f64;
-                metrics.push((format!("skill/duration_{k}"), mean));
+                metrics.push((skill_duration(k), mean));
             }
         }
         for k in 0..m {
-            let used = buf.skill.iter().filter(|s| **s == k as i64).count();
-            metrics.push((format!("skill/usage_{k}"), used as f64 / len.max(1) as f64));
+            let used = skill.iter().filter(|s| **s == k as i64).count();
+            metrics.push((skill_usage(k), used as f64 / len.max(1) as f64));
         }
         Ok(metrics)
     }
@@ -494,22 +382,16 @@ impl Agent for SaAgent {
     }
 
     fn state(&self) -> AgentState {
-        AgentState {
-            params: snapshot(self.net()),
-            adam: self.adam.state(),
-            extra: serde_json::to_value(&self.track).unwrap_or_default(),
-        }
+        self.learner
+            .state(serde_json::to_value(&self.track).unwrap_or_default())
     }
 
     fn load_state(&mut self, state: &AgentState) -> Result<(), String> {
-        // Check first, so that a mismatched state leaves the agent as it was.
-        check_snapshot(self.net(), &state.params).map_err(|e| e.to_string())?;
-        let net = self.net.take().expect("network present");
-        self.net = Some(load_snapshot(net, &state.params).map_err(|e| e.to_string())?);
-        self.track = serde_json::from_value(state.extra.clone())
+        // Both checked before anything changes, so a mismatched state leaves the agent as it was.
+        let track = serde_json::from_value(state.extra.clone())
             .map_err(|e| format!("SA agent state: {e}"))?;
-        self.adam = Adam::from_state(self.ppo.adam(), state.adam.clone());
-        self.actor = None;
+        self.learner.load_state(state)?;
+        self.track = track;
         Ok(())
     }
 }

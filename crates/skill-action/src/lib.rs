@@ -7,32 +7,25 @@
 //! * rollouts sample `o_t ~ P(o_t | s_t, o_hat_{t-1})` (Eq. 10-12), then
 //!   `a_t ~ P(a_t | s_t, o_hat_t)` (Eq. 13-14) on the `valid()` copy of the networks;
 //! * two advantages by GAE: `A^O` from the skill value upon arrival `V[s_t, o_hat_{t-1}]`
-//!   (Eq. 5) and `A^A` from `Q_O[s_t, o_hat_t]` (Eq. 15) (Algorithm 1, lines 19-20);
+//!   (Eq. 5) and `A^A` from `Q_O[s_t, o_hat_t]` (Eq. 15) (Algorithm 1, lines 19-20;
+//!   [`targets::sa_targets`]);
 //! * one loss per minibatch: PPO-clip on the skill policy with `A^O`, PPO-clip on the action
 //!   policy with `A^A` at the stored skill, `1/2 (Q_O - R)^2`, skill entropy 0.01
 //!   ([`loss::sa_loss`]).
 //!
 //! ```
 //! use burn::tensor::Device;
-//! use sa_core::{Env, ObsNormalizer, rng::seeded};
-//! use sa_ppo::{Agent, Outcome, PpoConfig};
+//! use sa_core::{VecEnv, VecNormalize, rng::seeded};
+//! use sa_ppo::{PpoConfig, Trainer};
 //! use skill_action::{SaAgent, SaConfig};
 //!
-//! let mut env = sa_envs::make("Pendulum-v1").unwrap();
+//! let envs = VecNormalize::new(VecEnv::new(vec![sa_envs::make("Pendulum-v1").unwrap()]));
 //! let ppo = PpoConfig { rollout_length: 64, minibatch_size: 32, epochs: 1, ..Default::default() };
-//! let mut rng = seeded(1, 0);
-//! let mut agent = SaAgent::new(3, env.action_space().clone(), SaConfig::default(), ppo,
-//!                              &mut rng, &Device::flex());
-//! let mut norm = ObsNormalizer::new(3);
-//! let mut obs = norm.observe(&env.reset(Some(1)));
-//! while !agent.rollout_full() {
-//!     let action = agent.act(&obs, &mut rng);
-//!     let step = env.step(&action).unwrap();
-//!     obs = norm.observe(&step.obs);
-//!     agent.record(&Outcome { rewards: &[step.reward], terminated: &[step.terminated],
-//!                             truncated: &[step.truncated], final_obs: &[None] });
-//! }
-//! let metrics = agent.update(&obs, &mut rng).unwrap();
+//! let space = envs.action_space().clone();
+//! let agent = SaAgent::new(3, space, SaConfig::default(), ppo, &mut seeded(1, 3), &Device::flex());
+//! // One iteration of the loop `sa train` runs: a rollout of 64 steps, then the update.
+//! let mut trainer = Trainer::new(agent, envs, 1);
+//! let metrics = trainer.iteration(|_step, _episodes| {}).unwrap();
 //! assert!(metrics.iter().any(|(k, _)| k == "losses/value_loss"));
 //! ```
 
@@ -40,6 +33,7 @@ mod agent;
 mod config;
 pub mod loss;
 mod net;
+pub mod targets;
 
 pub use agent::SaAgent;
 pub use config::SaConfig;

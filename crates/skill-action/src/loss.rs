@@ -4,10 +4,10 @@ use crate::config::SaConfig;
 use crate::net::SaNet;
 use burn::tensor::{Int, Tensor};
 use sa_core::distributions::CategoricalTensor;
-use sa_ppo::{PpoConfig, clipped_surrogate};
+use sa_ppo::{Minibatch, PpoConfig, clipped_surrogate, value_loss};
 
-/// One minibatch of the rollout, on the training device.
-pub struct Minibatch {
+/// Samples of the rollout on the training device: all of it, or a minibatch taken from it.
+pub struct Batch {
     pub obs: Tensor<2>,
     /// `o_{t-1}` as an index (`M` = the start vector).
     pub prev_skill: Tensor<1, Int>,
@@ -24,6 +24,23 @@ pub struct Minibatch {
     pub returns: Tensor<1>,
 }
 
+impl Batch {
+    /// The rows of minibatch `mb`.
+    pub fn take(&self, mb: &Minibatch) -> Batch {
+        Batch {
+            obs: mb.take(&self.obs),
+            prev_skill: mb.take(&self.prev_skill),
+            skill: mb.take(&self.skill),
+            action: mb.take(&self.action),
+            old_logp_skill: mb.take(&self.old_logp_skill),
+            old_logp_action: mb.take(&self.old_logp_action),
+            adv_skill: mb.take(&self.adv_skill),
+            adv_action: mb.take(&self.adv_action),
+            returns: mb.take(&self.returns),
+        }
+    }
+}
+
 /// The loss and its parts, each a `[1]` tensor.
 pub struct SaLoss {
     pub total: Tensor<1>,
@@ -38,7 +55,7 @@ pub struct SaLoss {
     pub action_clipfrac: Tensor<1>,
 }
 
-pub fn sa_loss(net: &SaNet, mb: Minibatch, sa: &SaConfig, ppo: &PpoConfig) -> SaLoss {
+pub fn sa_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> SaLoss {
     let table = net.skill_policy.context_table(); // [W_S; o_hat_start], [M + 1, E]
     let o_hat_prev = table.clone().select(0, mb.prev_skill);
     let o_hat = table.select(0, mb.skill.clone()); // W_S^T o_t, gradients reach W_S (no detach)
@@ -65,7 +82,7 @@ pub fn sa_loss(net: &SaNet, mb: Minibatch, sa: &SaConfig, ppo: &PpoConfig) -> Sa
 
     // Critic Q_O(s_t, o_hat_t) (Eq. 15), 1/2 (Q_O - R)^2.
     let q_o = net.critic.forward(mb.obs, o_hat);
-    let value = (q_o - mb.returns).square().mean().mul_scalar(0.5);
+    let value = value_loss(q_o, mb.returns);
 
     let skill_entropy = p_skill.entropy().mean();
     let action_entropy = p_action.entropy().mean();

@@ -1,7 +1,7 @@
 use burn::tensor::Device;
 use sa_core::rng::seeded;
-use sa_core::{Env, ObsNormalizer};
-use sa_ppo::{Agent, Metrics, Outcome, PpoConfig};
+use sa_core::{Env, VecEnv, VecNormalize};
+use sa_ppo::{Agent, Metrics, PpoConfig, Trainer};
 use skill_action::{SaAgent, SaConfig};
 
 fn get(m: &Metrics, k: &str) -> f64 {
@@ -11,27 +11,14 @@ fn get(m: &Metrics, k: &str) -> f64 {
         .unwrap_or(f64::NAN)
 }
 
-/// One rollout of `steps` on Pendulum (episodes of 200 steps, so one ends inside it).
-fn rollout_and_update(agent: &mut SaAgent, steps: usize, seed: u64) -> Metrics {
-    let mut env = sa_envs::make("Pendulum-v1").unwrap();
-    let mut rng = seeded(seed, 0);
-    let mut norm = ObsNormalizer::new(3);
-    let mut obs = norm.observe(&env.reset(Some(seed)));
-    for _ in 0..steps {
-        let a = agent.act(&obs, &mut rng);
-        let s = env.step(&a).unwrap();
-        let done = s.terminated || s.truncated;
-        let fin = [done.then(|| norm.normalize(&s.obs))];
-        obs = norm.observe(&if done { env.reset(None) } else { s.obs.clone() });
-        agent.record(&Outcome {
-            rewards: &[s.reward],
-            terminated: &[s.terminated],
-            truncated: &[s.truncated],
-            final_obs: &fin,
-        });
-    }
-    assert!(agent.rollout_full());
-    agent.update(&obs, &mut rng).unwrap()
+/// One rollout on Pendulum (episodes of 200 steps, so one ends inside it), then the update,
+/// by the library's training loop.
+fn rollout_and_update(agent: &mut SaAgent, seed: u64) -> Metrics {
+    let envs = VecNormalize::new(VecEnv::new(vec![sa_envs::make("Pendulum-v1").unwrap()]));
+    let mut t = Trainer::new(agent, envs, seed);
+    t.rollout(|_, _| {}).unwrap();
+    assert!(t.agent.rollout_full());
+    t.update().unwrap()
 }
 
 #[test]
@@ -53,7 +40,7 @@ fn ratios_are_one_in_the_first_update_step() {
         &mut seeded(0, 0),
         &Device::flex(),
     );
-    let m = rollout_and_update(&mut agent, 256, 1);
+    let m = rollout_and_update(&mut agent, 1);
     for k in ["losses/approx_kl", "losses/skill_approx_kl"] {
         assert!(get(&m, k).abs() < 1e-5, "{k} = {}", get(&m, k));
     }
@@ -86,7 +73,7 @@ fn an_update_changes_the_policy_and_its_state_round_trips() {
     };
     let mut a = mk();
     let before = a.state();
-    let m = rollout_and_update(&mut a, 256, 2);
+    let m = rollout_and_update(&mut a, 2);
     assert!(get(&m, "losses/approx_kl") > 0.0);
     let after = a.state();
     assert_ne!(before.params, after.params);
@@ -95,9 +82,6 @@ fn an_update_changes_the_policy_and_its_state_round_trips() {
     b.load_state(&after).unwrap();
     assert_eq!(b.state(), after);
     // Both continue identically.
-    let (ma, mb) = (
-        rollout_and_update(&mut a, 256, 3),
-        rollout_and_update(&mut b, 256, 3),
-    );
+    let (ma, mb) = (rollout_and_update(&mut a, 3), rollout_and_update(&mut b, 3));
     assert_eq!(ma, mb);
 }

@@ -6,7 +6,7 @@ use sa_core::rng::{seeded, standard_normal};
 use sa_core::{BoxSpace, Space};
 use sa_critic::v_arrival;
 use sa_ppo::PpoConfig;
-use skill_action::loss::{Minibatch, sa_loss};
+use skill_action::loss::{Batch, sa_loss};
 use skill_action::{SaConfig, SaNet};
 
 const S: usize = 5;
@@ -89,7 +89,7 @@ impl ModuleVisitor for GradCheck<'_> {
     }
 }
 
-fn minibatch(d: &Device, space: &Space) -> Minibatch {
+fn minibatch(d: &Device, space: &Space) -> Batch {
     let aw = space.action_len();
     let action = match space {
         Space::Box(_) => randn(B, aw, 3, d),
@@ -99,7 +99,7 @@ fn minibatch(d: &Device, space: &Space) -> Minibatch {
         ),
     };
     let f = |seed: u64| randn(B, 1, seed, d).reshape([B]);
-    Minibatch {
+    Batch {
         obs: randn(B, S, 2, d),
         prev_skill: ints(vec![4, 0, 1, 2, 3, 4, 0, 1], d),
         skill: ints(vec![0, 1, 2, 3, 0, 1, 2, 3], d),

@@ -1,6 +1,8 @@
 //! Tests of `cargo xtask bench`: metrics parsing, aggregation, rendering, quoting.
 
 use super::*;
+use crate::machine::utc_timestamp;
+use std::time::{SystemTime, UNIX_EPOCH};
 
 fn temp_dir(tag: &str) -> PathBuf {
     let nanos = SystemTime::now()
@@ -51,12 +53,13 @@ fn perf_from_synthetic_metrics() {
     let run = |repeat, wall_s| RunResult {
         algo: "sa".into(),
         backend: "flex".into(),
+        build: "current".into(),
         repeat,
         run_dir: String::new(),
         wall_s,
         perf: perf.clone(),
     };
-    let row = aggregate("sa", "flex", &[run(1, 4.0)]).unwrap();
+    let row = aggregate("sa", "flex", "current", &[run(1, 4.0)]).unwrap();
     assert_eq!(row.runs, 1);
     assert_eq!(row.env_steps, 2048.0);
     assert_eq!(row.wall_env_steps_per_s, Some(512.0));
@@ -65,11 +68,11 @@ fn perf_from_synthetic_metrics() {
     assert_eq!(row.update_ms_per_iter, Some(500.0));
     let share = row.update_share_pct.unwrap();
     assert!((share - 100.0 / 3.0).abs() < 1e-9, "{share}");
-    assert!(aggregate("ppo", "flex", &[run(1, 4.0)]).is_none());
+    assert!(aggregate("ppo", "flex", "current", &[run(1, 4.0)]).is_none());
 
     // Two repeats: means of seconds, ratios of sums for rates.
     let results = [run(1, 4.0), run(2, 12.0)];
-    let row = aggregate("sa", "flex", &results).unwrap();
+    let row = aggregate("sa", "flex", "current", &results).unwrap();
     assert_eq!(row.runs, 2);
     assert_eq!(row.wall_s, 8.0);
     assert_eq!(row.wall_env_steps_per_s, Some(256.0));
@@ -89,10 +92,13 @@ fn perf_from_synthetic_metrics() {
         &results,
     );
     assert!(
-        md.contains("| sa | flex | 2 | 2048 | 8.00 | 256 | 1000 |"),
+        md.contains("| sa | flex | current | 2 | 2048 | 8.00 | 256 | 1000 |"),
         "{md}"
     );
-    assert!(md.contains("| sa | flex | r2 | 2048 | 12.00 |"), "{md}");
+    assert!(
+        md.contains("| sa | flex | current | r2 | 2048 | 12.00 |"),
+        "{md}"
+    );
     assert!(md.contains("Test CPU, 2 logical CPUs"));
     fs::remove_dir_all(&dir).unwrap();
 }

@@ -1,29 +1,21 @@
-//! The state every option agent carries: the network and its inference copy, Adam, the
+//! The state every option agent carries: the learner (network, inference copy, Adam), the
 //! settings, the per-env previous option and the rollout buffer, with the `Agent` methods that
 //! do not depend on the algorithm.
 
-use super::{OptionNet, OptionsConfig, Rollout, Track, box_space, option_metrics};
-use burn::module::Module;
+use super::{OptionNet, OptionRollout, OptionsConfig, Track, box_space, option_metrics};
 use burn::tensor::Device;
 use sa_core::Space;
 use sa_core::rng::Rng;
-use sa_ppo::{
-    Adam, AgentState, Metrics, Outcome, PpoConfig, check_snapshot, env_actions, load_snapshot,
-    snapshot,
-};
+use sa_ppo::{AgentState, Learner, Metrics, Outcome, PpoConfig, env_actions, mean_grad_norm};
 
 pub struct Core {
-    pub net: Option<OptionNet>,
-    pub actor: Option<OptionNet>,
-    pub adam: Adam,
+    pub learner: Learner<OptionNet>,
     pub opt: OptionsConfig,
     pub ppo: PpoConfig,
     pub obs_dim: usize,
     pub action_space: Space,
-    /// The autodiff training device.
-    pub device: Device,
     pub track: Track,
-    pub buf: Rollout,
+    pub buf: OptionRollout,
 }
 
 impl Core {
@@ -39,16 +31,13 @@ impl Core {
         let a = box_space(&action_space).dim();
         let net = OptionNet::new(obs_dim, a, opt.num_options, &opt.hidden, rng, &device);
         Self {
-            net: Some(net),
-            actor: None,
-            adam: Adam::new(ppo.adam()),
+            learner: Learner::new(net, ppo.adam(), device),
             track: Track::new(opt.num_options, ppo.num_envs),
             opt,
             ppo,
             obs_dim,
             action_space,
-            device,
-            buf: Rollout::default(),
+            buf: OptionRollout::default(),
         }
     }
 
@@ -57,17 +46,17 @@ impl Core {
     }
 
     pub fn net(&self) -> &OptionNet {
-        self.net
-            .as_ref()
-            .expect("option agent: network present between updates")
+        self.learner.net()
     }
 
     /// The inference (`valid()`) copy the rollout acts with, made once per update.
     pub fn actor(&mut self) -> OptionNet {
-        if self.actor.is_none() {
-            self.actor = Some(self.net().valid());
-        }
-        self.actor.clone().expect("actor just set")
+        self.learner.actor().clone()
+    }
+
+    /// The autodiff training device.
+    pub fn device(&self) -> Device {
+        self.learner.device().clone()
     }
 
     /// Store one step's observations, options and raw actions (the previous options too) and
@@ -78,8 +67,7 @@ impl Core {
             self.buf.option.push(o as i64);
             self.track.prev[i] = o;
         }
-        self.buf.obs.extend_from_slice(obs);
-        self.buf.action.extend_from_slice(raw);
+        self.buf.base.push(obs, raw);
         env_actions(raw, &self.action_space, self.ppo.action_scaling)
     }
 
@@ -92,11 +80,11 @@ impl Core {
     }
 
     pub fn rollout_full(&self) -> bool {
-        self.buf.steps >= self.ppo.rollout_length
+        self.buf.base.steps >= self.ppo.rollout_length
     }
 
     /// The end of a successful update: the mean gradient norm and the option usage join the
-    /// loss metrics, the rollout copy of the network is dropped, the update is counted.
+    /// loss metrics, the update is counted.
     pub fn finish_update(
         &mut self,
         mut metrics: Metrics,
@@ -104,17 +92,15 @@ impl Core {
         prev: &[i64],
         option: &[i64],
     ) -> Metrics {
-        let gn = grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64;
-        metrics.push(("losses/grad_norm".into(), gn));
+        metrics.push(("losses/grad_norm".into(), mean_grad_norm(grad_norms)));
         metrics.extend(option_metrics(prev, option, self.m()));
-        self.actor = None;
         self.track.updates += 1;
         metrics
     }
 
     /// Store an outcome; an ended episode's previous option becomes "start".
     pub fn record(&mut self, o: &Outcome) {
-        for i in self.buf.record(o, &self.ppo) {
+        for i in self.buf.base.record(o, self.ppo.truncation_as_termination) {
             self.episode_end(i);
         }
     }
@@ -127,23 +113,16 @@ impl Core {
     }
 
     pub fn state(&self) -> AgentState {
-        AgentState {
-            params: snapshot(self.net()),
-            adam: self.adam.state(),
-            extra: serde_json::to_value(&self.track).unwrap_or_default(),
-        }
+        self.learner
+            .state(serde_json::to_value(&self.track).unwrap_or_default())
     }
 
-    /// Check first, so that a mismatched state leaves the agent as it was.
+    /// Both checked first, so that a mismatched state leaves the agent as it was.
     pub fn load_state(&mut self, state: &AgentState, algo: &str) -> Result<(), String> {
-        check_snapshot(self.net(), &state.params).map_err(|e| e.to_string())?;
         let track: Track = serde_json::from_value(state.extra.clone())
             .map_err(|e| format!("{algo} agent state: {e}"))?;
-        let net = self.net.take().expect("network present");
-        self.net = Some(load_snapshot(net, &state.params).map_err(|e| e.to_string())?);
+        self.learner.load_state(state)?;
         self.track = track;
-        self.adam = Adam::from_state(self.ppo.adam(), state.adam.clone());
-        self.actor = None;
         Ok(())
     }
 }

@@ -1,6 +1,6 @@
 //! What the four option baselines share: the option network (§2.0), the option-continuation
-//! distribution, their settings, the rollout buffer with the per-env previous option, sampling,
-//! and the "value of the next state" bookkeeping GAE needs.
+//! distribution, their settings, the rollout buffer with the per-env previous option, sampling
+//! and the option-usage metrics.
 
 mod continuation;
 mod core;
@@ -14,8 +14,8 @@ pub use net::{OptionNet, OptionOut, StackedMlp, log_pi_all, pick};
 use sa_core::distributions::DiagGaussian;
 use sa_core::rng::Rng;
 use sa_core::{BoxSpace, Space};
+use sa_ppo::Rollout;
 use sa_ppo::util::sample_classes;
-use sa_ppo::{GaeInput, Outcome, PpoConfig, ValueTarget, gae, normalize};
 use serde::{Deserialize, Serialize};
 
 /// Settings of the option baselines (docs/decisions.md §2.6; the shared PPO ones are in
@@ -117,59 +117,14 @@ pub fn stored_log(log_p: f32, dac_compat: bool) -> f32 {
     }
 }
 
-/// One rollout, time-major (`index = t * n_envs + env`).
+/// One rollout: the shared part and each step's previous and chosen option, in the same order.
 #[derive(Default)]
-pub struct Rollout {
-    pub obs: Vec<f32>,
+pub struct OptionRollout {
+    pub base: Rollout,
     /// `o_{t-1}` (`M` at an episode start).
     pub prev: Vec<i64>,
     /// `o_t`.
     pub option: Vec<i64>,
-    pub action: Vec<f32>,
-    pub reward: Vec<f32>,
-    pub terminated: Vec<bool>,
-    pub truncated: Vec<bool>,
-    /// `(flat index, normalised final observation)` of episodes that ended there.
-    pub final_obs: Vec<(usize, Vec<f32>)>,
-    pub steps: usize,
-}
-
-impl Rollout {
-    /// Store an [`Outcome`]; returns the envs whose episode ended.
-    pub fn record(&mut self, o: &Outcome, ppo: &PpoConfig) -> Vec<usize> {
-        let base = self.reward.len();
-        let mut ended = Vec::new();
-        for i in 0..o.rewards.len() {
-            self.reward.push(o.rewards[i] as f32);
-            self.terminated.push(o.terminated[i]);
-            self.truncated.push(o.truncated[i]);
-            if o.terminated[i] || o.truncated[i] {
-                assert!(
-                    o.final_obs[i].is_some() || !o.truncated[i] || ppo.truncation_as_termination,
-                    "Outcome: env {i} was truncated but its final observation is missing (needed to bootstrap)"
-                );
-                if let Some(f) = &o.final_obs[i] {
-                    self.final_obs.push((base + i, f.clone()));
-                }
-                ended.push(i);
-            }
-        }
-        self.steps += 1;
-        ended
-    }
-
-    /// `(terminated, done)` per step: `terminated` (no bootstrap; time limits too if
-    /// `truncation_as_termination`) and `done` (the episode ended: stop the recursion).
-    pub fn flags(&self, ppo: &PpoConfig) -> (Vec<bool>, Vec<bool>) {
-        let tat = ppo.truncation_as_termination;
-        let t = (0..self.reward.len())
-            .map(|i| self.terminated[i] || (tat && self.truncated[i]))
-            .collect();
-        let d = (0..self.reward.len())
-            .map(|i| self.terminated[i] || self.truncated[i])
-            .collect();
-        (t, d)
-    }
 }
 
 /// Per-env state that survives across rollouts and checkpoints.
@@ -230,19 +185,6 @@ pub fn sample_actions(
     out
 }
 
-/// The value of the next state for every step of a rollout (`len = steps x n`): `values[i + n]`
-/// inside the rollout, and `boot` at the indices `boot_at` (truncated episodes' final states
-/// and the states after the rollout).
-pub fn next_values(values: &[f32], n: usize, boot_at: &[usize], boot: &[f32]) -> Vec<f32> {
-    let len = values.len();
-    let mut next = vec![0f32; len];
-    next[..len.saturating_sub(n)].copy_from_slice(&values[n.min(len)..]);
-    for (i, v) in boot_at.iter().zip(boot) {
-        next[*i] = *v;
-    }
-    next
-}
-
 /// Option usage and switching over a rollout: `options/usage_k` (share of steps in option k)
 /// and `options/switch_rate` (share of non-start steps whose option differs from the previous).
 pub fn option_metrics(prev: &[i64], option: &[i64], m: usize) -> Vec<(String, f64)> {
@@ -267,34 +209,4 @@ pub fn option_metrics(prev: &[i64], option: &[i64], m: usize) -> Vec<(String, f6
         ));
     }
     out
-}
-
-/// GAE (§1.4) over a rollout: the advantages (normalised if `ppo.normalize_advantages`) and the
-/// value target `ppo.value_target` selects.
-pub fn advantages_and_returns(
-    num_envs: usize,
-    rewards: &[f32],
-    (values, next): (&[f32], &[f32]),
-    (terminated, done): (&[bool], &[bool]),
-    ppo: &PpoConfig,
-) -> (Vec<f32>, Vec<f32>) {
-    let out = gae(&GaeInput {
-        num_envs,
-        rewards,
-        values,
-        next_values: next,
-        terminated,
-        done,
-        gamma: ppo.gamma as f32,
-        lambda: ppo.gae_lambda as f32,
-    });
-    let mut adv = out.advantages;
-    if ppo.normalize_advantages {
-        normalize(&mut adv);
-    }
-    let ret = match ppo.value_target {
-        ValueTarget::LambdaReturn => out.lambda_returns,
-        ValueTarget::DiscountedReturn => out.discounted_returns,
-    };
-    (adv, ret)
 }

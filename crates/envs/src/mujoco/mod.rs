@@ -11,6 +11,7 @@ pub use tasks::{
     Reacher, Swimmer, Walker2d,
 };
 
+pub(crate) use crate::TaskOutcome;
 use mujoco_rs::prelude::*;
 use sa_core::rng::{Rng, seeded};
 use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action, check_physical_state};
@@ -53,13 +54,6 @@ pub fn asset(name: &str) -> Result<PathBuf, MujocoError> {
 /// The simulation state a task reads.
 pub type Data = MjData<Arc<MjModel>>;
 
-/// What one step produced.
-pub struct Outcome {
-    pub reward: f64,
-    pub terminated: bool,
-    pub info: Vec<(&'static str, f64)>,
-}
-
 /// One Gymnasium MuJoCo class.
 pub trait MjTask: Send + Default + Serialize + DeserializeOwned + 'static {
     const ID: &'static str;
@@ -86,7 +80,7 @@ pub trait MjTask: Send + Default + Serialize + DeserializeOwned + 'static {
         let _ = d;
     }
     /// Reward and termination after a step from `qpos_before` with the action as given.
-    fn outcome(&self, qpos_before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome;
+    fn outcome(&self, qpos_before: &[f64], d: &Data, dt: f64, action: &[f64]) -> TaskOutcome;
 }
 
 /// A Gymnasium `*-v5` env on libmujoco.

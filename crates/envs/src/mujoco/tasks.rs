@@ -1,6 +1,6 @@
 //! One [`MjTask`] per Gymnasium v5 class (defaults of `gymnasium/envs/mujoco/*_v5.py`).
 
-use super::{Data, MjTask, Outcome};
+use super::{Data, MjTask, TaskOutcome};
 use mujoco_rs::prelude::*;
 use sa_core::rng::{Rng, standard_normal, uniform};
 use serde::{Deserialize, Serialize};
@@ -59,9 +59,9 @@ impl MjTask for HalfCheetah {
     fn observe(&self, d: &Data) -> Vec<f64> {
         concat(&[&d.qpos()[1..], d.qvel()])
     }
-    fn outcome(&self, before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
+    fn outcome(&self, before: &[f64], d: &Data, dt: f64, action: &[f64]) -> TaskOutcome {
         let (x, v, ctrl) = run_forward(before, d, dt, action, 0.1);
-        Outcome {
+        TaskOutcome {
             reward: v - ctrl,
             terminated: false,
             info: vec![
@@ -91,11 +91,11 @@ impl MjTask for Swimmer {
     fn observe(&self, d: &Data) -> Vec<f64> {
         concat(&[&d.qpos()[2..], d.qvel()])
     }
-    fn outcome(&self, before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
+    fn outcome(&self, before: &[f64], d: &Data, dt: f64, action: &[f64]) -> TaskOutcome {
         let q = d.qpos();
         let (vx, vy) = ((q[0] - before[0]) / dt, (q[1] - before[1]) / dt);
         let ctrl = 1e-4 * sum_sq(action);
-        Outcome {
+        TaskOutcome {
             reward: vx - ctrl,
             terminated: false,
             info: vec![
@@ -164,11 +164,11 @@ impl MjTask for Reacher {
             &v[..2],
         ])
     }
-    fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, action: &[f64]) -> Outcome {
+    fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, action: &[f64]) -> TaskOutcome {
         let v = Self::tip_minus_target(d);
         let dist = -(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
         let ctrl = -sum_sq(action);
-        Outcome {
+        TaskOutcome {
             reward: dist + ctrl,
             terminated: false,
             info: vec![("reward_dist", dist), ("reward_ctrl", ctrl)],
@@ -177,10 +177,10 @@ impl MjTask for Reacher {
 }
 
 /// Forward + healthy - control of Hopper and Walker2d.
-fn legged(before: &[f64], d: &Data, dt: f64, action: &[f64], healthy: bool) -> Outcome {
+fn legged(before: &[f64], d: &Data, dt: f64, action: &[f64], healthy: bool) -> TaskOutcome {
     let (x, v, ctrl) = run_forward(before, d, dt, action, 1e-3);
     let survive = if healthy { 1.0 } else { 0.0 };
-    Outcome {
+    TaskOutcome {
         reward: v + survive - ctrl,
         terminated: !healthy,
         info: vec![
@@ -211,7 +211,7 @@ impl MjTask for Hopper {
     fn observe(&self, d: &Data) -> Vec<f64> {
         concat(&[&d.qpos()[1..], &clipped(d.qvel(), 10.0)])
     }
-    fn outcome(&self, before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
+    fn outcome(&self, before: &[f64], d: &Data, dt: f64, action: &[f64]) -> TaskOutcome {
         let q = d.qpos();
         let state_ok = q[2..]
             .iter()
@@ -239,7 +239,7 @@ impl MjTask for Walker2d {
     fn observe(&self, d: &Data) -> Vec<f64> {
         concat(&[&d.qpos()[1..], &clipped(d.qvel(), 10.0)])
     }
-    fn outcome(&self, before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
+    fn outcome(&self, before: &[f64], d: &Data, dt: f64, action: &[f64]) -> TaskOutcome {
         let q = d.qpos();
         let healthy = 0.8 < q[1] && q[1] < 2.0 && -1.0 < q[2] && q[2] < 1.0;
         legged(before, d, dt, action, healthy)
@@ -263,11 +263,11 @@ impl MjTask for InvertedPendulum {
     fn observe(&self, d: &Data) -> Vec<f64> {
         concat(&[d.qpos(), d.qvel()])
     }
-    fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, _action: &[f64]) -> Outcome {
+    fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, _action: &[f64]) -> TaskOutcome {
         let obs = self.observe(d);
         let terminated = !obs.iter().all(|x| x.is_finite()) || obs[1].abs() > 0.2;
         let r = if terminated { 0.0 } else { 1.0 };
-        Outcome {
+        TaskOutcome {
             reward: r,
             terminated,
             info: vec![("reward_survive", r)],
@@ -307,7 +307,7 @@ impl MjTask for InvertedDoublePendulum {
             &clipped(&d.qfrc_constraint()[..1], 10.0),
         ])
     }
-    fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, _action: &[f64]) -> Outcome {
+    fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, _action: &[f64]) -> TaskOutcome {
         let site = d.site_xpos()[0];
         let (x, y) = (site[0], site[2]);
         let terminated = y <= 1.0;
@@ -315,7 +315,7 @@ impl MjTask for InvertedDoublePendulum {
         let dist = 0.01 * x * x + (y - 2.0) * (y - 2.0);
         let vel = 0.001 * v[1] * v[1] + 0.005 * v[2] * v[2];
         let alive = if terminated { 0.0 } else { 10.0 };
-        Outcome {
+        TaskOutcome {
             reward: alive - dist - vel,
             terminated,
             info: vec![
@@ -393,7 +393,7 @@ impl MjTask for Ant {
         let p = d.xpos()[1];
         self.xy_before = [p[0], p[1]];
     }
-    fn outcome(&self, _before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
+    fn outcome(&self, _before: &[f64], d: &Data, dt: f64, action: &[f64]) -> TaskOutcome {
         // Gymnasium measures the main body's (body 1, the torso) frame position `xpos`.
         let xy = d.xpos()[1];
         let (vx, vy) = (
@@ -406,7 +406,7 @@ impl MjTask for Ant {
         let survive = if healthy { 1.0 } else { 0.0 };
         let ctrl = 0.5 * sum_sq(action);
         let contact = 5e-4 * sum_sq_rows(&Self::contact_forces(d));
-        Outcome {
+        TaskOutcome {
             reward: vx + survive - ctrl - contact,
             terminated: !healthy,
             info: vec![
@@ -460,7 +460,7 @@ impl MjTask for Humanoid {
     fn after_physics(&mut self, d: &Data) {
         self.com_before = mass_center(d);
     }
-    fn outcome(&self, _before: &[f64], d: &Data, dt: f64, action: &[f64]) -> Outcome {
+    fn outcome(&self, _before: &[f64], d: &Data, dt: f64, action: &[f64]) -> TaskOutcome {
         let c = mass_center(d);
         let (vx, vy) = (
             (c[0] - self.com_before[0]) / dt,
@@ -472,7 +472,7 @@ impl MjTask for Humanoid {
         let forward = 1.25 * vx;
         let ctrl = 0.1 * sum_sq(action);
         let contact = (5e-7 * sum_sq_rows(d.cfrc_ext())).min(10.0);
-        Outcome {
+        TaskOutcome {
             reward: forward + survive - ctrl - contact,
             terminated: !healthy,
             info: vec![
@@ -508,12 +508,12 @@ impl MjTask for HumanoidStandup {
     fn observe(&self, d: &Data) -> Vec<f64> {
         humanoid_obs(d)
     }
-    fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, action: &[f64]) -> Outcome {
+    fn outcome(&self, _before: &[f64], d: &Data, _dt: f64, action: &[f64]) -> TaskOutcome {
         let q = d.qpos();
         let uph = q[2] / d.model().opt().timestep;
         let ctrl = 0.1 * sum_sq(action);
         let impact = (0.5e-6 * sum_sq_rows(d.cfrc_ext())).min(10.0);
-        Outcome {
+        TaskOutcome {
             reward: uph - ctrl - impact + 1.0,
             terminated: false,
             info: vec![

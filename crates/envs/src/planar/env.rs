@@ -4,17 +4,10 @@
 
 use super::model::PlanarModel;
 use super::sim::PlanarSim;
+pub(crate) use crate::TaskOutcome;
 use sa_core::rng::{Rng, seeded, uniform};
 use sa_core::{BoxSpace, Env, EnvError, Space, Step, check_action, check_physical_state};
 use serde::{Serialize, de::DeserializeOwned};
-
-/// What one step produced, before the env wraps it.
-pub struct Outcome {
-    pub reward: f64,
-    pub terminated: bool,
-    /// Reward terms and diagnostics, Gymnasium's names (`reward_forward`, `x_velocity`, ...).
-    pub info: Vec<(&'static str, f64)>,
-}
 
 /// A task on a planar robot, written after Gymnasium's v5 class of the same name.
 pub trait PlanarTask: Send + Default + Clone + Serialize + DeserializeOwned + 'static {
@@ -30,7 +23,7 @@ pub trait PlanarTask: Send + Default + Clone + Serialize + DeserializeOwned + 's
     fn observe(&self, sim: &PlanarSim) -> Vec<f64>;
     /// Reward and termination of a step from `qpos_before` with `action` as the policy gave it
     /// (the physics got it clipped; Gymnasium's control costs use it unclipped).
-    fn outcome(&self, qpos_before: &[f64], sim: &PlanarSim, action: &[f64]) -> Outcome;
+    fn outcome(&self, qpos_before: &[f64], sim: &PlanarSim, action: &[f64]) -> TaskOutcome;
 }
 
 /// A planar locomotion env; see [`crate::planar`] for the registered tasks.

@@ -1,6 +1,6 @@
 //! `rapier/HalfCheetah-v0`: Gymnasium's `HalfCheetah-v5` (half_cheetah.xml) on rapier2d.
 
-use super::env::{Outcome, PlanarTask, sum_sq};
+use super::env::{PlanarTask, TaskOutcome, sum_sq};
 use super::model::{Actuator, Hinge, Link, Material, PlanarModel, add, capsule, capsule_xz};
 use super::sim::PlanarSim;
 use sa_core::rng::{Rng, standard_normal, uniform};
@@ -145,12 +145,12 @@ impl PlanarTask for HalfCheetah {
         obs
     }
 
-    fn outcome(&self, before: &[f64], sim: &PlanarSim, action: &[f64]) -> Outcome {
+    fn outcome(&self, before: &[f64], sim: &PlanarSim, action: &[f64]) -> TaskOutcome {
         let x = sim.qpos()[0];
         let dt = sim.model().timestep * sim.model().frame_skip as f64;
         let x_velocity = (x - before[0]) / dt;
         let ctrl_cost = CTRL_COST * sum_sq(action);
-        Outcome {
+        TaskOutcome {
             reward: x_velocity - ctrl_cost,
             terminated: false,
             info: vec![

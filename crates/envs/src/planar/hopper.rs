@@ -1,6 +1,6 @@
 //! `rapier/Hopper-v0`: Gymnasium's `Hopper-v5` (hopper.xml) on rapier2d.
 
-use super::env::{Outcome, PlanarTask, sum_sq, uniform_noise};
+use super::env::{PlanarTask, TaskOutcome, sum_sq, uniform_noise};
 use super::model::{Actuator, Hinge, Link, Material, PlanarModel, capsule_xz};
 use super::sim::PlanarSim;
 use sa_core::rng::Rng;
@@ -46,13 +46,13 @@ pub(crate) fn legged_outcome(
     sim: &PlanarSim,
     action: &[f64],
     healthy: bool,
-) -> Outcome {
+) -> TaskOutcome {
     let x = sim.qpos()[0];
     let dt = sim.model().timestep * sim.model().frame_skip as f64;
     let x_velocity = (x - before[0]) / dt;
     let ctrl_cost = CTRL_COST * sum_sq(action);
     let survive = if healthy { 1.0 } else { 0.0 };
-    Outcome {
+    TaskOutcome {
         reward: x_velocity + survive - ctrl_cost,
         terminated: !healthy,
         info: vec![
@@ -151,7 +151,7 @@ impl PlanarTask for Hopper {
         clipped_obs(sim)
     }
 
-    fn outcome(&self, before: &[f64], sim: &PlanarSim, action: &[f64]) -> Outcome {
+    fn outcome(&self, before: &[f64], sim: &PlanarSim, action: &[f64]) -> TaskOutcome {
         legged_outcome(before, sim, action, Self::is_healthy(sim))
     }
 }

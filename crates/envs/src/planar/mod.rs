@@ -13,7 +13,7 @@ pub mod sim;
 pub mod swimmer;
 pub mod walker2d;
 
-pub use env::{Outcome, PlanarEnv, PlanarTask};
+pub use env::{PlanarEnv, PlanarTask};
 pub use half_cheetah::HalfCheetah;
 pub use hopper::Hopper;
 pub use reacher::Reacher;

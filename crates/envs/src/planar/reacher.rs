@@ -1,6 +1,6 @@
 //! `rapier/Reacher-v0`: Gymnasium's `Reacher-v5` (reacher.xml) on rapier2d.
 
-use super::env::{Outcome, PlanarTask, sum_sq};
+use super::env::{PlanarTask, TaskOutcome, sum_sq};
 use super::model::{Actuator, Hinge, Link, Material, PlanarModel, capsule, sphere};
 use super::sim::PlanarSim;
 use sa_core::rng::{Rng, uniform};
@@ -127,11 +127,11 @@ impl PlanarTask for Reacher {
         ]
     }
 
-    fn outcome(&self, _before: &[f64], sim: &PlanarSim, action: &[f64]) -> Outcome {
+    fn outcome(&self, _before: &[f64], sim: &PlanarSim, action: &[f64]) -> TaskOutcome {
         let tip = Self::fingertip(sim);
         let reward_dist = -(tip[0] - self.goal[0]).hypot(tip[1] - self.goal[1]);
         let reward_ctrl = -sum_sq(action);
-        Outcome {
+        TaskOutcome {
             reward: reward_dist + reward_ctrl,
             terminated: false,
             info: vec![("reward_dist", reward_dist), ("reward_ctrl", reward_ctrl)],

@@ -1,7 +1,7 @@
 //! `rapier/Swimmer-v0`: Gymnasium's `Swimmer-v5` (swimmer.xml) on rapier2d, with MuJoCo's
 //! inertia-box fluid forces computed here (rapier has no fluid).
 
-use super::env::{Outcome, PlanarTask, sum_sq, uniform_noise};
+use super::env::{PlanarTask, TaskOutcome, sum_sq, uniform_noise};
 use super::model::{Actuator, Fluid, Hinge, Link, Material, PlanarModel, capsule};
 use super::sim::PlanarSim;
 use sa_core::rng::Rng;
@@ -103,13 +103,13 @@ impl PlanarTask for Swimmer {
         obs
     }
 
-    fn outcome(&self, before: &[f64], sim: &PlanarSim, action: &[f64]) -> Outcome {
+    fn outcome(&self, before: &[f64], sim: &PlanarSim, action: &[f64]) -> TaskOutcome {
         let q = sim.qpos();
         let dt = sim.model().timestep * sim.model().frame_skip as f64;
         let x_velocity = (q[0] - before[0]) / dt;
         let y_velocity = (q[1] - before[1]) / dt;
         let ctrl_cost = CTRL_COST * sum_sq(action);
-        Outcome {
+        TaskOutcome {
             reward: x_velocity - ctrl_cost,
             terminated: false,
             info: vec![

@@ -1,6 +1,6 @@
 //! `rapier/Walker2d-v0`: Gymnasium's `Walker2d-v5` (walker2d_v5.xml) on rapier2d.
 
-use super::env::{Outcome, PlanarTask, uniform_noise};
+use super::env::{PlanarTask, TaskOutcome, uniform_noise};
 use super::hopper::{clipped_obs, leg_hinge, legged_outcome};
 use super::model::{Actuator, Link, Material, PlanarModel, capsule_xz};
 use super::sim::PlanarSim;
@@ -96,7 +96,7 @@ impl PlanarTask for Walker2d {
         clipped_obs(sim)
     }
 
-    fn outcome(&self, before: &[f64], sim: &PlanarSim, action: &[f64]) -> Outcome {
+    fn outcome(&self, before: &[f64], sim: &PlanarSim, action: &[f64]) -> TaskOutcome {
         legged_outcome(before, sim, action, Self::is_healthy(sim))
     }
 }

@@ -1,10 +1,10 @@
-"""Fixtures for the report statistics (xtask/src/stats.rs), computed independently in Python.
+"""Fixtures for the report statistics (crates/report/src/stats.rs), computed independently in Python.
 
-Writes xtask/fixtures/stats.json. The Rust tests (`stats::tests::*_match_the_python_fixtures`)
+Writes crates/report/fixtures/stats.json. The Rust tests (`stats::tests::*_match_the_python_fixtures`)
 read it. Regenerate (only needed if the fixtures' inputs change):
 
     python3 -m venv /tmp/rl && /tmp/rl/bin/pip install rliable==1.2.0 pandas==2.2.3 scipy numpy
-    /tmp/rl/bin/python xtask/python/stats_fixtures.py
+    /tmp/rl/bin/python crates/report/python/stats_fixtures.py
 
 Independent implementations: the moving average by pandas' rolling window, interpolation by
 numpy.interp, the standard error by numpy's std(ddof=1), the IQM by scipy.stats.trim_mean, and

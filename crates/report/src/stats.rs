@@ -349,7 +349,7 @@ mod tests {
         assert_eq!(common_grid(&[c], 100), vec![150.0]);
     }
 
-    /// `xtask/fixtures/stats.json`, written by `xtask/python/stats_fixtures.py` with pandas,
+    /// `crates/report/fixtures/stats.json`, written by `crates/report/python/stats_fixtures.py` with pandas,
     /// numpy, scipy and rliable.
     fn fixtures() -> serde_json::Value {
         serde_json::from_str(include_str!("../fixtures/stats.json")).unwrap()

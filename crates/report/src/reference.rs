@@ -3,13 +3,13 @@
 //!
 //! The CSV has the columns `env, algorithm, variant, run, step, return_last20_mean, episodes`:
 //! per published run, the mean of its last 20 training episodes at each logged step (the form
-//! of the SA authors' runs, shipped gzip-compressed in `xtask/data/reference/`, see its
+//! of the SA authors' runs, shipped gzip-compressed in `crates/report/data/reference/`, see its
 //! README.md; a gzip file is read as such whatever its name). Our environments
 //! and algorithms are matched to its cells by task name (`rapier/HalfCheetah-v0`,
 //! `HalfCheetah-v5` and `HalfCheetah-v2` are all `HalfCheetah`) and by [`paper_label`].
 //! Every variant of a cell is pooled (for example the SA authors' 1- and 4-worker Hopper runs).
 //!
-//! `xtask/paper_1m.csv` is this module's [`at_step`] over the SA authors' file at 1M steps,
+//! `crates/report/data/paper_1m.csv` is this module's [`at_step`] over the SA authors' file at 1M steps,
 //! written by `cargo xtask paper-table` (docs/decisions.md §5.1 lists the same numbers);
 //! reports use it when no `--reference` is given.
 
@@ -21,11 +21,15 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
-use crate::sa_bin;
+use sa_run::Algo;
+
 use crate::stats::{self, Band, Curve};
 
 /// Where the shipped curves are, relative to the workspace root.
-pub const SHIPPED_DIR: &str = "xtask/data/reference";
+pub const SHIPPED_DIR: &str = "crates/report/data/reference";
+
+/// The embedded table of the paper's numbers at 1M steps, relative to the workspace root.
+pub const PAPER_TABLE: &str = "crates/report/data/paper_1m.csv";
 
 /// The word that `--reference` takes for the shipped curves.
 pub const SHIPPED_WORD: &str = "paper";
@@ -52,18 +56,20 @@ impl Shipped {
         root.join(SHIPPED_DIR).join(self.file_name())
     }
 
-    /// The shipped file of this checkout (found at run time, [`sa_bin::workspace_root`]).
+    /// The shipped file in this crate's directory.
     pub fn path(self) -> PathBuf {
-        self.path_in(&sa_bin::workspace_root())
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("data/reference")
+            .join(self.file_name())
     }
 }
 
-/// A `--reference` argument as a path: the word [`SHIPPED_WORD`] is this checkout's shipped
-/// file of `kind` ([`Shipped::path`]); anything else is a path, relative ones to the current
-/// directory.
-pub fn resolve(arg: &Path, kind: Shipped) -> Result<PathBuf> {
+/// A `--reference` argument as a path: the word [`SHIPPED_WORD`] is the shipped file of `kind`
+/// in the workspace `root` ([`Shipped::path_in`]); anything else is a path, relative ones to the
+/// current directory.
+pub fn resolve(arg: &Path, kind: Shipped, root: &Path) -> Result<PathBuf> {
     if arg == Path::new(SHIPPED_WORD) {
-        return Ok(kind.path());
+        return Ok(kind.path_in(root));
     }
     std::path::absolute(arg).with_context(|| format!("invalid path {}", arg.display()))
 }
@@ -89,26 +95,17 @@ fn open_maybe_gz(path: &Path) -> Result<Box<dyn Read>> {
     })
 }
 
-/// `path` as the report names it: relative to the workspace root when inside it.
-fn display_source(path: &Path) -> String {
-    let root = sa_bin::workspace_root();
-    match path.strip_prefix(&root) {
+/// `path` as the report names it: relative to `root` when inside it.
+pub fn display_relative(path: &Path, root: &Path) -> String {
+    match path.strip_prefix(root) {
         Ok(rel) if !rel.as_os_str().is_empty() => rel.display().to_string(),
         _ => path.display().to_string(),
     }
 }
 
-/// The paper's labels for our algorithm names.
+/// The paper's labels for our algorithm names ([`Algo::label`]).
 pub fn paper_label(algo: &str) -> Option<&'static str> {
-    Some(match algo {
-        "sa" => "SA",
-        "ppo" => "PPO",
-        "dac" => "DAC+PPO",
-        "ahp" => "AHP+PPO",
-        "ppoc" => "PPOC",
-        "oc" => "OC",
-        _ => return None,
-    })
+    Algo::from_name(algo).map(Algo::label)
 }
 
 /// The task of an environment id: `rapier/HalfCheetah-v0` -> `HalfCheetah`.
@@ -145,8 +142,17 @@ pub struct Reference {
 
 impl Reference {
     /// Reads a reference CSV, plain or gzip-compressed, with an error naming the file, the row
-    /// and the expected columns.
+    /// and the expected columns. Its [`Reference::source`] is `path` as given.
     pub fn load(path: &Path) -> Result<Reference> {
+        Reference::load_shown(path, path.display().to_string())
+    }
+
+    /// [`Reference::load`], with the file named in the report relative to the workspace `root`.
+    pub fn load_in(path: &Path, root: &Path) -> Result<Reference> {
+        Reference::load_shown(path, display_relative(path, root))
+    }
+
+    fn load_shown(path: &Path, source: String) -> Result<Reference> {
         let mut reader = csv::ReaderBuilder::new()
             .trim(csv::Trim::All)
             .from_reader(open_maybe_gz(path)?);
@@ -194,7 +200,7 @@ impl Reference {
             cells.entry((t, algo)).or_default().push(curve);
         }
         Ok(Reference {
-            source: display_source(path),
+            source,
             env_ids,
             cells,
         })
@@ -283,7 +289,7 @@ pub fn at_step(runs: &[Curve], step: f64) -> Option<(usize, f64, f64)> {
     Some((values.len(), mean, se))
 }
 
-/// The table of `xtask/paper_1m.csv`: [`at_step`] at 1M for every cell of `reference`.
+/// The table of `crates/report/data/paper_1m.csv`: [`at_step`] at 1M for every cell of `reference`.
 pub fn paper_table(reference: &Reference, step: f64) -> Vec<PaperNumber> {
     reference
         .cells()
@@ -305,14 +311,33 @@ pub fn paper_table(reference: &Reference, step: f64) -> Vec<PaperNumber> {
         .collect()
 }
 
-/// The embedded table (`xtask/paper_1m.csv`).
+/// The embedded table (`crates/report/data/paper_1m.csv`).
 pub fn embedded_paper_table() -> Result<Vec<PaperNumber>> {
-    let text = include_str!("../paper_1m.csv");
+    let text = include_str!("../data/paper_1m.csv");
     let mut reader = csv::Reader::from_reader(text.as_bytes());
     reader
         .deserialize()
         .collect::<Result<Vec<PaperNumber>, _>>()
-        .context("xtask/paper_1m.csv is malformed; regenerate it with `cargo xtask paper-table`")
+        .context("crates/report/data/paper_1m.csv is malformed; regenerate it with `cargo xtask paper-table`")
+}
+
+/// The paper's numbers at 1M steps and where they came from: from `reference` when given,
+/// else the embedded table ([`embedded_paper_table`]).
+pub fn paper_numbers(reference: Option<&Reference>) -> Result<(Vec<PaperNumber>, String)> {
+    Ok(match reference {
+        Some(r) => (
+            paper_table(r, 1e6),
+            format!("computed from `{}` at 1M steps", r.source),
+        ),
+        None => (
+            embedded_paper_table()?,
+            format!(
+                "`{PAPER_TABLE}`, computed from the authors' logs (`{SHIPPED_DIR}/{}`) by \
+                 `cargo xtask paper-table`",
+                Shipped::Mujoco.file_name()
+            ),
+        ),
+    })
 }
 
 /// The published number for `algo` (our name) on `env`'s task, from `table`.
@@ -355,7 +380,7 @@ mod tests {
 
     #[test]
     fn reference_csv_is_read_pooled_and_summarised() {
-        let dir = std::env::temp_dir().join(format!("xtask-ref-{}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("sa-report-ref-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("ref.csv");
         // Two SA variants (pooled), one run that stops before 1M (left out at 1M).
@@ -406,23 +431,30 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
+    /// The workspace this crate sits in (`crates/report`).
+    fn workspace_root() -> PathBuf {
+        let here = Path::new(env!("CARGO_MANIFEST_DIR"));
+        here.parent().and_then(Path::parent).unwrap().to_path_buf()
+    }
+
     #[test]
     fn reference_argument_resolves_the_word_paper_to_the_shipped_files() {
         let root = Path::new("/some/checkout");
         assert_eq!(
             Shipped::Mujoco.path_in(root),
-            root.join("xtask/data/reference/sa_paper_mujoco_curves.csv.gz")
+            root.join("crates/report/data/reference/sa_paper_mujoco_curves.csv.gz")
         );
         assert_eq!(
             Shipped::Transfer.path_in(root),
-            root.join("xtask/data/reference/sa_paper_transfer_curves.csv.gz")
+            root.join("crates/report/data/reference/sa_paper_transfer_curves.csv.gz")
         );
-        let here = sa_bin::workspace_root();
+        let here = workspace_root();
         for kind in [Shipped::Mujoco, Shipped::Transfer] {
             assert_eq!(
-                resolve(Path::new("paper"), kind).unwrap(),
+                resolve(Path::new("paper"), kind, &here).unwrap(),
                 kind.path_in(&here)
             );
+            assert_eq!(kind.path(), kind.path_in(&here));
             // This checkout ships both files.
             assert!(
                 kind.path().is_file(),
@@ -432,11 +464,11 @@ mod tests {
         }
         // Anything else is a path; relative ones are from the current directory.
         assert_eq!(
-            resolve(Path::new("/x/paper"), Shipped::Mujoco).unwrap(),
+            resolve(Path::new("/x/paper"), Shipped::Mujoco, root).unwrap(),
             Path::new("/x/paper")
         );
         assert_eq!(
-            resolve(Path::new("ref.csv.gz"), Shipped::Mujoco).unwrap(),
+            resolve(Path::new("ref.csv.gz"), Shipped::Mujoco, root).unwrap(),
             std::env::current_dir().unwrap().join("ref.csv.gz")
         );
     }
@@ -444,7 +476,7 @@ mod tests {
     #[test]
     fn gzip_reference_is_read_and_bad_files_are_refused() {
         use std::io::Write;
-        let dir = std::env::temp_dir().join(format!("xtask-ref-gz-{}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("sa-report-ref-gz-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let csv = "env,algorithm,variant,run,step,return_last20_mean,episodes\n\
                    Toy-v2,PPO,,0,0,1,0\nToy-v2,PPO,,0,1000000,5,9\n";
@@ -473,22 +505,22 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
     }
 
-    /// The shipped gzip holds the data `xtask/paper_1m.csv` was computed from (by
+    /// The shipped gzip holds the data `crates/report/data/paper_1m.csv` was computed from (by
     /// `cargo xtask paper-table` over the uncompressed file): the table regenerates byte for byte.
     #[test]
     fn shipped_mujoco_curves_regenerate_the_embedded_paper_table() {
         let path = Shipped::Mujoco.path();
-        let r = Reference::load(&path).unwrap();
+        let r = Reference::load_in(&path, &workspace_root()).unwrap();
         assert_eq!(
             r.source,
-            "xtask/data/reference/sa_paper_mujoco_curves.csv.gz"
+            "crates/report/data/reference/sa_paper_mujoco_curves.csv.gz"
         );
         let table = paper_table(&r, 1e6);
         assert_eq!(table, embedded_paper_table().unwrap());
         assert_eq!(
             table_csv(&table).unwrap(),
-            include_str!("../paper_1m.csv"),
-            "xtask/paper_1m.csv differs from the table of {}",
+            include_str!("../data/paper_1m.csv"),
+            "crates/report/data/paper_1m.csv differs from the table of {}",
             path.display()
         );
     }

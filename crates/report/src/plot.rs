@@ -1,6 +1,7 @@
-//! Learning-curve figures: one per environment, as PNG and SVG.
+//! Learning-curve figures: one per environment, as PNG and SVG, and what every figure shares
+//! (the embedded font, the colours, drawing one figure into both formats).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use anyhow::{Result, anyhow};
@@ -8,7 +9,6 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::{FontStyle, register_font};
 
-use crate::fsutil::{commit, tmp_sibling};
 use crate::stats::Band;
 
 const SIZE: (u32, u32) = (1180, 600);
@@ -55,30 +55,64 @@ pub fn ensure_font() -> Result<()> {
         Ok(())
     } else {
         Err(anyhow!(
-            "the embedded font xtask/assets/DejaVuSans.ttf is not a valid font"
+            "the embedded font crates/report/assets/DejaVuSans.ttf is not a valid font"
         ))
     }
 }
 
+/// `DIR/NAME.tmp.EXT` for `DIR/NAME.EXT`: a temporary sibling that keeps the extension (the
+/// figure backends pick the format from it).
+pub fn tmp_sibling(path: &Path) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let name = match path.extension() {
+        Some(ext) => format!("{stem}.tmp.{}", ext.to_string_lossy()),
+        None => format!("{stem}.tmp"),
+    };
+    path.with_file_name(name)
+}
+
+/// Renames a finished temporary file onto its final path.
+pub fn commit(tmp: &Path, path: &Path) -> Result<()> {
+    std::fs::rename(tmp, path)
+        .map_err(|e| anyhow!("cannot rename {} to {}: {e}", tmp.display(), path.display()))
+}
+
+/// Draws one figure into the files `$png` and `$svg` with the drawing function `$draw` (generic
+/// over the backend, so a macro rather than a closure): each into a temporary sibling first,
+/// renamed when complete.
+macro_rules! draw_both {
+    ($png:expr, $svg:expr, $size:expr, $draw:expr) => {{
+        let (png, svg): (&std::path::Path, &std::path::Path) = ($png, $svg);
+        let (png_tmp, svg_tmp) = (
+            $crate::plot::tmp_sibling(png),
+            $crate::plot::tmp_sibling(svg),
+        );
+        {
+            let root = BitMapBackend::new(&png_tmp, $size).into_drawing_area();
+            $draw(&root)?;
+            root.present()
+                .map_err(|e| anyhow!("cannot write {}: {e}", png_tmp.display()))?;
+        }
+        {
+            let root = SVGBackend::new(&svg_tmp, $size).into_drawing_area();
+            $draw(&root)?;
+            root.present()
+                .map_err(|e| anyhow!("cannot write {}: {e}", svg_tmp.display()))?;
+        }
+        $crate::plot::commit(&png_tmp, png)?;
+        $crate::plot::commit(&svg_tmp, svg)?;
+    }};
+}
+pub(crate) use draw_both;
+
 /// Draws the figure for `env` into `png` and `svg`.
 pub fn plot_env(env: &str, series: &[Series], png: &Path, svg: &Path) -> Result<()> {
     ensure_font()?;
-    // Drawn into temporary files, renamed when complete.
-    let (png_tmp, svg_tmp) = (tmp_sibling(png), tmp_sibling(svg));
-    {
-        let root = BitMapBackend::new(&png_tmp, SIZE).into_drawing_area();
-        draw(&root, env, series)?;
-        root.present()
-            .map_err(|e| anyhow!("cannot write {}: {e}", png_tmp.display()))?;
-    }
-    {
-        let root = SVGBackend::new(&svg_tmp, SIZE).into_drawing_area();
-        draw(&root, env, series)?;
-        root.present()
-            .map_err(|e| anyhow!("cannot write {}: {e}", svg_tmp.display()))?;
-    }
-    commit(&png_tmp, png)?;
-    commit(&svg_tmp, svg)
+    draw_both!(png, svg, SIZE, |root| draw(root, env, series));
+    Ok(())
 }
 
 /// Axis ranges covering every curve and band, with a little vertical margin.

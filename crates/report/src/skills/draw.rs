@@ -1,286 +1,20 @@
-//! The skill analysis of one SA run (paper §4.2-4.3, A.3): `sa analyze` writes the data
-//! (`skills.json`), this module draws the four figures and lists the findings.
-//!
-//! - `durations.{png,svg}`: mean duration of each skill per update over training, from the
-//!   run's `skill/duration_K` metrics (Figure 3a/7);
-//! - `timelines.{png,svg}`: the skill chosen at each step of K episodes (Figure 3b/8);
-//! - `w_s.{png,svg}`: heatmap of the skill context matrix `W_S` (Figure 4a/9);
-//! - `perturbation_skillK.{png,svg}`: per action dimension, the decoded mean action against
-//!   the offset added to each embedding dimension of skill K (Figure 4b/10/11).
+//! The four skill figures, each generic over the plotters backend.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
-
-use anyhow::{Context, Result, anyhow, bail};
+use anyhow::{Result, anyhow};
 use plotters::coord::Shift;
 use plotters::prelude::*;
-use serde::Deserialize;
 
-use crate::fsutil::{commit, tmp_sibling};
-use crate::plot::{COLOURS, FONT, ensure_font};
-use crate::runs;
+use super::{SkillAnalysis, SkillPerturbation};
+use crate::plot::{COLOURS, FONT};
 use crate::stats;
-
-/// Draws one figure as `DIR/NAME.png` and `DIR/NAME.svg` with the drawing function `$draw`
-/// (generic over the backend, so a macro rather than a closure).
-macro_rules! both {
-    ($dir:expr, $name:expr, $size:expr, $draw:expr) => {{
-        let png: PathBuf = $dir.join(format!("{}.png", $name));
-        let svg: PathBuf = $dir.join(format!("{}.svg", $name));
-        let (png_tmp, svg_tmp) = (tmp_sibling(&png), tmp_sibling(&svg));
-        {
-            let root = BitMapBackend::new(&png_tmp, $size).into_drawing_area();
-            $draw(&root)?;
-            root.present()
-                .map_err(|e| anyhow!("cannot write {}: {e}", png_tmp.display()))?;
-        }
-        {
-            let root = SVGBackend::new(&svg_tmp, $size).into_drawing_area();
-            $draw(&root)?;
-            root.present()
-                .map_err(|e| anyhow!("cannot write {}: {e}", svg_tmp.display()))?;
-        }
-        commit(&png_tmp, &png)?;
-        commit(&svg_tmp, &svg)?;
-    }};
-}
-
-#[derive(Debug, Deserialize)]
-pub struct Episode {
-    pub seed: u64,
-    #[serde(rename = "return")]
-    pub ret: f64,
-    pub skills: Vec<usize>,
-}
-
-#[derive(Debug, Deserialize)]
-pub struct SkillPerturbation {
-    pub skill: usize,
-    pub states: usize,
-    pub states_where_active: bool,
-    pub actions: Vec<Vec<Vec<f32>>>,
-    pub effect: Vec<f32>,
-    pub top_dims: Vec<usize>,
-}
-
-/// `skills.json` as `sa analyze` writes it.
-#[derive(Debug, Deserialize)]
-pub struct SkillData {
-    pub env: String,
-    pub global_step: u64,
-    pub num_skills: usize,
-    pub embed_dim: usize,
-    pub action_dim: usize,
-    pub episodes: Vec<Episode>,
-    pub mean_duration: Vec<Option<f64>>,
-    pub usage: Vec<f64>,
-    pub w_s: Vec<Vec<f32>>,
-    pub offsets: Vec<f32>,
-    pub perturbation: Vec<SkillPerturbation>,
-}
-
-/// The figures (caption, file name of the PNG) and findings of one analysis.
-pub struct Drawn {
-    pub figures: Vec<(String, String)>,
-    pub notes: Vec<String>,
-    /// The perturbation figure of the most used skill.
-    pub main_perturbation: Option<String>,
-}
-
-/// Runs `sa analyze` on `checkpoint` into `out_dir`.
-pub fn run_sa_analyze(
-    sa_bin: &Path,
-    checkpoint: &Path,
-    out_dir: &Path,
-    episodes: usize,
-) -> Result<()> {
-    let output = Command::new(sa_bin)
-        .arg("analyze")
-        .arg("--checkpoint")
-        .arg(checkpoint)
-        .arg("--out")
-        .arg(out_dir)
-        .args(["--episodes", &episodes.to_string()])
-        .env("RAYON_NUM_THREADS", "1")
-        .output()
-        .with_context(|| format!("cannot start {}", sa_bin.display()))?;
-    if !output.status.success() {
-        bail!(
-            "`sa analyze --checkpoint {}` failed ({}): {}",
-            checkpoint.display(),
-            output.status,
-            String::from_utf8_lossy(&output.stderr).trim()
-        );
-    }
-    Ok(())
-}
-
-pub fn load(path: &Path) -> Result<SkillData> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let data: SkillData = serde_json::from_str(&text).with_context(|| {
-        format!(
-            "{} is not a skill analysis written by `sa analyze`",
-            path.display()
-        )
-    })?;
-    // The figures index these arrays by the declared sizes.
-    let a = data.action_dim;
-    let consistent = data.w_s.len() == data.num_skills
-        && data.w_s.iter().all(|r| r.len() == data.embed_dim)
-        && data
-            .episodes
-            .iter()
-            .all(|e| e.skills.iter().all(|&k| k < data.num_skills))
-        && data.perturbation.iter().all(|p| {
-            p.actions.len() == data.embed_dim
-                && p.actions
-                    .iter()
-                    .all(|d| d.len() == data.offsets.len() && d.iter().all(|v| v.len() == a))
-        });
-    if !consistent {
-        bail!(
-            "{} is inconsistent (its arrays do not match num_skills, embed_dim, action_dim); \
-             write it again with `sa analyze`",
-            path.display()
-        );
-    }
-    Ok(data)
-}
-
-/// Per skill, `(global_step, duration)` from a run's metrics (`skill/duration_K`).
-pub fn durations_over_training(
-    metrics_csv: &Path,
-    num_skills: usize,
-) -> Result<Vec<Vec<(f64, f64)>>> {
-    let mut out = vec![Vec::new(); num_skills];
-    for row in runs::read_metric_rows(metrics_csv)? {
-        if let Some(k) = row
-            .metric
-            .strip_prefix("skill/duration_")
-            .and_then(|k| k.parse::<usize>().ok())
-            && k < num_skills
-            && row.value.is_finite()
-        {
-            out[k].push((row.global_step, row.value));
-        }
-    }
-    Ok(out)
-}
-
-/// Draws every figure into `out_dir` and returns captions and findings. `metrics_csv` is the
-/// run's metrics (for the durations over training), if there is one.
-pub fn draw_all(data: &SkillData, metrics_csv: Option<&Path>, out_dir: &Path) -> Result<Drawn> {
-    ensure_font()?;
-    std::fs::create_dir_all(out_dir)
-        .with_context(|| format!("cannot create {}", out_dir.display()))?;
-    let mut figures = Vec::new();
-    let mut notes = Vec::new();
-    let m = data.num_skills;
-
-    if let Some(csv) = metrics_csv {
-        let series = durations_over_training(csv, m)?;
-        if series.iter().any(|s| !s.is_empty()) {
-            both!(out_dir, "durations", (960, 480), |root| draw_durations(
-                root, data, &series
-            ));
-            figures.push((
-                format!("{}: mean duration of each skill over training (per update, 10-update moving average)", data.env),
-                "durations.png".to_owned(),
-            ));
-        }
-    }
-    let height = 120 + 60 * data.episodes.len() as u32;
-    both!(out_dir, "timelines", (960, height), |root| draw_timelines(
-        root, data
-    ));
-    figures.push((
-        format!(
-            "{}: skill chosen at each step of {} episodes of the trained agent (step {})",
-            data.env,
-            data.episodes.len(),
-            data.global_step
-        ),
-        "timelines.png".to_owned(),
-    ));
-    both!(out_dir, "w_s", (960, 140 + 50 * m as u32), |root| {
-        draw_heatmap(root, data)
-    });
-    figures.push((
-        format!("{}: the skill context matrix W_S", data.env),
-        "w_s.png".to_owned(),
-    ));
-    for p in &data.perturbation {
-        let name = format!("perturbation_skill{}", p.skill);
-        let rows = data.action_dim.div_ceil(3).max(1) as u32;
-        both!(out_dir, &name, (1080, 80 + 280 * rows), |root| {
-            draw_perturbation(root, data, p)
-        });
-        figures.push((
-            format!(
-                "{}: skill {}: decoded mean action per action dimension against the offset added to each embedding dimension (top {} dimensions coloured)",
-                data.env,
-                p.skill,
-                p.top_dims.len()
-            ),
-            format!("{name}.png"),
-        ));
-    }
-
-    let returns: Vec<String> = data
-        .episodes
-        .iter()
-        .map(|e| format!("{:.1}", e.ret))
-        .collect();
-    notes.push(format!(
-        "{} episodes of the agent at step {}: returns {}",
-        data.episodes.len(),
-        data.global_step,
-        returns.join(", ")
-    ));
-    for k in 0..m {
-        let dur = data.mean_duration.get(k).copied().flatten();
-        let usage = data.usage.get(k).copied().unwrap_or(0.0);
-        let dims = data
-            .perturbation
-            .get(k)
-            .map(|p| {
-                p.top_dims
-                    .iter()
-                    .map(|&d| format!("{d} ({:.3})", p.effect.get(d).copied().unwrap_or(f32::NAN)))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            })
-            .unwrap_or_default();
-        let where_ = match data.perturbation.get(k) {
-            Some(p) if !p.states_where_active => " (never chosen: decoded at all visited states)",
-            _ => "",
-        };
-        notes.push(format!(
-            "skill {k}: {:.1}% of steps, mean duration {} steps; the embedding dimensions that move its actions most \
-             (sum over action dimensions of |a(+0.09) - a(-0.1)|): {dims}{where_}",
-            100.0 * usage,
-            dur.map_or("n/a".to_owned(), |d| format!("{d:.1}")),
-        ));
-    }
-    let most_used = (0..m).max_by(|&a, &b| {
-        let u = |k: usize| data.usage.get(k).copied().unwrap_or(0.0);
-        u(a).total_cmp(&u(b))
-    });
-    Ok(Drawn {
-        figures,
-        notes,
-        main_perturbation: most_used.map(|k| format!("perturbation_skill{k}.png")),
-    })
-}
 
 fn skill_colour(k: usize) -> RGBColor {
     COLOURS[k % COLOURS.len()]
 }
 
-fn draw_durations<DB: DrawingBackend>(
+pub(super) fn draw_durations<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
-    data: &SkillData,
+    data: &SkillAnalysis,
     series: &[Vec<(f64, f64)>],
 ) -> Result<()>
 where
@@ -341,7 +75,10 @@ where
     Ok(())
 }
 
-fn draw_timelines<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, data: &SkillData) -> Result<()>
+pub(super) fn draw_timelines<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    data: &SkillAnalysis,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -437,7 +174,10 @@ fn diverging(t: f64) -> RGBColor {
     }
 }
 
-fn draw_heatmap<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, data: &SkillData) -> Result<()>
+pub(super) fn draw_heatmap<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    data: &SkillAnalysis,
+) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
@@ -497,9 +237,9 @@ where
     Ok(())
 }
 
-fn draw_perturbation<DB: DrawingBackend>(
+pub(super) fn draw_perturbation<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
-    data: &SkillData,
+    data: &SkillAnalysis,
     p: &SkillPerturbation,
 ) -> Result<()>
 where

@@ -1,0 +1,257 @@
+//! Per env: each algorithm's curve and final returns, the winner, the best baseline and the
+//! steps to reach it; over envs: the aggregate IQM; the env's figure.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use sa_run::metrics::EPISODIC_RETURN;
+use sa_run::{Algo, RunPaths};
+
+use super::{AggregateIqm, AlgoSummary, EnvSummary, Request, ordered};
+use crate::plot::{self, Series};
+use crate::reference;
+use crate::runs::{self, RunSpec, file_safe};
+use crate::stats::{self, BOOTSTRAP_REPS, Band, Interval, WINDOW};
+
+pub(super) fn summarise_algo(
+    algo: &str,
+    runs: &[&RunSpec],
+    runs_dir: &Path,
+    grid: u64,
+) -> Result<AlgoSummary> {
+    let mut curves = Vec::new();
+    let mut names = Vec::new();
+    for run in runs {
+        let name = run.name();
+        let metrics = RunPaths::new(runs_dir.join(&name)).metrics_csv();
+        let episodes = runs::read_episode_returns(&metrics)?;
+        if episodes.is_empty() {
+            eprintln!(
+                "warning: {} has no {} rows; run {name} is left out of the report",
+                metrics.display(),
+                EPISODIC_RETURN
+            );
+            continue;
+        }
+        curves.push(stats::smoothed_curve(&episodes, WINDOW));
+        names.push(name);
+    }
+    let curve = stats::aggregate(&curves, grid);
+    let mut summary = AlgoSummary {
+        algo: algo.to_owned(),
+        n_runs: curve.n_runs,
+        runs: names,
+        final_step: f64::NAN,
+        final_mean: f64::NAN,
+        final_stderr: f64::NAN,
+        final_per_run: Vec::new(),
+        final_iqm: Interval {
+            estimate: f64::NAN,
+            low: f64::NAN,
+            high: f64::NAN,
+        },
+        steps_to_best_baseline: None,
+        paper_1m: None,
+        curve,
+        run_curves: curves,
+    };
+    let last = summary.curve.xs.last().copied().unwrap_or(f64::NAN);
+    summary.set_final(last);
+    Ok(summary)
+}
+
+impl AlgoSummary {
+    /// The final returns at `step`: each run's smoothed curve there, their mean ± s.e. and IQM.
+    fn set_final(&mut self, step: f64) {
+        self.final_step = step;
+        self.final_per_run = self
+            .run_curves
+            .iter()
+            .filter_map(|c| stats::interpolate(c, step))
+            .collect();
+        (self.final_mean, self.final_stderr) = stats::mean_stderr(&self.final_per_run);
+        self.final_iqm = stats::stratified_bootstrap(
+            std::slice::from_ref(&self.final_per_run),
+            stats::iqm,
+            BOOTSTRAP_REPS,
+            BOOTSTRAP_SEED,
+        );
+    }
+}
+
+/// The position of `algo` in the usual order ([`Algo::ALL`]), which also picks its colour.
+fn algo_position(algo: &str) -> Option<usize> {
+    Algo::ALL.iter().position(|a| a.name() == algo)
+}
+
+/// Sort key of `algo`: its position in [`Algo::ALL`] (unknown algorithms after, in name order).
+pub fn algo_rank(algo: &str) -> (usize, String) {
+    let i = algo_position(algo).unwrap_or(Algo::ALL.len());
+    (i, algo.to_owned())
+}
+
+/// The seed of every bootstrap in a report (reports are reproducible).
+const BOOTSTRAP_SEED: u64 = 20_211_129;
+
+/// Winner, best baseline, steps to reach it, and SA's steps relative to DAC+PPO's.
+pub(super) fn compare(env: &str, mut algos: Vec<AlgoSummary>) -> EnvSummary {
+    // Every algorithm is compared at the same step: the earliest final step among them (they
+    // differ when some runs are unfinished, or by up to a grid step otherwise).
+    let common = algos
+        .iter()
+        .map(|a| a.final_step)
+        .filter(|x| x.is_finite())
+        .fold(f64::INFINITY, f64::min);
+    if common.is_finite() {
+        for a in &mut algos {
+            if a.final_step != common {
+                a.set_final(common);
+            }
+        }
+    }
+    let mut ranked: Vec<&AlgoSummary> = algos.iter().filter(|a| a.final_mean.is_finite()).collect();
+    ranked.sort_by(|a, b| b.final_mean.total_cmp(&a.final_mean));
+    let best_algo = ranked.first().map(|a| a.algo.clone());
+    // Whether the winner's IQM interval overlaps the runner-up's; no claim from single runs.
+    let winner_ci_overlaps_runner_up = match (ranked.first(), ranked.get(1)) {
+        (Some(w), Some(r)) if w.n_runs >= 2 && r.n_runs >= 2 => {
+            let (a, b) = (&w.final_iqm, &r.final_iqm);
+            Some(a.low <= b.high && b.low <= a.high)
+        }
+        _ => None,
+    };
+    let best_baseline = ranked
+        .iter()
+        .find(|a| a.algo != "sa")
+        .map(|a| (a.algo.clone(), a.final_mean));
+    if let Some((_, target)) = &best_baseline {
+        for a in &mut algos {
+            a.steps_to_best_baseline = stats::steps_to_reach(&a.curve, *target);
+        }
+    }
+    // The paper's claim: SA reaches DAC+PPO's final return in about 40% of DAC+PPO's steps.
+    let find = |name: &str| algos.iter().find(|a| a.algo == name);
+    let sa_steps_fraction_of_dac = match (find("sa"), find("dac")) {
+        (Some(sa), Some(dac)) if dac.final_mean.is_finite() && dac.final_step > 0.0 => {
+            stats::steps_to_reach(&sa.curve, dac.final_mean).map(|s| s / dac.final_step)
+        }
+        _ => None,
+    };
+    let stem = file_safe(env);
+    EnvSummary {
+        env: env.to_owned(),
+        best_algo,
+        winner_ci_overlaps_runner_up,
+        best_baseline,
+        sa_steps_fraction_of_dac,
+        figure_png: format!("figures/{stem}.png"),
+        figure_svg: format!("figures/{stem}.svg"),
+        algos,
+    }
+}
+
+/// The learning-curve figure of one env, with the published curves dashed when given.
+pub(super) fn draw_env(
+    env: &EnvSummary,
+    req: &Request,
+    figures_dir: &Path,
+    grid: u64,
+) -> Result<()> {
+    // Each algorithm keeps its colour in every figure and report.
+    let colour = |algo: &str| {
+        algo_position(algo).unwrap_or_else(|| {
+            Algo::ALL.len()
+                + req
+                    .settings
+                    .algos
+                    .iter()
+                    .position(|a| a == algo)
+                    .unwrap_or(0)
+        })
+    };
+    let max_step = env
+        .algos
+        .iter()
+        .map(|a| a.final_step)
+        .filter(|x| x.is_finite())
+        .fold(0.0, f64::max);
+    let published: Vec<(String, Band, usize)> = env
+        .algos
+        .iter()
+        .filter_map(|a| {
+            let r = req.reference?;
+            let band = r.band(&env.env, &a.algo, grid.max(10_000), max_step)?;
+            let label = reference::paper_label(&a.algo)?;
+            Some((format!("{label} (paper, gym v2)"), band, colour(&a.algo)))
+        })
+        .collect();
+    let mut series: Vec<Series> = env
+        .algos
+        .iter()
+        .map(|a| Series {
+            label: &a.algo,
+            band: &a.curve,
+            colour: colour(&a.algo),
+            dashed: false,
+        })
+        .collect();
+    series.extend(published.iter().map(|(label, band, c)| Series {
+        label,
+        band,
+        colour: *c,
+        dashed: true,
+    }));
+    let stem = file_safe(&env.env);
+    plot::plot_env(
+        &env.env,
+        &series,
+        &figures_dir.join(format!("{stem}.png")),
+        &figures_dir.join(format!("{stem}.svg")),
+    )
+    .with_context(|| format!("cannot draw the figure for {}", env.env))
+}
+
+/// Per algorithm: IQM over all envs' runs of final returns min-max normalised per env (0 = the
+/// worst run of any algorithm on that env, 1 = the best), with a stratified bootstrap over envs.
+pub(super) fn aggregate_iqm(envs: &[EnvSummary], order: &[String]) -> Vec<AggregateIqm> {
+    let mut per_algo: BTreeMap<&str, Vec<Vec<f64>>> = BTreeMap::new();
+    // Envs where fewer than two algorithms ran say nothing about their order: left out.
+    for env in envs.iter().filter(|e| e.algos.len() >= 2) {
+        let all = env
+            .algos
+            .iter()
+            .flat_map(|a| a.final_per_run.iter().copied());
+        let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+        if !(hi > lo) {
+            continue;
+        }
+        for a in &env.algos {
+            let normalised = a
+                .final_per_run
+                .iter()
+                .map(|v| (v - lo) / (hi - lo))
+                .collect();
+            per_algo.entry(&a.algo).or_default().push(normalised);
+        }
+    }
+    let names = ordered(per_algo.keys().copied(), order);
+    names
+        .into_iter()
+        .map(|algo| {
+            let interval = stats::stratified_bootstrap(
+                &per_algo[algo],
+                stats::iqm,
+                BOOTSTRAP_REPS,
+                BOOTSTRAP_SEED,
+            );
+            AggregateIqm {
+                algo: algo.to_owned(),
+                n_envs: per_algo[algo].len(),
+                iqm: interval,
+            }
+        })
+        .collect()
+}
