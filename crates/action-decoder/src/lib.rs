@@ -3,7 +3,8 @@
 //! context vector.
 //!
 //! Heads: [`ActionHead::Gaussian`] (continuous; mean `tanh(Linear(h))`, state-independent std
-//! `softplus(param)` as in every baseline) and [`ActionHead::Categorical`] (discrete logits).
+//! `softplus(param)` as in every baseline, or `softplus(Linear(h))` with `state_dependent_std`)
+//! and [`ActionHead::Categorical`] (discrete logits).
 //!
 //! ```
 //! use burn::tensor::{Device, Tensor};
@@ -56,6 +57,10 @@ pub struct ActionDecoderConfig {
     /// Initial value of the std parameter before softplus (0 gives std 0.693, as DAC).
     #[config(default = 0.0)]
     pub std_init: f64,
+    /// Gaussian only: `std = softplus(Linear(h))`, a function of the state and the skill (the
+    /// SA authors' released code), instead of a parameter. Its bias starts at `std_init`.
+    #[config(default = false)]
+    pub state_dependent_std: bool,
     #[config(default = 0)]
     pub seed: u64,
 }
@@ -66,8 +71,10 @@ pub struct ActionDecoder {
     pub body: Mlp,
     /// Gaussian mean (before tanh) or categorical logits.
     pub out: Linear,
-    /// Gaussian only: `std = softplus(std_param)`, `[A]`.
+    /// Gaussian, state-independent std: `std = softplus(std_param)`, `[A]`.
     pub std_param: Option<Param<Tensor<1>>>,
+    /// Gaussian, state-dependent std: `std = softplus(std_out(h))`.
+    pub std_out: Option<Linear>,
 }
 
 /// The decoded distribution over actions.
@@ -111,17 +118,28 @@ impl ActionDecoderConfig {
         let last = *sizes.last().unwrap_or(&0);
         let out_init = Init::Orthogonal { gain: 1e-3 };
         let out = linear(last, self.head.output_dim(), out_init, rng, device);
+        let std_values = |dim| TensorData::new(vec![self.std_init as f32; dim], [dim]);
         let std_param = match self.head {
-            ActionHead::Gaussian { dim } => Some(Param::from_data(
-                TensorData::new(vec![self.std_init as f32; dim], [dim]),
-                device,
-            )),
-            ActionHead::Categorical { .. } => None,
+            ActionHead::Gaussian { dim } if !self.state_dependent_std => {
+                Some(Param::from_data(std_values(dim), device))
+            }
+            _ => None,
+        };
+        let body = Mlp::new(&sizes, Activation::Relu, init, rng, device);
+        // Drawn after everything else, so that the default decoder's draws stay as they were.
+        let std_out = match self.head {
+            ActionHead::Gaussian { dim } if self.state_dependent_std => {
+                let mut l = linear(last, dim, out_init, rng, device);
+                l.bias = Some(Param::from_data(std_values(dim), device));
+                Some(l)
+            }
+            _ => None,
         };
         ActionDecoder {
-            body: Mlp::new(&sizes, Activation::Relu, init, rng, device),
+            body,
             out,
             std_param,
+            std_out,
         }
     }
 }
@@ -130,15 +148,16 @@ impl ActionDecoder {
     /// Eq. 13-14: the action distribution for `obs [B, S]` and skill contexts `[B, E]`.
     pub fn forward(&self, obs: Tensor<2>, context: Tensor<2>) -> ActionDist {
         let h = self.body.forward(Tensor::cat(vec![obs, context], 1));
-        let out = self.out.forward(h);
-        match &self.std_param {
-            Some(p) => {
+        let out = self.out.forward(h.clone());
+        let std = match (&self.std_param, &self.std_out) {
+            (Some(p), _) => {
                 let a = p.shape()[0];
-                let std = softplus(p.val(), 1.0).reshape([1, a]);
-                ActionDist::Gaussian(DiagGaussianTensor::new(sa_core::nn::tanh(out), std))
+                softplus(p.val(), 1.0).reshape([1, a])
             }
-            None => ActionDist::Categorical(CategoricalTensor::from_logits(out)),
-        }
+            (None, Some(l)) => softplus(l.forward(h), 1.0),
+            (None, None) => return ActionDist::Categorical(CategoricalTensor::from_logits(out)),
+        };
+        ActionDist::Gaussian(DiagGaussianTensor::new(sa_core::nn::tanh(out), std))
     }
 
     /// Class indices `[B]` as an int tensor, for discrete heads.

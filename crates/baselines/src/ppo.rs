@@ -164,7 +164,8 @@ impl PpoAgent {
         let dev = actor.actor_out.weight.val().device();
         match actor.dist(tensor2(obs.to_vec(), n, s, &dev)) {
             Dist::Gaussian(g) => {
-                sample_gaussian(&to_vec(g.mean), &to_vec(g.std), rng, deterministic)
+                let a = g.mean.dims()[1];
+                sample_gaussian(&to_vec(g.mean), &to_vec(g.std), a, rng, deterministic)
             }
             Dist::Categorical(c) => {
                 let lp = to_vec(c.log_probs);

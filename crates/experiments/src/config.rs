@@ -232,6 +232,19 @@ impl ConfigRequest {
     }
 }
 
+/// The first override that alone makes `reference` fail to deserialise (an unknown variant of
+/// an enum-valued key, say), to name it in the error.
+fn culprit(reference: &toml::Value, overrides: &[(String, toml::Value)]) -> String {
+    overrides
+        .iter()
+        .find(|(key, given)| {
+            let mut one = reference.clone();
+            keys::set_path(&mut one, key, given.clone());
+            one.try_into::<TrainConfig>().is_err()
+        })
+        .map_or_else(|| "(one of the settings)".into(), |(key, _)| key.clone())
+}
+
 impl TrainConfig {
     /// Defaults, then the file, then each `key=value`; every key checked against the known ones.
     pub fn load(
@@ -291,7 +304,7 @@ impl TrainConfig {
             value
                 .try_into()
                 .map_err(|e: toml::de::Error| ConfigLoadError::Type {
-                    key: "(one of the settings)".into(),
+                    key: culprit(&reference, overrides),
                     message: e.message().to_string(),
                 })?;
         cfg.validate()?;

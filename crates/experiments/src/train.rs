@@ -227,6 +227,30 @@ fn save(
     run.save_checkpoint(&ck, cfg.keep_checkpoints)
 }
 
+/// An iteration's error, with where the run can be continued from.
+fn failed(e: TrainError, t: &RunTrainer, run: &RunDir) -> anyhow::Error {
+    match e {
+        TrainError::Update(e) => anyhow!(
+            "training stopped at iteration {}: {e}. The last good checkpoint is {} (it is kept).",
+            t.iteration + 1,
+            run.latest().display()
+        ),
+        TrainError::Env(e) => e.into(),
+    }
+}
+
+impl Interrupted {
+    /// The stop, written into `status.json` (`interrupted`, with the message), as an error.
+    fn record(run: &RunDir, signal: i32, step: u64, total: u64) -> anyhow::Error {
+        let dir = run.path().display().to_string();
+        let stopped = Interrupted { signal, step, dir };
+        match run.status(RunState::Interrupted, step, total, &stopped.to_string()) {
+            Ok(()) => stopped.into(),
+            Err(e) => e,
+        }
+    }
+}
+
 /// What the loop keeps for the progress line: the last 20 episode returns.
 #[derive(Default)]
 struct Recent(VecDeque<f64>);
@@ -300,14 +324,7 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
             episodes.extend(eps.iter().map(|ep| (step, ep.ret, ep.length)));
         });
         run.at(t.global_step, cfg.total_steps);
-        let m = m.map_err(|e| match e {
-            TrainError::Update(e) => anyhow!(
-                "training stopped at iteration {}: {e}. The last good checkpoint is {} (it is kept).",
-                t.iteration + 1,
-                run.latest().display()
-            ),
-            TrainError::Env(e) => e.into(),
-        })?;
+        let m = m.map_err(|e| failed(e, &t, run))?;
         log_iteration(&cfg, &t, &mut metrics, episodes, &m, &mut recent)?;
         fault::point("metrics.flushed");
         progress.update(t.global_step, t.steps_per_second(), recent.mean());
@@ -322,19 +339,12 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
         }
         if let Some(signal) = stopping {
             progress.finish();
-            let step = t.global_step;
-            let stopped = Interrupted {
+            return Err(Interrupted::record(
+                run,
                 signal,
-                step,
-                dir: dir.display().to_string(),
-            };
-            run.status(
-                RunState::Interrupted,
-                step,
+                t.global_step,
                 cfg.total_steps,
-                &stopped.to_string(),
-            )?;
-            return Err(stopped.into());
+            ));
         }
     }
     progress.finish();

@@ -105,6 +105,18 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
             vec!["train", "--set", "ppo.epochs=ten"],
             &["`ppo.epochs`", "expected a whole number", "\"ten\""],
         ),
+        // A choice that is not one names its key and the choices.
+        (
+            vec!["train", "--set", "sa.update=bogus"],
+            &["`sa.update`", "`joint` or `two_phase`"],
+        ),
+        (
+            vec!["train", "--set", "ppo.value_target=bogus"],
+            &[
+                "`ppo.value_target`",
+                "`lambda_return` or `discounted_return`",
+            ],
+        ),
         // Non-finite values, wherever they are.
         (
             vec!["train", "--set", "ppo.adam_eps=inf"],

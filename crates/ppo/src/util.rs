@@ -95,19 +95,28 @@ pub fn sample_classes(
         .collect()
 }
 
-/// Sample (or take the mean of) a diagonal Gaussian per row of `mean` (`rows x a`) with the
-/// shared `std` (`a`).
+/// Sample (or take the mean of) a diagonal Gaussian per row of `mean` (`rows x a`) with `std`:
+/// shared (`a` values) or one row per mean row (`rows x a`, a state-dependent std).
 pub fn sample_gaussian(
     mean: &[f32],
     std: &[f32],
+    a: usize,
     rng: &mut sa_core::rng::Rng,
     deterministic: bool,
 ) -> Vec<f32> {
+    let a = a.max(1);
     let std: Vec<f64> = std.iter().map(|v| *v as f64).collect();
-    mean.chunks(std.len().max(1))
-        .flat_map(|mu| {
+    let per_row = std.len() == mean.len() && std.len() != a;
+    mean.chunks(a)
+        .enumerate()
+        .flat_map(|(row, mu)| {
             let mu: Vec<f64> = mu.iter().map(|v| *v as f64).collect();
-            let d = sa_core::distributions::DiagGaussian::new(&mu, &std);
+            let sd = if per_row {
+                &std[row * a..(row + 1) * a]
+            } else {
+                &std[..]
+            };
+            let d = sa_core::distributions::DiagGaussian::new(&mu, sd);
             let x = if deterministic {
                 d.mode()
             } else {

@@ -1,7 +1,7 @@
 //! The SA agent: rollouts on the `valid()` networks, Algorithm 1's two advantages, PPO updates.
 
-use crate::config::SaConfig;
-use crate::loss::{Batch, sa_loss};
+use crate::config::{SaConfig, SaUpdate};
+use crate::loss::{Batch, action_phase_loss, sa_loss, skill_phase_loss};
 use crate::net::SaNet;
 use crate::targets::sa_targets;
 use burn::tensor::Device;
@@ -9,12 +9,12 @@ use burn::tensor::activation::log_softmax;
 use sa_action_decoder::ActionDist;
 use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
-use sa_core::rng::Rng;
+use sa_core::rng::{Rng, uniform};
 use sa_critic::v_arrival;
 use sa_ppo::util::{float1, float2, int1, sample_classes, sample_gaussian};
 use sa_ppo::{
-    Agent, AgentState, Epochs, Learner, Loss, Metrics, Outcome, PpoConfig, Rollout, UpdateError,
-    env_actions, mean_grad_norm, next_values,
+    Agent, AgentState, Epochs, Learner, Loss, Metrics, Minibatch, Outcome, PpoConfig, Rollout,
+    UpdateError, env_actions, mean_grad_norm, next_values,
 };
 use sa_run::metrics::{skill_duration, skill_usage};
 use serde::{Deserialize, Serialize};
@@ -122,7 +122,8 @@ impl SaAgent {
         let ctx = table.select(0, int1(skills.iter().map(|k| *k as i64).collect(), &dev));
         let raw = match actor.decoder.forward(obs_t, ctx) {
             ActionDist::Gaussian(g) => {
-                sample_gaussian(&to_vec(g.mean), &to_vec(g.std), rng, deterministic)
+                let a = g.mean.dims()[1];
+                sample_gaussian(&to_vec(g.mean), &to_vec(g.std), a, rng, deterministic)
             }
             ActionDist::Categorical(c) => {
                 let lp = to_vec(c.log_probs);
@@ -311,24 +312,56 @@ impl Agent for SaAgent {
             adv_skill: float1(t.adv_skill, d),
             adv_action: float1(t.adv_action, d),
             returns: float1(t.returns, d),
+            returns_skill: (self.sa.update == SaUpdate::TwoPhase)
+                .then(|| float1(t.returns_skill, d)),
         };
         let plan = Epochs::of(&self.ppo, len, self.track.updates);
         let (sa, ppo) = (&self.sa, &self.ppo);
-        let phase = self.learner.epochs(rng, plan, |net, mb| {
-            let l = sa_loss(net, all.take(mb), sa, ppo);
-            Loss::new(l.total)
-                .part("losses/skill_policy_loss", l.skill_policy)
-                .part("losses/action_policy_loss", l.action_policy)
-                .part("losses/value_loss", l.value)
-                .part("losses/entropy", l.action_entropy)
-                .part("losses/skill_entropy", l.skill_entropy)
-                .part("losses/approx_kl", l.action_approx_kl)
-                .part("losses/skill_approx_kl", l.skill_approx_kl)
-                .part("losses/clipfrac", l.action_clipfrac)
-                .part("losses/skill_clipfrac", l.skill_clipfrac)
-        })?;
-        let mut metrics = phase.metrics;
-        metrics.push(("losses/grad_norm".into(), mean_grad_norm(&phase.grad_norms)));
+        let (mut metrics, grad_norms) = match sa.update {
+            SaUpdate::Joint => {
+                let phase = self.learner.epochs(rng, plan, |net, mb| {
+                    let l = sa_loss(net, all.take(mb), sa, ppo);
+                    Loss::new(l.total)
+                        .part("losses/skill_policy_loss", l.skill_policy)
+                        .part("losses/action_policy_loss", l.action_policy)
+                        .part("losses/value_loss", l.value)
+                        .part("losses/entropy", l.action_entropy)
+                        .part("losses/skill_entropy", l.skill_entropy)
+                        .part("losses/approx_kl", l.action_approx_kl)
+                        .part("losses/skill_approx_kl", l.skill_approx_kl)
+                        .part("losses/clipfrac", l.action_clipfrac)
+                        .part("losses/skill_clipfrac", l.skill_clipfrac)
+                })?;
+                (phase.metrics, phase.grad_norms)
+            }
+            SaUpdate::TwoPhase => {
+                // The released code: the skill phase and the action phase, `ppo.epochs` epochs
+                // each, in random order.
+                let mut skill =
+                    |net: &SaNet, mb: &Minibatch| skill_phase_loss(net, all.take(mb), sa, ppo);
+                let mut action =
+                    |net: &SaNet, mb: &Minibatch| action_phase_loss(net, all.take(mb), sa, ppo);
+                let learner = &mut self.learner;
+                let (first, second) = if uniform(rng, 0.0, 1.0) < 0.5 {
+                    let s = learner.epochs(rng, plan, &mut skill)?;
+                    (s, learner.epochs(rng, plan, &mut action)?)
+                } else {
+                    let a = learner.epochs(rng, plan, &mut action)?;
+                    (a, learner.epochs(rng, plan, &mut skill)?)
+                };
+                let total: f64 = [&first, &second]
+                    .iter()
+                    .flat_map(|p| p.metrics.iter())
+                    .filter(|(k, _)| k == "losses/loss")
+                    .map(|(_, v)| v)
+                    .sum();
+                let mut metrics = vec![("losses/loss".to_string(), total)];
+                let parts = first.metrics.into_iter().chain(second.metrics);
+                metrics.extend(parts.filter(|(k, _)| k != "losses/loss"));
+                (metrics, [first.grad_norms, second.grad_norms].concat())
+            }
+        };
+        metrics.push(("losses/grad_norm".into(), mean_grad_norm(&grad_norms)));
         self.track.updates += 1;
         let pl = metrics
             .iter()

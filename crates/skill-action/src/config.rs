@@ -18,6 +18,29 @@ pub struct SaConfig {
     pub action_entropy_coef: f64,
     /// Initial std parameter (before softplus) of a Gaussian action head.
     pub std_init: f64,
+    // The SA authors' released code's choices (docs/decisions.md §0.1), each off by default: the
+    // paper's form is the default.
+    /// `W_S` is detached where it enters the action decoder and the critic, so that it learns
+    /// through the skill policy alone (released code; the paper detaches nothing).
+    pub detach_context: bool,
+    /// The action decoder's std is `softplus(Linear(h))`, a function of the state and the
+    /// skill (released code), not a parameter (the paper, and every baseline).
+    pub state_dependent_std: bool,
+    /// `joint`: one loss per minibatch (Algorithm 1, lines 24-27). `two_phase`: a skill phase
+    /// and an action phase, `ppo.epochs` epochs each, in random order (released code).
+    pub update: SaUpdate,
+}
+
+/// How an SA update steps the networks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SaUpdate {
+    /// One loss per minibatch: both policies and the critic (Algorithm 1).
+    #[default]
+    Joint,
+    /// The skill phase (skill PPO-clip with `A^O`, its entropy, `1/2 (V - R^O)^2`), then the
+    /// action phase (action PPO-clip with `A^A`, `1/2 (Q_O - R^A)^2`), or the other way round.
+    TwoPhase,
 }
 
 impl Default for SaConfig {
@@ -29,6 +52,9 @@ impl Default for SaConfig {
             skill_entropy_coef: 0.01,
             action_entropy_coef: 0.0,
             std_init: 0.0,
+            detach_context: false,
+            state_dependent_std: false,
+            update: SaUpdate::Joint,
         }
     }
 }

@@ -36,7 +36,7 @@ mod net;
 pub mod targets;
 
 pub use agent::SaAgent;
-pub use config::SaConfig;
+pub use config::{SaConfig, SaUpdate};
 pub use net::SaNet;
 
 pub use sa_action_decoder as action_decoder;

@@ -1,10 +1,13 @@
-//! The SA loss of one minibatch (Algorithm 1, lines 24-27; docs/decisions.md §4.2 and §0.1).
+//! The SA loss of one minibatch (Algorithm 1, lines 24-27; docs/decisions.md §4.2 and §0.1), and
+//! the two phase losses of the released code (`sa.update = "two_phase"`, §4.5).
 
 use crate::config::SaConfig;
 use crate::net::SaNet;
 use burn::tensor::{Int, Tensor};
+use sa_action_decoder::ActionDist;
 use sa_core::distributions::CategoricalTensor;
-use sa_ppo::{Minibatch, PpoConfig, clipped_surrogate, value_loss};
+use sa_critic::v_arrival;
+use sa_ppo::{Loss, Minibatch, PpoConfig, Surrogate, clipped_surrogate, value_loss};
 
 /// Samples of the rollout on the training device: all of it, or a minibatch taken from it.
 pub struct Batch {
@@ -22,6 +25,8 @@ pub struct Batch {
     pub adv_action: Tensor<1>,
     /// Target of `Q_O(s_t, o_hat_t)`.
     pub returns: Tensor<1>,
+    /// `R^O`, the target of `V[s_t, o_hat_{t-1}]` (only for `sa.update = "two_phase"`).
+    pub returns_skill: Option<Tensor<1>>,
 }
 
 impl Batch {
@@ -37,6 +42,7 @@ impl Batch {
             adv_skill: mb.take(&self.adv_skill),
             adv_action: mb.take(&self.adv_action),
             returns: mb.take(&self.returns),
+            returns_skill: self.returns_skill.as_ref().map(|r| mb.take(r)),
         }
     }
 }
@@ -58,27 +64,12 @@ pub struct SaLoss {
 pub fn sa_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> SaLoss {
     let table = net.skill_policy.context_table(); // [W_S; o_hat_start], [M + 1, E]
     let o_hat_prev = table.clone().select(0, mb.prev_skill);
-    let o_hat = table.select(0, mb.skill.clone()); // W_S^T o_t, gradients reach W_S (no detach)
+    let o_hat = context(table.select(0, mb.skill.clone()), sa); // W_S^T o_t
 
-    // Skill policy P(o_t | s_t, o_hat_{t-1}) (Eq. 10-12), PPO-clip with A^O (Theorem 3.6, Eq. 8).
-    let p_skill =
-        CategoricalTensor::from_logits(net.skill_policy.forward(mb.obs.clone(), o_hat_prev).logits);
-    let skill = clipped_surrogate(
-        p_skill.log_prob(mb.skill),
-        mb.old_logp_skill,
-        mb.adv_skill,
-        ppo.clip,
-    );
-
-    // Action policy P(a_t | s_t, o_hat_t) (Eq. 13-14) at the stored o_t, PPO-clip with A^A
-    // (Theorem 3.7, Eq. 9).
-    let p_action = net.decoder.forward(mb.obs.clone(), o_hat.clone());
-    let action = clipped_surrogate(
-        p_action.log_prob(mb.action),
-        mb.old_logp_action,
-        mb.adv_action,
-        ppo.clip,
-    );
+    let adv = (mb.old_logp_skill, mb.adv_skill);
+    let (p_skill, skill) = skill_term(net, mb.obs.clone(), o_hat_prev, mb.skill, adv, ppo);
+    let adv = (mb.old_logp_action, mb.adv_action);
+    let (p_action, action) = action_term(net, mb.obs.clone(), o_hat.clone(), mb.action, adv, ppo);
 
     // Critic Q_O(s_t, o_hat_t) (Eq. 15), 1/2 (Q_O - R)^2.
     let q_o = net.critic.forward(mb.obs, o_hat);
@@ -101,4 +92,97 @@ pub fn sa_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> SaLoss
         skill_clipfrac: skill.clipfrac,
         action_clipfrac: action.clipfrac,
     }
+}
+
+/// Skill policy `P(o_t | s_t, o_hat_{t-1})` (Eq. 10-12), PPO-clip with `A^O` (Theorem 3.6,
+/// Eq. 8); `(old, adv)` are the stored log-probabilities and the advantages.
+fn skill_term(
+    net: &SaNet,
+    obs: Tensor<2>,
+    o_hat_prev: Tensor<2>,
+    skill: Tensor<1, Int>,
+    (old, adv): (Tensor<1>, Tensor<1>),
+    ppo: &PpoConfig,
+) -> (CategoricalTensor, Surrogate) {
+    let p_skill = CategoricalTensor::from_logits(net.skill_policy.forward(obs, o_hat_prev).logits);
+    let surrogate = clipped_surrogate(p_skill.log_prob(skill), old, adv, ppo.clip);
+    (p_skill, surrogate)
+}
+
+/// Action policy `P(a_t | s_t, o_hat_t)` (Eq. 13-14) at the stored `o_t`, PPO-clip with `A^A`
+/// (Theorem 3.7, Eq. 9).
+fn action_term(
+    net: &SaNet,
+    obs: Tensor<2>,
+    o_hat: Tensor<2>,
+    action: Tensor<2>,
+    (old, adv): (Tensor<1>, Tensor<1>),
+    ppo: &PpoConfig,
+) -> (ActionDist, Surrogate) {
+    let p_action = net.decoder.forward(obs, o_hat);
+    let surrogate = clipped_surrogate(p_action.log_prob(action), old, adv, ppo.clip);
+    (p_action, surrogate)
+}
+
+/// The context the action decoder and the critic see: `W_S^T o_t` with gradients into `W_S`
+/// (the paper), or detached (`sa.detach_context`, the released code).
+fn context(o_hat: Tensor<2>, sa: &SaConfig) -> Tensor<2> {
+    if sa.detach_context {
+        o_hat.detach()
+    } else {
+        o_hat
+    }
+}
+
+/// The metric names of the two phases' losses.
+const SKILL_PHASE: [&str; 4] = [
+    "losses/skill_policy_loss",
+    "losses/skill_value_loss",
+    "losses/skill_approx_kl",
+    "losses/skill_clipfrac",
+];
+const ACTION_PHASE: [&str; 4] = [
+    "losses/action_policy_loss",
+    "losses/value_loss",
+    "losses/approx_kl",
+    "losses/clipfrac",
+];
+
+/// The released code's skill phase: skill PPO-clip with `A^O`, minus the skill entropy bonus,
+/// plus `1/2 (V[s_t, o_hat_{t-1}] - R^O)^2` with `V` from Eq. 5 at the current networks (`P` not
+/// detached, so that this value loss moves the skill policy too, as it does in that code).
+pub fn skill_phase_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> Loss {
+    let table = net.skill_policy.context_table();
+    let o_hat_prev = table.select(0, mb.prev_skill);
+    let adv = (mb.old_logp_skill, mb.adv_skill);
+    let (p_skill, skill) = skill_term(net, mb.obs.clone(), o_hat_prev, mb.skill, adv, ppo);
+    let w_s = net.skill_policy.w_s.val();
+    let w_s = if sa.detach_context { w_s.detach() } else { w_s };
+    let v = v_arrival(
+        p_skill.log_probs.clone().exp(),
+        net.critic.q_all(mb.obs, w_s),
+    );
+    let returns_skill = mb.returns_skill.expect("two_phase: the batch holds R^O");
+    let value = value_loss(v, returns_skill);
+    let entropy = p_skill.entropy().mean();
+    Loss::actor_critic(skill, value, ppo.value_coef, SKILL_PHASE).minus_bonus(
+        "losses/skill_entropy",
+        entropy,
+        sa.skill_entropy_coef,
+    )
+}
+
+/// The released code's action phase: action PPO-clip with `A^A` at the stored skill,
+/// `1/2 (Q_O - R^A)^2`, minus the action entropy bonus.
+pub fn action_phase_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> Loss {
+    let o_hat = context(net.skill_policy.context_table().select(0, mb.skill), sa);
+    let adv = (mb.old_logp_action, mb.adv_action);
+    let (p_action, action) = action_term(net, mb.obs.clone(), o_hat.clone(), mb.action, adv, ppo);
+    let value = value_loss(net.critic.forward(mb.obs, o_hat), mb.returns);
+    let entropy = p_action.entropy().mean();
+    Loss::actor_critic(action, value, ppo.value_coef, ACTION_PHASE).minus_bonus(
+        "losses/entropy",
+        entropy,
+        sa.action_entropy_coef,
+    )
 }

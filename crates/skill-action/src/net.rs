@@ -37,6 +37,7 @@ impl SaNet {
         let decoder = ActionDecoderConfig::new(obs_dim, cfg.embed_dim, head)
             .with_hidden(cfg.hidden.clone())
             .with_std_init(cfg.std_init)
+            .with_state_dependent_std(cfg.state_dependent_std)
             .init_with(rng, device);
         let critic = SkillCriticConfig::new(obs_dim, cfg.embed_dim)
             .with_hidden(cfg.hidden.clone())

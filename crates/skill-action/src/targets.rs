@@ -12,6 +12,9 @@ pub struct SaTargets {
     pub adv_action: Vec<f32>,
     /// The target of `Q_O(s_t, o_hat_t)`, from the `A^A` chain (`ppo.value_target`).
     pub returns: Vec<f32>,
+    /// `R^O`, from the `A^O` chain: the target of `V[s_t, o_hat_{t-1}]` in the released code's
+    /// skill phase (`sa.update = "two_phase"`).
+    pub returns_skill: Vec<f32>,
 }
 
 /// `v_arrival = (V[s_t, o_hat_{t-1}], its next-state values V[s_{t+1}, o_hat_t])` and
@@ -26,11 +29,13 @@ pub fn sa_targets(
     flags: (&[bool], &[bool]),
     ppo: &PpoConfig,
 ) -> SaTargets {
-    let (adv_skill, _) = advantages_and_returns(num_envs, rewards, v_arrival, flags, ppo);
+    let (adv_skill, returns_skill) =
+        advantages_and_returns(num_envs, rewards, v_arrival, flags, ppo);
     let (adv_action, returns) = advantages_and_returns(num_envs, rewards, q_o, flags, ppo);
     SaTargets {
         adv_skill,
         adv_action,
         returns,
+        returns_skill,
     }
 }

@@ -2,7 +2,7 @@ use burn::tensor::Device;
 use sa_core::rng::seeded;
 use sa_core::{Env, VecEnv, VecNormalize};
 use sa_ppo::{Agent, Metrics, PpoConfig, Trainer};
-use skill_action::{SaAgent, SaConfig};
+use skill_action::{SaAgent, SaConfig, SaUpdate};
 
 fn get(m: &Metrics, k: &str) -> f64 {
     m.iter()
@@ -84,4 +84,33 @@ fn an_update_changes_the_policy_and_its_state_round_trips() {
     // Both continue identically.
     let (ma, mb) = (rollout_and_update(&mut a, 3), rollout_and_update(&mut b, 3));
     assert_eq!(ma, mb);
+}
+
+#[test]
+fn two_phase_update_steps_both_phases_and_reports_both_value_losses() {
+    let ppo = PpoConfig {
+        rollout_length: 256,
+        epochs: 2,
+        ..PpoConfig::default()
+    };
+    let sa = SaConfig {
+        update: SaUpdate::TwoPhase,
+        ..SaConfig::default()
+    };
+    let space = sa_envs::make("Pendulum-v1").unwrap().action_space().clone();
+    let mut a = SaAgent::new(3, space, sa, ppo, &mut seeded(0, 0), &Device::flex());
+    let m = rollout_and_update(&mut a, 1);
+    // Each phase: 2 epochs x 256 / 64 minibatches (the joint update takes half as many steps).
+    assert_eq!(a.state().adam.step, 2 * 2 * 4);
+    for k in [
+        "losses/loss",
+        "losses/skill_value_loss",
+        "losses/value_loss",
+        "losses/skill_approx_kl",
+        "losses/approx_kl",
+        "losses/policy_loss",
+        "losses/grad_norm",
+    ] {
+        assert!(get(&m, k).is_finite(), "{k} missing from {m:?}");
+    }
 }

@@ -6,8 +6,8 @@ use sa_core::rng::{seeded, standard_normal};
 use sa_core::{BoxSpace, Space};
 use sa_critic::v_arrival;
 use sa_ppo::PpoConfig;
-use skill_action::loss::{Batch, sa_loss};
-use skill_action::{SaConfig, SaNet};
+use skill_action::loss::{Batch, action_phase_loss, sa_loss, skill_phase_loss};
+use skill_action::{SaConfig, SaNet, SaUpdate};
 
 const S: usize = 5;
 const B: usize = 8;
@@ -109,6 +109,7 @@ fn minibatch(d: &Device, space: &Space) -> Batch {
         adv_skill: f(6),
         adv_action: f(7),
         returns: f(8),
+        returns_skill: Some(f(9)),
     }
 }
 
@@ -155,4 +156,128 @@ fn same_seed_same_network_and_loss() {
         &d,
     ));
     assert_ne!(a, other);
+}
+
+/// Whether `loss` sends a non-zero gradient into `W_S`.
+fn reaches_w_s(n: &SaNet, loss: Tensor<1>) -> bool {
+    let grads = GradientsParams::from_grads(loss.backward(), n);
+    grads
+        .get::<2>(n.skill_policy.w_s.id)
+        .is_some_and(|g| to_vec(g.abs().sum())[0] > 0.0)
+}
+
+#[test]
+fn detach_context_stops_the_decoder_and_critic_gradients_into_w_s() {
+    let d = Device::flex().autodiff();
+    let space = Space::Box(BoxSpace::symmetric(2, 1.0));
+    let ppo = PpoConfig::default();
+    for detach in [false, true] {
+        let sa = SaConfig {
+            detach_context: detach,
+            ..SaConfig::default()
+        };
+        let n = net(&d, &space);
+        // The action policy's and the critic's terms alone: W_S learns from them only when the
+        // context is not detached (the paper).
+        let l = sa_loss(&n, minibatch(&d, &space), &sa, &ppo);
+        assert_eq!(
+            reaches_w_s(&n, l.action_policy + l.value),
+            !detach,
+            "detach {detach}"
+        );
+        // The skill policy's term reaches W_S either way (its keys and values are W_S).
+        let l = sa_loss(&n, minibatch(&d, &space), &sa, &ppo);
+        assert!(reaches_w_s(&n, l.skill_policy), "detach {detach}");
+        // The action phase of the two-phase update (decoder and critic only) likewise.
+        let l = action_phase_loss(&n, minibatch(&d, &space), &sa, &ppo);
+        assert_eq!(
+            reaches_w_s(&n, l.total),
+            !detach,
+            "action phase, detach {detach}"
+        );
+    }
+}
+
+#[test]
+fn state_dependent_std_is_a_function_of_the_state_and_starts_at_softplus_std_init() {
+    let d = Device::flex().autodiff();
+    let space = Space::Box(BoxSpace::symmetric(2, 1.0));
+    let sa = SaConfig {
+        state_dependent_std: true,
+        ..SaConfig::default()
+    };
+    let n = SaNet::new(S, &space, &sa, &mut seeded(0, 0), &d);
+    assert!(n.decoder.std_param.is_none() && n.decoder.std_out.is_some());
+    let obs = randn(B, S, 3, &d).mul_scalar(3.0);
+    let ctx = n
+        .skill_policy
+        .contexts(ints(vec![0, 1, 2, 3, 0, 1, 2, 3], &d));
+    let skill_action::action_decoder::ActionDist::Gaussian(g) = n.decoder.forward(obs, ctx) else {
+        panic!("a Box action space gives a Gaussian");
+    };
+    assert_eq!(g.std.dims(), [B, 2]);
+    let std = to_vec(g.std);
+    let softplus0 = 2f32.ln();
+    assert!(std.iter().all(|v| (v - softplus0).abs() < 0.05), "{std:?}");
+    assert!(
+        std.windows(2).any(|w| w[0] != w[1]),
+        "std does not vary: {std:?}"
+    );
+    // The paper's form: one std per action dimension, shared by every state.
+    let paper = net(&d, &space);
+    assert!(paper.decoder.std_param.is_some() && paper.decoder.std_out.is_none());
+    // The std layer learns: the action loss reaches it.
+    let l = sa_loss(&n, minibatch(&d, &space), &sa, &PpoConfig::default());
+    let grads = GradientsParams::from_grads(l.action_policy.backward(), &n);
+    let std_out = n.decoder.std_out.as_ref().unwrap();
+    assert!(grads.get::<2>(std_out.weight.id).is_some());
+}
+
+#[test]
+fn the_skill_phase_value_is_eq_5_and_moves_the_skill_policy() {
+    let d = Device::flex().autodiff();
+    let space = Space::Box(BoxSpace::symmetric(2, 1.0));
+    let sa = SaConfig {
+        update: SaUpdate::TwoPhase,
+        skill_entropy_coef: 0.0,
+        ..SaConfig::default()
+    };
+    let ppo = PpoConfig::default();
+    let n = net(&d, &space);
+    let l = skill_phase_loss(&n, minibatch(&d, &space), &sa, &ppo);
+    let value = l
+        .parts
+        .iter()
+        .find(|(k, _)| *k == "losses/skill_value_loss")
+        .unwrap();
+    // 1/2 mean (V - R^O)^2 with V = sum_o P(o | s, o_hat_prev) Q_O(s, W_S[o]).
+    let mb = minibatch(&d, &space);
+    let probs = n
+        .skill_policy
+        .probs(mb.obs.clone(), n.skill_policy.contexts(mb.prev_skill));
+    let v = to_vec(v_arrival(
+        probs,
+        n.critic.q_all(mb.obs, n.skill_policy.w_s.val()),
+    ));
+    let r = to_vec(mb.returns_skill.unwrap());
+    let manual = v.iter().zip(&r).map(|(v, r)| (v - r).powi(2)).sum::<f32>() / (2.0 * B as f32);
+    let got = to_vec(value.1.clone())[0];
+    assert!(
+        (got - manual).abs() < 1e-5 * manual.abs().max(1.0),
+        "{got} vs {manual}"
+    );
+    // The value term alone reaches the skill policy (P is not detached) and the critic.
+    let grads = GradientsParams::from_grads(value.1.clone().backward(), &n);
+    let mut check = GradCheck {
+        grads: &grads,
+        path: vec![],
+        missing: vec![],
+        count: 0,
+    };
+    n.skill_policy.visit(&mut check);
+    assert!(
+        check.missing.len() < check.count,
+        "no gradient into the skill policy"
+    );
+    assert!(grads.get::<2>(n.critic.head.weight.id).is_some());
 }
