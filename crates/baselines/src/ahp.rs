@@ -224,7 +224,7 @@ impl Agent for AhpAgent {
                 out.log_pi(mb.take(&act_t), o_t),
                 compat,
             );
-            let pg = clipped_surrogate(log_p, mb.take(&old_t), mb.take(&adv_t), ppo.clip);
+            let pg = clipped_surrogate(log_p, mb.take(&old_t), mb.take(&adv_t), ppo.clip_ratio);
             let v = pick(out.u, mb.take(&u_idx_t));
             let value = value_loss(v, mb.take(&ret_t));
             Loss::actor_critic(pg, value, ppo.value_coef, PPO_NAMES)

@@ -285,7 +285,7 @@ impl Agent for DacAgent {
                 log_of(pick(pi_hat.clone(), mb.take(&opt_t)), compat),
                 mb.take(&log_hat_old),
                 mb.take(&adv_hat),
-                ppo.clip,
+                ppo.clip_ratio,
             );
             let logs = log_of(pi_hat.clone(), compat);
             let entropy = (pi_hat * logs).sum_dim(1).neg().mean();
@@ -311,7 +311,12 @@ impl Agent for DacAgent {
             } else {
                 log_pi
             };
-            let pg = clipped_surrogate(log_pi, mb.take(&log_pi_old), mb.take(&adv_bar), ppo.clip);
+            let pg = clipped_surrogate(
+                log_pi,
+                mb.take(&log_pi_old),
+                mb.take(&adv_bar),
+                ppo.clip_ratio,
+            );
             let v_bar = pick(net.q(obs), o_t);
             let value = value_loss(v_bar, mb.take(&ret_bar));
             Loss::actor_critic(pg, value, ppo.value_coef, LOW_NAMES)

@@ -243,7 +243,7 @@ impl Agent for PpoAgent {
                 dist.log_prob(mb.take(&act_t)),
                 mb.take(&old_t),
                 mb.take(&adv_t),
-                ppo.clip,
+                ppo.clip_ratio,
             );
             // 1/2 (V(s_t) - R_t)^2, no value clipping.
             let value = value_loss(net.value(obs), mb.take(&ret_t));

@@ -172,7 +172,7 @@ impl Agent for PpocAgent {
             } else {
                 log_pi
             };
-            let pg = clipped_surrogate(log_pi, mb.take(&old_t), adv.clone(), ppo.clip);
+            let pg = clipped_surrogate(log_pi, mb.take(&old_t), adv.clone(), ppo.clip_ratio);
             // 2. Termination: beta_{o_{t-1}}(s_t) [Q(s_t, o_{t-1}) - V(s_t) + xi], bracket detached,
             //    V(s_t) = sum_o pi_Omega(o | s_t) Q(s_t, o).
             let master = out.log_master.clone().exp();

@@ -239,7 +239,7 @@ fn culprit(reference: &toml::Value, overrides: &[(String, toml::Value)]) -> Stri
         .iter()
         .find(|(key, given)| {
             let mut one = reference.clone();
-            keys::set_path(&mut one, key, given.clone());
+            keys::set_path(&mut one, keys::current_name(key), given.clone());
             one.try_into::<TrainConfig>().is_err()
         })
         .map_or_else(|| "(one of the settings)".into(), |(key, _)| key.clone())
@@ -275,6 +275,7 @@ impl TrainConfig {
         keys::leaves("", &reference, &mut known_leaves);
         let known: Vec<String> = known_leaves.into_iter().map(|(k, _)| k).collect();
         for (key, given) in overrides {
+            let key = &keys::current_name(key).to_string();
             let Some(default) = keys::get(&reference, key) else {
                 return Err(ConfigLoadError::UnknownKey {
                     hint: keys::nearest(key, &known),

@@ -35,7 +35,9 @@ pub struct PpoConfig {
     pub gae_lambda: f64,
     pub epochs: usize,
     pub minibatch_size: usize,
-    pub clip: f64,
+    /// PPO's clip of the probability ratio, `1 +- clip_ratio` (was `clip`, still read).
+    #[serde(alias = "clip")]
+    pub clip_ratio: f64,
     /// Weight of `1/2 (V - R)^2`.
     pub value_coef: f64,
     pub normalize_advantages: bool,
@@ -58,7 +60,7 @@ impl Default for PpoConfig {
             gae_lambda: 0.95,
             epochs: 10,
             minibatch_size: 64,
-            clip: 0.2,
+            clip_ratio: 0.2,
             value_coef: 1.0,
             normalize_advantages: true,
             value_target: ValueTarget::LambdaReturn,
@@ -149,8 +151,12 @@ impl PpoConfig {
                 "must be positive",
             ));
         }
-        if !(self.clip > 0.0) {
-            return Err(ConfigError::new(&k("clip"), self.clip, "must be positive"));
+        if !(self.clip_ratio > 0.0) {
+            return Err(ConfigError::new(
+                &k("clip_ratio"),
+                self.clip_ratio,
+                "must be positive",
+            ));
         }
         if !(self.value_coef >= 0.0) || !(self.max_grad_norm >= 0.0) {
             return Err(ConfigError::new(

@@ -105,7 +105,7 @@ fn skill_term(
     ppo: &PpoConfig,
 ) -> (CategoricalTensor, Surrogate) {
     let p_skill = CategoricalTensor::from_logits(net.skill_policy.forward(obs, o_hat_prev).logits);
-    let surrogate = clipped_surrogate(p_skill.log_prob(skill), old, adv, ppo.clip);
+    let surrogate = clipped_surrogate(p_skill.log_prob(skill), old, adv, ppo.clip_ratio);
     (p_skill, surrogate)
 }
 
@@ -120,7 +120,7 @@ fn action_term(
     ppo: &PpoConfig,
 ) -> (ActionDist, Surrogate) {
     let p_action = net.decoder.forward(obs, o_hat);
-    let surrogate = clipped_surrogate(p_action.log_prob(action), old, adv, ppo.clip);
+    let surrogate = clipped_surrogate(p_action.log_prob(action), old, adv, ppo.clip_ratio);
     (p_action, surrogate)
 }
 

@@ -45,6 +45,18 @@ fn levenshtein(a: &str, b: &str) -> usize {
     row[b.len()]
 }
 
+/// Keys this project renamed: `old -> current`. Old names are still read (a run's config.toml
+/// from before the rename resumes), as the current key.
+const RENAMED: &[(&str, &str)] = &[("ppo.clip", "ppo.clip_ratio")];
+
+/// The current name of `key` (itself unless it was renamed).
+pub(super) fn current_name(key: &str) -> &str {
+    RENAMED
+        .iter()
+        .find(|(old, _)| *old == key)
+        .map_or(key, |(_, new)| new)
+}
+
 /// Names other PPO code bases (CleanRL, SB3, the DAC code) use for our keys: `their -> ours`.
 const SYNONYMS: &[(&str, &str)] = &[
     ("learning_rate", "lr"),
@@ -54,11 +66,10 @@ const SYNONYMS: &[(&str, &str)] = &[
     ("lambda", "gae_lambda"),
     ("lam", "gae_lambda"),
     ("gae", "gae_lambda"),
-    ("clip_range", "clip"),
-    ("clip_coef", "clip"),
-    ("clip_param", "clip"),
-    ("clip_ratio", "clip"),
-    ("ppo_ratio_clip", "clip"),
+    ("clip_range", "clip_ratio"),
+    ("clip_coef", "clip_ratio"),
+    ("clip_param", "clip_ratio"),
+    ("ppo_ratio_clip", "clip_ratio"),
     ("vf_coef", "value_coef"),
     ("value_loss_coef", "value_coef"),
     ("vf_coeff", "value_coef"),
@@ -253,7 +264,7 @@ mod tests {
             ("ppo.batch_size", "ppo.minibatch_size"),
             ("ppo.ent_coef", "flat_ppo.entropy_coef"),
             ("sa.num_options", "sa.num_skills"),
-            ("ppo.clip_range", "ppo.clip"),
+            ("ppo.clip_range", "ppo.clip_ratio"),
             ("ppo.n_epochs", "ppo.epochs"),
             ("sa.skill_entropy", "sa.skill_entropy_coef"),
             ("total_timesteps", "total_steps"),
@@ -299,5 +310,30 @@ mod tests {
         assert!(e.contains("`sa.hidden`"), "{e}");
         let e = coerce("normalize", V::String("yes".into()), &V::Boolean(true)).unwrap_err();
         assert!(e.to_string().contains("true or false"), "{e}");
+    }
+
+    #[test]
+    fn renamed_keys_are_read_as_their_new_name_in_files_flags_and_checkpoints() {
+        use crate::config::TrainConfig;
+        assert_eq!(current_name("ppo.clip"), "ppo.clip_ratio");
+        assert_eq!(current_name("ppo.lr"), "ppo.lr");
+        // A config.toml written before the rename (a run to resume) and a `--set` of the old name.
+        let old = [("ppo.clip".to_string(), toml::Value::Float(0.1))];
+        let cfg = TrainConfig::default().with_overrides(&old).unwrap();
+        assert_eq!(cfg.ppo.clip_ratio, 0.1);
+        // What a new run writes uses the new name; an old checkpoint's JSON config still loads.
+        assert!(cfg.to_toml().contains("clip_ratio = 0.1"));
+        let json = serde_json::to_string(&cfg.ppo)
+            .unwrap()
+            .replace("clip_ratio", "clip");
+        let ppo: sa_ppo::PpoConfig = serde_json::from_str(&json).unwrap();
+        assert_eq!(ppo.clip_ratio, 0.1);
+        // A bad value under the old name is refused naming the key.
+        let bad = [("ppo.clip".to_string(), toml::Value::Float(-1.0))];
+        let e = TrainConfig::default()
+            .with_overrides(&bad)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("clip_ratio") && e.contains("positive"), "{e}");
     }
 }
