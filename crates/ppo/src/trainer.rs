@@ -30,7 +30,10 @@
 //! #     }
 //! #     fn act_eval(&mut self, obs: &[f32], _: bool, _: &mut sa_core::rng::Rng) -> Vec<f64> { vec![0.0; obs.len()] }
 //! #     fn episode_end(&mut self, _: usize) {}
-//! #     fn state(&self) -> sa_ppo::AgentState { unimplemented!() }
+//! #     fn state(&self) -> sa_ppo::AgentState {
+//! #         let adam = sa_ppo::AdamState { step: 0, moments: vec![] };
+//! #         sa_ppo::AgentState { params: vec![], adam, extra: serde_json::Value::Null }
+//! #     }
 //! #     fn load_state(&mut self, _: &sa_ppo::AgentState) -> Result<(), String> { Ok(()) }
 //! # }
 //! # let walk = || Walk { x: 0.0, o: BoxSpace::symmetric(1, f64::INFINITY),

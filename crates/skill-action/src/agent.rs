@@ -342,23 +342,29 @@ impl Agent for SaAgent {
                 let mut action =
                     |net: &SaNet, mb: &Minibatch| action_phase_loss(net, all.take(mb), sa, ppo);
                 let learner = &mut self.learner;
-                let (first, second) = if uniform(rng, 0.0, 1.0) < 0.5 {
+                // The skill phase's metrics come first whichever phase ran first; the gradient
+                // norms stay in the order the steps were taken.
+                let (skill_p, action_p, grad_norms) = if uniform(rng, 0.0, 1.0) < 0.5 {
                     let s = learner.epochs(rng, plan, &mut skill)?;
-                    (s, learner.epochs(rng, plan, &mut action)?)
+                    let a = learner.epochs(rng, plan, &mut action)?;
+                    let norms = [s.grad_norms.as_slice(), &a.grad_norms].concat();
+                    (s.metrics, a.metrics, norms)
                 } else {
                     let a = learner.epochs(rng, plan, &mut action)?;
-                    (a, learner.epochs(rng, plan, &mut skill)?)
+                    let s = learner.epochs(rng, plan, &mut skill)?;
+                    let norms = [a.grad_norms.as_slice(), &s.grad_norms].concat();
+                    (s.metrics, a.metrics, norms)
                 };
-                let total: f64 = [&first, &second]
+                let total: f64 = skill_p
                     .iter()
-                    .flat_map(|p| p.metrics.iter())
+                    .chain(&action_p)
                     .filter(|(k, _)| k == "losses/loss")
                     .map(|(_, v)| v)
                     .sum();
                 let mut metrics = vec![("losses/loss".to_string(), total)];
-                let parts = first.metrics.into_iter().chain(second.metrics);
+                let parts = skill_p.into_iter().chain(action_p);
                 metrics.extend(parts.filter(|(k, _)| k != "losses/loss"));
-                (metrics, [first.grad_norms, second.grad_norms].concat())
+                (metrics, grad_norms)
             }
         };
         metrics.push(("losses/grad_norm".into(), mean_grad_norm(&grad_norms)));
