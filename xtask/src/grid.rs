@@ -60,6 +60,17 @@ pub struct GridConfig<'a> {
     pub out_dir: &'a Path,
     /// `--set KEY=VALUE` for every run (from the preset).
     pub sets: &'a [String],
+    /// More `--set`s for some runs (their variant's), by run name.
+    pub run_sets: &'a std::collections::BTreeMap<String, Vec<String>>,
+}
+
+impl GridConfig<'_> {
+    /// Every `--set` of the run `name`: the grid's, then its variant's.
+    pub fn sets_of(&self, name: &str) -> Vec<String> {
+        let mut sets = self.sets.to_vec();
+        sets.extend(self.run_sets.get(name).into_iter().flatten().cloned());
+        sets
+    }
 }
 
 /// The result of running the grid.
@@ -166,12 +177,13 @@ pub fn prepare(cfg: &GridConfig, specs: &[RunSpec]) -> Result<Prepared> {
     for s in specs {
         let dir = runs_dir.join(s.name());
         // A run is resumed with its own config: refuse a grid whose settings contradict it.
-        if let Some(have) = runs::config_mismatch(&dir, cfg.sets) {
+        let sets = cfg.sets_of(&s.name());
+        if let Some(have) = runs::config_mismatch(&dir, &sets) {
             bail!(
                 "{} was trained with {have}, which this grid's settings ({}) contradict; \
                  pass another --out, or run it with the settings it was started with",
                 dir.display(),
-                cfg.sets.join(" ")
+                sets.join(" ")
             );
         }
         if let Some(total) = sa_run::Status::of_run(&dir).map(|s| s.total_steps)
@@ -251,8 +263,8 @@ pub fn train_args(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> Vec<Stri
         "--out".into(),
         runs_dir.join(spec.name()).display().to_string(),
     ]);
-    for kv in cfg.sets {
-        args.extend(["--set".into(), kv.clone()]);
+    for kv in cfg.sets_of(&spec.name()) {
+        args.extend(["--set".into(), kv]);
     }
     args.push("--resume".into());
     args

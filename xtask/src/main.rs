@@ -30,7 +30,7 @@ mod sa_bin;
 mod slurm;
 mod slurm_local;
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -128,23 +128,31 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     let (paper, paper_source) = reference::paper_numbers(reference.as_ref())?;
     fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
 
-    let specs: Vec<RunSpec> = envs
+    for v in &preset.variants {
+        v.algo.parse::<Algo>()?;
+        if let Err(why) = sa_run::config::check_label(&v.label) {
+            bail!(
+                "xtask/presets.toml: variant label {:?} of {}: {why}",
+                v.label,
+                v.algo
+            );
+        }
+    }
+    let runs = presets::grid_runs(&algos, &envs, seeds, args.seeds, &preset.variants);
+    let specs: Vec<RunSpec> = runs.iter().map(|r| r.spec.clone()).collect();
+    let run_sets: BTreeMap<String, Vec<String>> = runs
         .iter()
-        .flat_map(|env| {
-            algos.iter().flat_map(move |algo| {
-                (1..=seeds).map(move |seed| RunSpec {
-                    algo: algo.clone(),
-                    env: env.clone(),
-                    seed,
-                })
-            })
-        })
+        .filter(|r| !r.sets.is_empty())
+        .map(|r| (r.spec.name(), r.sets.clone()))
         .collect();
     let names: BTreeSet<String> = specs.iter().map(RunSpec::name).collect();
     if names.len() != specs.len() {
         bail!(
             "two runs of the grid map to the same directory name; check --algos and --envs for duplicates"
         );
+    }
+    if specs.is_empty() {
+        bail!("the grid has no runs: no variant of --algos runs on --envs");
     }
 
     if args.executor == Executor::Slurm {
@@ -158,11 +166,11 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         None => sa_bin::build(&[])?,
     };
     eprintln!(
-        "scale {} on the {} suite: {} runs ({} algos x {} envs x {seeds} seeds, {steps} steps each), {jobs} at a time, output in {}",
+        "scale {} on the {} suite: {} runs ({} algos or variants on {} envs, up to {seeds} seeds, {steps} steps each), {jobs} at a time, output in {}",
         args.scale,
         args.suite.name(),
         specs.len(),
-        algos.len(),
+        presets::groups(&runs).len(),
         envs.len(),
         out.display()
     );
@@ -174,6 +182,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         jobs,
         out_dir: &out,
         sets: &preset_sets,
+        run_sets: &run_sets,
     };
     let outcome = match args.executor {
         Executor::Slurm => slurm::run(&grid_cfg, &specs, &args.slurm, args.dry_run)?,
@@ -198,9 +207,14 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     let settings = Settings {
         scale: args.scale.clone(),
         suite: Some(args.suite.name().to_owned()),
-        algos,
+        algos: presets::groups(&runs),
         envs,
-        seeds: (1..=seeds).collect(),
+        seeds: specs
+            .iter()
+            .map(|s| s.seed)
+            .collect::<BTreeSet<_>>()
+            .into_iter()
+            .collect(),
         steps,
         jobs: Some(jobs),
         runs_dir: runs_dir.display().to_string(),

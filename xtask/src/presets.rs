@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 
 use anyhow::{Context, Result, bail};
+use sa_report::runs::RunSpec;
 use serde::{Deserialize, Serialize};
 
 /// The preset file, embedded so the binary works from any directory.
@@ -44,6 +45,93 @@ pub struct Preset {
     pub rapier: Vec<String>,
     /// Environments on the MuJoCo suite.
     pub mujoco: Vec<String>,
+    /// Runs of an algorithm with settings of their own. An algorithm with variants runs as
+    /// its variants only (each on the envs it names, or on all of them).
+    #[serde(default)]
+    pub variants: Vec<Variant>,
+}
+
+/// One variant of an algorithm in a preset: its runs are `ALGO-LABEL__ENV__sSEED` (or
+/// `ALGO__ENV__sSEED` without a label) with `sets` on top of the preset's.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variant {
+    pub algo: String,
+    /// The run's `label` setting, e.g. `two_phase` (letters, digits, `_`); empty for none.
+    #[serde(default)]
+    pub label: String,
+    #[serde(default)]
+    pub sets: Vec<String>,
+    /// Only these envs of the grid (ids of either suite); all of them if absent.
+    #[serde(default)]
+    pub envs: Option<Vec<String>>,
+    /// Seeds `1..=seeds` instead of the preset's (`--seeds` overrides both).
+    #[serde(default)]
+    pub seeds: Option<u64>,
+}
+
+/// One run of a grid: what it is, and the settings of its variant (beyond the grid's).
+#[derive(Debug, Clone, PartialEq)]
+pub struct GridRun {
+    pub spec: RunSpec,
+    pub sets: Vec<String>,
+}
+
+/// The runs of a grid, env by env in the given order, then algorithm by algorithm (an
+/// algorithm with variants as its variants, in the preset's order), then seed. `seeds_flag` is
+/// `--seeds`, which overrides every variant's own count.
+pub fn grid_runs(
+    algos: &[String],
+    envs: &[String],
+    seeds: u64,
+    seeds_flag: Option<u64>,
+    variants: &[Variant],
+) -> Vec<GridRun> {
+    let mut runs = Vec::new();
+    for env in envs {
+        for algo in algos {
+            let mine: Vec<&Variant> = variants.iter().filter(|v| &v.algo == algo).collect();
+            if mine.is_empty() {
+                runs.extend((1..=seeds).map(|seed| GridRun {
+                    spec: RunSpec::new(algo, env, seed),
+                    sets: Vec::new(),
+                }));
+                continue;
+            }
+            for v in mine {
+                if v.envs.as_ref().is_some_and(|only| !only.contains(env)) {
+                    continue;
+                }
+                let n = seeds_flag.or(v.seeds).unwrap_or(seeds);
+                runs.extend((1..=n).map(|seed| {
+                    let mut sets = v.sets.clone();
+                    if !v.label.is_empty() {
+                        sets.push(format!("label=\"{}\"", v.label));
+                    }
+                    GridRun {
+                        spec: RunSpec {
+                            label: v.label.clone(),
+                            ..RunSpec::new(algo, env, seed)
+                        },
+                        sets,
+                    }
+                }));
+            }
+        }
+    }
+    runs
+}
+
+/// The report's groups in the grid's order (`ALGO`, or `ALGO-LABEL` per variant).
+pub fn groups(runs: &[GridRun]) -> Vec<String> {
+    let mut out: Vec<String> = Vec::new();
+    for r in runs {
+        let g = r.spec.group();
+        if !out.contains(&g) {
+            out.push(g);
+        }
+    }
+    out
 }
 
 impl Preset {
@@ -135,6 +223,72 @@ mod tests {
         let pendulum = get("pendulum").unwrap();
         assert!(pendulum.sets.iter().any(|s| s == "ppo.gamma=0.9"));
         assert!(get("huge-nonexistent").is_err());
+    }
+
+    #[test]
+    fn ablation_runs_every_switch_alone_on_half_cheetah_and_swimmer_and_both_dacs_everywhere() {
+        let p = get("ablation").unwrap();
+        let envs = p.envs(Suite::Mujoco).to_vec();
+        let runs = grid_runs(&p.algos, &envs, p.seeds, None, &p.variants);
+        assert_eq!(runs.len(), 84);
+        // The longest runs first.
+        assert_eq!(runs[0].spec.env, "HumanoidStandup-v5");
+        let on = |env: &str| -> Vec<String> {
+            let mine: Vec<&GridRun> = runs.iter().filter(|r| r.spec.env == env).collect();
+            groups(&mine.into_iter().cloned().collect::<Vec<_>>())
+        };
+        assert_eq!(
+            on("HumanoidStandup-v5"),
+            ["sa-paper", "dac-exact", "dac-compat"]
+        );
+        let hc = on("HalfCheetah-v5");
+        assert_eq!(hc.len(), 13);
+        assert_eq!(hc, on("Swimmer-v5"));
+        // Each variant's label is its run's `label`, on top of its own settings; the paper's
+        // form has no settings of its own.
+        let two_phase = runs.iter().find(|r| r.spec.label == "two_phase").unwrap();
+        assert_eq!(
+            two_phase.sets,
+            ["sa.update=\"two_phase\"", "label=\"two_phase\""]
+        );
+        let paper = runs.iter().find(|r| r.spec.label == "paper").unwrap();
+        assert_eq!(paper.sets, ["label=\"paper\""]);
+        let ppo = runs.iter().find(|r| r.spec.algo == "ppo").unwrap();
+        assert!(ppo.sets.is_empty() && ppo.spec.name().starts_with("ppo__"));
+        // Every switch of `sa.variant = "released"` has its own variant.
+        for (key, _) in sa_run::config::sa_variant("released").unwrap() {
+            assert!(
+                p.variants
+                    .iter()
+                    .any(|v| v.sets.len() == 1 && v.sets[0].starts_with(key)),
+                "{key}"
+            );
+        }
+        // --seeds overrides the variants' own counts.
+        let one = grid_runs(&p.algos, &envs, 1, Some(1), &p.variants);
+        assert_eq!(one.len(), 3 + 13 * 2);
+    }
+
+    #[test]
+    fn paper_released_gives_sa_the_authors_env_count_per_task() {
+        let p = get("paper-released").unwrap();
+        for suite in [Suite::Mujoco, Suite::Rapier] {
+            let envs = p.envs(suite).to_vec();
+            let runs = grid_runs(&p.algos, &envs, 1, None, &p.variants);
+            assert_eq!(
+                runs.len(),
+                envs.len() * 6,
+                "{suite:?}: one SA variant per env"
+            );
+            for r in runs.iter().filter(|r| r.spec.algo == "sa") {
+                assert_eq!(r.spec.label, "released");
+                let four = r.sets.iter().any(|s| s == "ppo.num_envs=4");
+                let authors_four = ["HalfCheetah", "Swimmer", "Humanoid-", "InvertedPendulum"]
+                    .iter()
+                    .any(|t| r.spec.env.contains(t));
+                assert_eq!(four, authors_four, "{}", r.spec.env);
+            }
+        }
     }
 
     #[test]

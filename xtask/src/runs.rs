@@ -8,11 +8,12 @@ pub use sa_report::runs::{MetricRow, RunSpec, file_safe, open_metrics};
 use sa_run::RunPaths;
 
 /// The first `KEY=VALUE` of `sets` that the run's `config.toml` contradicts, as
-/// `"KEY = <the run's value>"`. None when all agree (or the run has no config yet).
+/// `"KEY = <the run's value>"` (an `sa.variant` stands for the switches it sets). None when all
+/// agree (or the run has no config yet).
 pub fn config_mismatch(run_dir: &Path, sets: &[String]) -> Option<String> {
     let text = fs::read_to_string(RunPaths::new(run_dir).config()).ok()?;
     let config: toml::Value = toml::from_str(&text).ok()?;
-    for set in sets {
+    for set in &sa_run::config::expand_sa_variant(sets) {
         let (key, value) = set.split_once('=')?;
         let (key, value) = (key.trim(), value.trim());
         let wanted = toml::from_str::<toml::Table>(&format!("v = {value}"))
@@ -67,6 +68,19 @@ mod tests {
             Some("ppo.gamma = 0.9".into())
         );
         assert!(config_mismatch(&dir, &sets(&["ppo.nope=1"])).is_some());
+        // A variant is its switches: the paper's are this run's (the defaults), not the released.
+        fs::write(
+            dir.join("config.toml"),
+            "algo = \"sa\"\n[sa]\ndetach_context = false\nstate_dependent_std = false\n\
+             update = \"joint\"\nquery = \"concat\"\nattention_block = \"paper\"\n\
+             critic_head = \"per_skill\"\nepisode_start = \"start_vector\"\n",
+        )
+        .unwrap();
+        assert_eq!(config_mismatch(&dir, &sets(&["sa.variant=paper"])), None);
+        assert_eq!(
+            config_mismatch(&dir, &sets(&["sa.variant=released"])),
+            Some("sa.detach_context = false".into())
+        );
         let _ = fs::remove_dir_all(&dir);
     }
 }

@@ -174,6 +174,101 @@ fn smoke_grid_writes_a_report_with_every_algorithm() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+#[test]
+fn ablation_variants_train_with_their_own_settings_report_as_groups_and_resume() {
+    let out = tmp("ablation");
+    let grid = || {
+        let mut cmd = xtask();
+        cmd.args([
+            "reproduce-paper",
+            "--scale",
+            "ablation",
+            "--suite",
+            "rapier",
+            "--envs",
+            "rapier/Swimmer-v0",
+            "--algos",
+            "sa,dac",
+            "--seeds",
+            "1",
+            "--steps",
+            "8192",
+            "--jobs",
+            "2",
+            "--no-skill-analysis",
+            "--out",
+        ])
+        .arg(&out)
+        .arg("--sa-bin")
+        .arg(sa_bin());
+        cmd
+    };
+    let o = grid().output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    let groups = [
+        "sa-paper",
+        "sa-released",
+        "sa-detach_context",
+        "sa-state_dependent_std",
+        "sa-two_phase",
+        "sa-two_tokens",
+        "sa-transformer",
+        "sa-vector_critic",
+        "sa-start_ffn",
+        "sa-num_envs4",
+        "dac-exact",
+        "dac-compat",
+    ];
+    let summary = json(&out.join("summary.json"));
+    let names: Vec<&str> = summary["envs"][0]["algos"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a["algo"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, groups);
+    // Each run was trained with its variant's settings, and records its label.
+    let config = |group: &str| -> toml::Table {
+        let dir = out.join(format!("runs/{group}__rapier-Swimmer-v0__s1"));
+        toml::from_str(&read(&dir.join("config.toml"))).unwrap()
+    };
+    let sa = |group: &str, key: &str| config(group)["sa"][key].clone();
+    assert_eq!(config("sa-two_phase")["label"].as_str(), Some("two_phase"));
+    assert_eq!(sa("sa-two_phase", "update").as_str(), Some("two_phase"));
+    assert_eq!(sa("sa-paper", "update").as_str(), Some("joint"));
+    assert_eq!(sa("sa-start_ffn", "episode_start").as_str(), Some("ffn"));
+    assert_eq!(
+        config("sa-num_envs4")["ppo"]["num_envs"].as_integer(),
+        Some(4)
+    );
+    for (key, value) in [
+        ("detach_context", "true"),
+        ("query", "two_tokens"),
+        ("attention_block", "transformer"),
+        ("critic_head", "vector"),
+    ] {
+        assert_eq!(sa("sa-released", key).to_string().trim_matches('"'), value);
+    }
+    assert_eq!(
+        config("dac-compat")["options"]["dac_compat"].as_bool(),
+        Some(true)
+    );
+    assert_eq!(
+        config("dac-exact")["options"]["dac_compat"].as_bool(),
+        Some(false)
+    );
+    let md = read(&out.join("report.md"));
+    assert!(md.contains("| sa-released |") || md.contains("| **sa-released** |"));
+    // Run again: every run is finished with the settings it was started with.
+    let o = grid().output().unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("12 finished (12 already before)"),
+        "{}",
+        text(&o)
+    );
+}
+
 /// The grid of the resume test: two runs on Pendulum, one after the other.
 fn resume_grid(out: &Path, steps: &str) -> Command {
     let mut cmd = xtask();

@@ -5,6 +5,10 @@
 //! `V[s_t, o_hat_{t-1}] = sum_o P(o | s_t, o_hat_{t-1}) Q_O(s_t, W_S[o])` (Eq. 5), evaluated
 //! for all `M` skills at once ([`SkillCritic::q_all`], [`v_arrival`]).
 //!
+//! [`CriticHead::Vector`] is the SA authors' released code's form instead: one pass on
+//! `LayerNorm(concat[s_t, o_hat_t])` at the *sampled* skill gives a vector `q in R^M`, read at
+//! `o_t` for `Q_O` and averaged under `P` for `V` ([`SkillCritic::q_vector`]).
+//!
 //! ```
 //! use burn::tensor::{Device, Tensor};
 //! use sa_critic::{SkillCriticConfig, v_arrival};
@@ -20,10 +24,22 @@
 
 use burn::config::Config;
 use burn::module::Module;
-use burn::nn::Linear;
+use burn::nn::{LayerNorm, LayerNormConfig, Linear};
 use burn::tensor::{Device, Tensor};
 use sa_core::nn::{Activation, Init, Mlp, linear};
 use sa_core::rng::{Rng, seeded};
+use serde::{Deserialize, Serialize};
+
+/// The critic's output.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CriticHead {
+    /// One value, `Q_O(s, o_hat)`, evaluated once per skill (Eq. 15; the paper).
+    #[default]
+    PerSkill,
+    /// `M` values from one pass on `LayerNorm(concat[s, o_hat])` (the released code).
+    Vector,
+}
 
 #[derive(Config, Debug)]
 pub struct SkillCriticConfig {
@@ -31,6 +47,11 @@ pub struct SkillCriticConfig {
     pub embed_dim: usize,
     #[config(default = "vec![64, 64]")]
     pub hidden: Vec<usize>,
+    #[config(default = "CriticHead::PerSkill")]
+    pub head: CriticHead,
+    /// Number of skills `M` (the width of `CriticHead::Vector`).
+    #[config(default = 4)]
+    pub num_skills: usize,
     #[config(default = 0)]
     pub seed: u64,
 }
@@ -39,7 +60,10 @@ pub struct SkillCriticConfig {
 #[derive(Module, Debug)]
 pub struct SkillCritic {
     pub body: Mlp,
+    /// `[H, 1]`, or `[H, M]` for `CriticHead::Vector`.
     pub head: Linear,
+    /// The input LayerNorm of `CriticHead::Vector`.
+    pub input_norm: Option<LayerNorm>,
 }
 
 impl SkillCriticConfig {
@@ -53,19 +77,45 @@ impl SkillCriticConfig {
         let mut sizes = vec![self.obs_dim + self.embed_dim];
         sizes.extend(&self.hidden);
         let last = *sizes.last().unwrap_or(&0);
+        let (width, input_norm) = match self.head {
+            CriticHead::PerSkill => (1, None),
+            CriticHead::Vector => {
+                let norm = LayerNormConfig::new(self.obs_dim + self.embed_dim).init(device);
+                (self.num_skills, Some(norm))
+            }
+        };
         SkillCritic {
             body: Mlp::new(&sizes, Activation::Relu, init, rng, device),
-            head: linear(last, 1, Init::Orthogonal { gain: 1e-3 }, rng, device),
+            head: linear(last, width, Init::Orthogonal { gain: 1e-3 }, rng, device),
+            input_norm,
         }
     }
 }
 
 impl SkillCritic {
-    /// Eq. 15: `Q_O(s, o_hat)` for `obs [B, S]`, `context [B, E]`: `[B]`.
+    /// Eq. 15: `Q_O(s, o_hat)` for `obs [B, S]`, `context [B, E]`: `[B]` (`CriticHead::PerSkill`).
     pub fn forward(&self, obs: Tensor<2>, context: Tensor<2>) -> Tensor<1> {
         let [b, _] = obs.dims();
-        let h = self.body.forward(Tensor::cat(vec![obs, context], 1));
-        self.head.forward(h).reshape([b])
+        self.heads(obs, context).reshape([b])
+    }
+
+    /// `CriticHead::Vector`: the `M` values `q(s, o_hat) [B, M]` of one pass at `context [B, E]`.
+    pub fn q_vector(&self, obs: Tensor<2>, context: Tensor<2>) -> Tensor<2> {
+        self.heads(obs, context)
+    }
+
+    /// Whether this is the released code's `CriticHead::Vector`.
+    pub fn is_vector(&self) -> bool {
+        self.input_norm.is_some()
+    }
+
+    fn heads(&self, obs: Tensor<2>, context: Tensor<2>) -> Tensor<2> {
+        let x = Tensor::cat(vec![obs, context], 1);
+        let x = match &self.input_norm {
+            Some(norm) => norm.forward(x),
+            None => x,
+        };
+        self.head.forward(self.body.forward(x))
     }
 
     /// `Q_O(s_b, W_S[o])` for every sample and every skill: `[B, M]`.

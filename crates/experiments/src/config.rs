@@ -56,6 +56,10 @@ pub struct TrainConfig {
     pub env: String,
     pub total_steps: u64,
     pub seed: u64,
+    /// A free-form name of this run's variant (e.g. `two_phase`): a grid's run directory is
+    /// `ALGO-LABEL__ENV__sSEED` and its report groups runs by `ALGO-LABEL`. Empty: none.
+    #[serde(default)]
+    pub label: String,
     pub backend: Backend,
     /// Write a checkpoint every this many updates (and at the end).
     pub checkpoint_every: u64,
@@ -114,6 +118,7 @@ impl Default for TrainConfig {
             env: "Pendulum-v1".into(),
             total_steps: 1_000_000,
             seed: 1,
+            label: String::new(),
             backend: Backend::Flex,
             checkpoint_every: 5,
             log_every: 1,
@@ -232,6 +237,36 @@ impl ConfigRequest {
     }
 }
 
+/// `overrides` with every `sa.variant` replaced by the switches it stands for, first (so that a
+/// switch given anywhere, in a file, a flag or a `--set`, overrides the variant).
+fn expand_sa_variant(
+    overrides: &[(String, toml::Value)],
+) -> Result<Vec<(String, toml::Value)>, ConfigLoadError> {
+    let mut out = Vec::new();
+    for (_, given) in overrides
+        .iter()
+        .filter(|(k, _)| k == sa_run::config::SA_VARIANT)
+    {
+        let pairs = given
+            .as_str()
+            .and_then(sa_run::config::sa_variant)
+            .ok_or_else(|| ConfigLoadError::Type {
+                key: sa_run::config::SA_VARIANT.into(),
+                message: format!("unknown variant {given}, expected `paper` or `released`"),
+            })?;
+        out.extend(
+            pairs
+                .iter()
+                .map(|(k, v)| (k.to_string(), keys::parse_set_value(v))),
+        );
+    }
+    let rest = overrides
+        .iter()
+        .filter(|(k, _)| k != sa_run::config::SA_VARIANT);
+    out.extend(rest.cloned());
+    Ok(out)
+}
+
 /// The first override that alone makes `reference` fail to deserialise (an unknown variant of
 /// an enum-valued key, say), to name it in the error.
 fn culprit(reference: &toml::Value, overrides: &[(String, toml::Value)]) -> String {
@@ -271,6 +306,7 @@ impl TrainConfig {
             message: e.to_string(),
         })?;
         let reference = value.clone();
+        let overrides = &expand_sa_variant(overrides)?;
         let mut known_leaves = Vec::new();
         keys::leaves("", &reference, &mut known_leaves);
         let known: Vec<String> = known_leaves.into_iter().map(|(k, _)| k).collect();
@@ -365,6 +401,9 @@ impl TrainConfig {
         if let Err(e) = self.options.validate("options.") {
             return Err(ConfigError::new("options", "", &e).into());
         }
+        if let Err(why) = sa_run::config::check_label(&self.label) {
+            return Err(ConfigError::new("label", &self.label, why).into());
+        }
         if self.total_steps == 0 {
             return Err(ConfigError::new("total_steps", 0, "must be at least 1").into());
         }
@@ -392,5 +431,54 @@ impl TrainConfig {
 
     pub fn to_toml(&self) -> String {
         toml::to_string_pretty(self).unwrap_or_else(|e| format!("# cannot serialise: {e}\n"))
+    }
+}
+
+#[cfg(test)]
+mod variant_tests {
+    use super::*;
+    use skill_action::{SaUpdate, SaVariant};
+
+    fn with(sets: &[&str]) -> TrainConfig {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        TrainConfig::load(TrainConfig::default(), None, &sets).unwrap()
+    }
+
+    #[test]
+    fn sa_variant_key_sets_the_same_switches_as_the_library_variant() {
+        for (name, v) in [
+            ("paper", SaVariant::Paper),
+            ("released", SaVariant::Released),
+        ] {
+            let cfg = with(&[&format!("sa.variant={name}"), "sa.embed_dim=20"]);
+            let lib = SaConfig {
+                embed_dim: 20,
+                ..SaConfig::default()
+            }
+            .with_variant(v);
+            assert_eq!(cfg.sa, lib, "{name}");
+        }
+        assert_ne!(with(&["sa.variant=released"]).sa, SaConfig::default());
+    }
+
+    #[test]
+    fn an_explicit_switch_overrides_the_variant_wherever_it_is_given() {
+        for sets in [
+            ["sa.update=joint", "sa.variant=released"],
+            ["sa.variant=released", "sa.update=joint"],
+        ] {
+            let cfg = with(&sets);
+            assert_eq!(cfg.sa.update, SaUpdate::Joint);
+            assert!(cfg.sa.detach_context, "{sets:?}");
+        }
+        // In a file, where keys come sorted, likewise.
+        let dir = std::env::temp_dir().join(format!("sa-variant-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("c.toml");
+        std::fs::write(&file, "[sa]\nupdate = \"joint\"\nvariant = \"released\"\n").unwrap();
+        let cfg = TrainConfig::load(TrainConfig::default(), Some(&file), &[]).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert_eq!(cfg.sa.update, SaUpdate::Joint);
+        assert!(cfg.sa.state_dependent_std);
     }
 }

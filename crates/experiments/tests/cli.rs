@@ -111,6 +111,19 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
             &["`sa.update`", "`joint` or `two_phase`"],
         ),
         (
+            vec!["train", "--set", "sa.variant=bogus"],
+            &["`sa.variant`", "`paper` or `released`"],
+        ),
+        (
+            vec!["train", "--set", "sa.attention_block=bogus"],
+            &["`sa.attention_block`", "`paper` or `transformer`"],
+        ),
+        (
+            vec!["train", "--set", "sa.dropout=1"],
+            &["sa.dropout", "[0, 1)"],
+        ),
+        (vec!["train", "--set", "label=a__b"], &["label", "`__`"]),
+        (
             vec!["train", "--set", "ppo.value_target=bogus"],
             &[
                 "`ppo.value_target`",

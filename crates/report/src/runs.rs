@@ -10,39 +10,71 @@ use sa_run::RunPaths;
 use sa_run::metrics::{CSV_COLUMNS, EPISODIC_RETURN};
 use serde::{Deserialize, Serialize};
 
-/// One cell of the grid: an algorithm trained on an environment with a seed.
+/// One cell of the grid: an algorithm (in one of its labelled variants, or plain) trained on an
+/// environment with a seed.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize)]
 pub struct RunSpec {
     pub algo: String,
     pub env: String,
     pub seed: u64,
+    /// The variant's label (the run's `label` setting, e.g. `two_phase`); empty for none.
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub label: String,
 }
 
 impl RunSpec {
-    /// Directory name of the run: `ALGO__ENV__sSEED`.
+    /// A plain run (no label).
+    pub fn new(algo: &str, env: &str, seed: u64) -> RunSpec {
+        RunSpec {
+            algo: algo.to_owned(),
+            env: env.to_owned(),
+            seed,
+            label: String::new(),
+        }
+    }
+
+    /// What the report compares: `ALGO`, or `ALGO-LABEL` for a labelled variant.
+    pub fn group(&self) -> String {
+        if self.label.is_empty() {
+            self.algo.clone()
+        } else {
+            format!("{}-{}", self.algo, self.label)
+        }
+    }
+
+    /// Directory name of the run: `ALGO__ENV__sSEED`, or `ALGO-LABEL__ENV__sSEED`.
     pub fn name(&self) -> String {
         format!(
             "{}__{}__s{}",
-            file_safe(&self.algo),
+            file_safe(&self.group()),
             file_safe(&self.env),
             self.seed
         )
     }
 
-    /// Inverse of [`RunSpec::name`] (for names whose parts needed no escaping).
+    /// Inverse of [`RunSpec::name`] (for names whose parts needed no escaping; algorithm
+    /// names have no `-`, so the first `-` starts the label).
     pub fn parse_name(name: &str) -> Option<RunSpec> {
         let mut parts = name.split("__");
-        let (algo, env, seed) = (parts.next()?, parts.next()?, parts.next()?);
-        if parts.next().is_some() || algo.is_empty() || env.is_empty() {
+        let (group, env, seed) = (parts.next()?, parts.next()?, parts.next()?);
+        if parts.next().is_some() || group.is_empty() || env.is_empty() {
+            return None;
+        }
+        let (algo, label) = group.split_once('-').unwrap_or((group, ""));
+        if algo.is_empty() {
             return None;
         }
         let seed = seed.strip_prefix('s')?.parse().ok()?;
         Some(RunSpec {
-            algo: algo.to_owned(),
-            env: env.to_owned(),
-            seed,
+            label: label.to_owned(),
+            ..RunSpec::new(algo, env, seed)
         })
     }
+}
+
+/// The algorithm of a report group (`sa-two_phase` -> `sa`).
+pub fn algo_of(group: &str) -> &str {
+    group.split_once('-').map_or(group, |(algo, _)| algo)
 }
 
 /// Replaces characters that do not belong in a file name (e.g. `/` in
@@ -64,7 +96,10 @@ pub fn file_safe(text: &str) -> String {
 pub fn spec_from_config(run_dir: &Path) -> Option<RunSpec> {
     let text = fs::read_to_string(RunPaths::new(run_dir).config()).ok()?;
     let (algo, env, seed) = sa_run::config::identity(&text)?;
-    Some(RunSpec { algo, env, seed })
+    Some(RunSpec {
+        label: sa_run::config::label(&text),
+        ..RunSpec::new(&algo, &env, seed)
+    })
 }
 
 /// The runs in `runs_dir`: every `ALGO__ENV__sSEED` directory with a `metrics.csv` (the others
@@ -217,27 +252,24 @@ mod tests {
         )
         .unwrap();
         let specs = discover(&dir).unwrap();
-        assert_eq!(
-            specs,
-            [RunSpec {
-                algo: "sa".into(),
-                env: "rapier/Hopper-v0".into(),
-                seed: 2
-            }]
-        );
+        assert_eq!(specs, [RunSpec::new("sa", "rapier/Hopper-v0", 2)]);
         assert!(discover(&dir.join("not-a-run")).is_err());
         let _ = fs::remove_dir_all(&dir);
     }
 
     #[test]
     fn names_round_trip() {
-        let spec = RunSpec {
-            algo: "sa".into(),
-            env: "Pendulum-v1".into(),
-            seed: 2,
-        };
+        let spec = RunSpec::new("sa", "Pendulum-v1", 2);
         assert_eq!(spec.name(), "sa__Pendulum-v1__s2");
         assert_eq!(RunSpec::parse_name(&spec.name()), Some(spec));
+        let labelled = RunSpec {
+            label: "two_phase".into(),
+            ..RunSpec::new("sa", "HalfCheetah-v5", 3)
+        };
+        assert_eq!(labelled.name(), "sa-two_phase__HalfCheetah-v5__s3");
+        assert_eq!(labelled.group(), "sa-two_phase");
+        assert_eq!(algo_of(&labelled.group()), "sa");
+        assert_eq!(RunSpec::parse_name(&labelled.name()), Some(labelled));
         assert_eq!(RunSpec::parse_name("sa__Pendulum-v1"), None);
         assert_eq!(RunSpec::parse_name("sa__Pendulum-v1__2"), None);
         assert_eq!(file_safe("ALE/Pong-v5"), "ALE-Pong-v5");

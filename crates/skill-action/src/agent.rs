@@ -5,11 +5,11 @@ use crate::loss::{Batch, action_phase_loss, sa_loss, skill_phase_loss};
 use crate::net::SaNet;
 use crate::targets::sa_targets;
 use burn::tensor::Device;
-use burn::tensor::activation::log_softmax;
+use burn::tensor::activation::{log_softmax, softmax};
 use sa_action_decoder::ActionDist;
 use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
-use sa_core::rng::{Rng, uniform};
+use sa_core::rng::{Rng, seeded, uniform};
 use sa_critic::v_arrival;
 use sa_ppo::util::{float1, float2, int1, sample_classes, sample_gaussian};
 use sa_ppo::{
@@ -17,6 +17,7 @@ use sa_ppo::{
     UpdateError, env_actions, mean_grad_norm, next_values,
 };
 use sa_run::metrics::{skill_duration, skill_usage};
+use sa_skill_policy::AttentionBlock;
 use serde::{Deserialize, Serialize};
 
 /// One rollout: the shared part and each step's previous and chosen skill, in the same order.
@@ -115,8 +116,12 @@ impl SaAgent {
         let dev = actor.skill_policy.w_s.val().device();
         let obs_t = tensor2(obs.to_vec(), n, s, &dev);
         let table = actor.skill_policy.context_table();
-        let prev_ctx = table.clone().select(0, int1(prev, &dev));
-        let logits = to_vec(actor.skill_policy.forward(obs_t.clone(), prev_ctx).logits);
+        let prev = int1(prev, &dev);
+        let prev_ctx = table.clone().select(0, prev.clone());
+        let logits = actor
+            .skill_policy
+            .logits_at(obs_t.clone(), prev, prev_ctx, None);
+        let logits = to_vec(logits);
         let m = logits.len() / n;
         let skills = sample_classes(&logits, m, rng, deterministic);
         let ctx = table.select(0, int1(skills.iter().map(|k| *k as i64).collect(), &dev));
@@ -184,18 +189,34 @@ impl SaAgent {
     }
 
     /// `V[s, o_hat_prev]` (Eq. 5) for normalised observations `[n, S]` and previous skills.
-    fn v_arrival_of(&self, actor: &SaNet, obs: Vec<f32>, prev: Vec<i64>) -> Vec<f32> {
+    /// The vector critic head needs a skill at `s`: it is drawn from `P(. | s, o_hat_prev)`
+    /// with `rng` (the released code samples it in its forward pass); the paper's form draws
+    /// nothing.
+    fn v_arrival_of(
+        &self,
+        actor: &SaNet,
+        obs: Vec<f32>,
+        prev: Vec<i64>,
+        rng: &mut Rng,
+    ) -> Vec<f32> {
         if prev.is_empty() {
             return Vec::new();
         }
         let dev = actor.skill_policy.w_s.val().device();
         let obs = float2(obs, self.obs_dim, &dev);
-        let ctx = actor
-            .skill_policy
-            .context_table()
-            .select(0, int1(prev, &dev));
-        let probs = actor.skill_policy.probs(obs.clone(), ctx);
-        let q = actor.critic.q_all(obs, actor.skill_policy.w_s.val());
+        let table = actor.skill_policy.context_table();
+        let prev = int1(prev, &dev);
+        let ctx = table.clone().select(0, prev.clone());
+        let logits = actor.skill_policy.logits_at(obs.clone(), prev, ctx, None);
+        let taken = if actor.critic.is_vector() {
+            let m = self.sa.num_skills;
+            let drawn = sample_classes(&to_vec(logits.clone()), m, rng, false);
+            table.select(0, int1(drawn.iter().map(|k| *k as i64).collect(), &dev))
+        } else {
+            table.narrow(0, 0, 1) // unused by the per-skill head
+        };
+        let probs = softmax(logits, 1);
+        let q = actor.q_all(obs, actor.skill_policy.w_s.val(), taken);
         to_vec(v_arrival(probs, q))
     }
 
@@ -261,35 +282,30 @@ impl Agent for SaAgent {
         let table = actor.skill_policy.context_table();
         let prev_all = int1(prev_skill.clone(), &dev);
         let skill_all = int1(skill.clone(), &dev);
+        let prev_ctx = table.clone().select(0, prev_all.clone());
         let log_p = log_softmax(
             actor
                 .skill_policy
-                .forward(obs_all.clone(), table.clone().select(0, prev_all))
-                .logits,
+                .logits_at(obs_all.clone(), prev_all, prev_ctx, None),
             1,
         );
-        let q_all = actor
-            .critic
-            .q_all(obs_all.clone(), actor.skill_policy.w_s.val());
+        let taken = table.clone().select(0, skill_all.clone());
+        let w_s = actor.skill_policy.w_s.val();
+        let q_all = actor.q_all(obs_all.clone(), w_s, taken.clone());
         let v_o = to_vec(v_arrival(log_p.clone().exp(), q_all.clone())); // V[s_t, o_hat_{t-1}]
         let skill_idx2 = skill_all.clone().reshape([len, 1]);
         let q_taken = to_vec(q_all.gather(1, skill_idx2.clone()).reshape([len])); // Q_O[s_t, o_hat_t]
         let old_logp_skill = to_vec(log_p.clone().gather(1, skill_idx2).reshape([len]));
         let skill_entropy = to_vec((log_p.clone().exp() * log_p).sum_dim(1).neg().mean())[0];
         let actions_t = float2(buf.action.clone(), aw, &dev);
-        let old_logp_action = to_vec(
-            actor
-                .decoder
-                .forward(obs_all, table.select(0, skill_all))
-                .log_prob(actions_t),
-        );
+        let old_logp_action = to_vec(actor.decoder.forward(obs_all, taken).log_prob(actions_t));
 
         // Bootstrap values V[s', o_t] for truncated episodes' final observations and for the
         // observations after the rollout; V[s_{t+1}, o_hat_t] and Q_O[s_{t+1}, o_hat_{t+1}]
         // inside it.
         let (boot_obs, boot_at) = buf.bootstrap_states(next_obs, n, s);
         let boot_prev: Vec<i64> = boot_at.iter().map(|i| skill[*i]).collect();
-        let boot = self.v_arrival_of(&actor, boot_obs, boot_prev);
+        let boot = self.v_arrival_of(&actor, boot_obs, boot_prev, rng);
         let (terminated, done) = buf.flags(self.ppo.truncation_as_termination);
         let t = sa_targets(
             n,
@@ -317,10 +333,14 @@ impl Agent for SaAgent {
         };
         let plan = Epochs::of(&self.ppo, len, self.track.updates);
         let (sa, ppo) = (&self.sa, &self.ppo);
+        // The dropout masks of the transformer block, from their own generator (seeded from the
+        // update's, so that the paper's form draws nothing more).
+        let mut noise = (sa.attention_block == AttentionBlock::Transformer)
+            .then(|| seeded((uniform(rng, 0.0, 1.0) * 2f64.powi(53)) as u64, 0xd209));
         let (mut metrics, grad_norms) = match sa.update {
             SaUpdate::Joint => {
                 let phase = self.learner.epochs(rng, plan, |net, mb| {
-                    let l = sa_loss(net, all.take(mb), sa, ppo);
+                    let l = sa_loss(net, all.take(mb), sa, ppo, noise.as_mut());
                     Loss::new(l.total)
                         .part("losses/skill_policy_loss", l.skill_policy)
                         .part("losses/action_policy_loss", l.action_policy)
@@ -337,8 +357,9 @@ impl Agent for SaAgent {
             SaUpdate::TwoPhase => {
                 // The released code: the skill phase and the action phase, `ppo.epochs` epochs
                 // each, in random order.
-                let mut skill =
-                    |net: &SaNet, mb: &Minibatch| skill_phase_loss(net, all.take(mb), sa, ppo);
+                let mut skill = |net: &SaNet, mb: &Minibatch| {
+                    skill_phase_loss(net, all.take(mb), sa, ppo, noise.as_mut())
+                };
                 let mut action =
                     |net: &SaNet, mb: &Minibatch| action_phase_loss(net, all.take(mb), sa, ppo);
                 let learner = &mut self.learner;

@@ -1,6 +1,8 @@
 //! SA's hyperparameters (paper A.8; docs/decisions.md §4.3 and §0.1).
 
+use sa_critic::CriticHead;
 use sa_ppo::{ConfigError, PpoConfig};
+use sa_skill_policy::{AttentionBlock, EpisodeStart, SkillQuery};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -29,6 +31,43 @@ pub struct SaConfig {
     /// `joint`: one loss per minibatch (Algorithm 1, lines 24-27). `two_phase`: a skill phase
     /// and an action phase, `ppo.epochs` epochs each, in random order (released code).
     pub update: SaUpdate,
+    /// `concat`: one query token `Linear(concat[s_t, o_hat_{t-1}])` (Eq. 10). `two_tokens`: a
+    /// state token and `o_hat_{t-1}` (detached), outputs concatenated (released code).
+    pub query: SkillQuery,
+    /// `paper`: `LayerNorm(s_hat + attention)` then the FFN 40-64-64 (A.8). `transformer`: the
+    /// FFN 40-50-40 with residual + LayerNorm, a final LayerNorm, and dropout (released code).
+    pub attention_block: AttentionBlock,
+    /// Dropout rate of `attention_block = "transformer"`, in updates only (released code: 0.2).
+    pub dropout: f64,
+    /// `per_skill`: `Q_O(s, o_hat)` evaluated for each skill (Eq. 15). `vector`: one pass at the
+    /// sampled skill gives all `M` values (released code).
+    pub critic_head: CriticHead,
+    /// `start_vector`: a learnable `o_hat_start` is the previous skill at an episode start.
+    /// `ffn`: a separate FFN on `s` chooses the first skill (released code).
+    pub episode_start: EpisodeStart,
+}
+
+/// Every switch at once: `sa.variant = "paper" | "released"`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SaVariant {
+    /// The paper's form (the defaults).
+    Paper,
+    /// The SA authors' released code's choices, all of them (not its bugs).
+    Released,
+}
+
+impl SaVariant {
+    /// The config keys (under `sa.`) a variant sets, with their values as TOML.
+    pub const SWITCHES: [&'static str; 7] = [
+        "detach_context",
+        "state_dependent_std",
+        "update",
+        "query",
+        "attention_block",
+        "critic_head",
+        "episode_start",
+    ];
 }
 
 /// How an SA update steps the networks.
@@ -55,6 +94,40 @@ impl Default for SaConfig {
             detach_context: false,
             state_dependent_std: false,
             update: SaUpdate::Joint,
+            query: SkillQuery::Concat,
+            attention_block: AttentionBlock::Paper,
+            dropout: 0.2,
+            critic_head: CriticHead::PerSkill,
+            episode_start: EpisodeStart::StartVector,
+        }
+    }
+}
+
+impl SaConfig {
+    /// `self` with every switch of `variant` set (the sizes and coefficients are kept).
+    pub fn with_variant(self, variant: SaVariant) -> Self {
+        let paper = SaConfig::default();
+        match variant {
+            SaVariant::Paper => Self {
+                detach_context: paper.detach_context,
+                state_dependent_std: paper.state_dependent_std,
+                update: paper.update,
+                query: paper.query,
+                attention_block: paper.attention_block,
+                critic_head: paper.critic_head,
+                episode_start: paper.episode_start,
+                ..self
+            },
+            SaVariant::Released => Self {
+                detach_context: true,
+                state_dependent_std: true,
+                update: SaUpdate::TwoPhase,
+                query: SkillQuery::TwoTokens,
+                attention_block: AttentionBlock::Transformer,
+                critic_head: CriticHead::Vector,
+                episode_start: EpisodeStart::Ffn,
+                ..self
+            },
         }
     }
 }
@@ -78,6 +151,13 @@ impl SaConfig {
                 &k("hidden"),
                 format!("{:?}", self.hidden),
                 "layer sizes must be at least 1",
+            ));
+        }
+        if !(0.0..1.0).contains(&self.dropout) {
+            return Err(ConfigError::new(
+                &k("dropout"),
+                self.dropout,
+                "must be in [0, 1)",
             ));
         }
         for (name, v) in [

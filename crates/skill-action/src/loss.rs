@@ -6,6 +6,7 @@ use crate::net::SaNet;
 use burn::tensor::{Int, Tensor};
 use sa_action_decoder::ActionDist;
 use sa_core::distributions::CategoricalTensor;
+use sa_core::rng::Rng;
 use sa_critic::v_arrival;
 use sa_ppo::{Loss, Minibatch, PpoConfig, Surrogate, clipped_surrogate, value_loss};
 
@@ -61,18 +62,26 @@ pub struct SaLoss {
     pub action_clipfrac: Tensor<1>,
 }
 
-pub fn sa_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> SaLoss {
+/// `noise`: the dropout masks' generator (`sa.attention_block = "transformer"`), else `None`.
+pub fn sa_loss(
+    net: &SaNet,
+    mb: Batch,
+    sa: &SaConfig,
+    ppo: &PpoConfig,
+    noise: Option<&mut Rng>,
+) -> SaLoss {
     let table = net.skill_policy.context_table(); // [W_S; o_hat_start], [M + 1, E]
-    let o_hat_prev = table.clone().select(0, mb.prev_skill);
+    let o_hat_prev = table.clone().select(0, mb.prev_skill.clone());
     let o_hat = context(table.select(0, mb.skill.clone()), sa); // W_S^T o_t
 
     let adv = (mb.old_logp_skill, mb.adv_skill);
-    let (p_skill, skill) = skill_term(net, mb.obs.clone(), o_hat_prev, mb.skill, adv, ppo);
+    let prev = (mb.prev_skill, o_hat_prev);
+    let (p_skill, skill) = skill_term(net, mb.obs.clone(), prev, mb.skill.clone(), adv, ppo, noise);
     let adv = (mb.old_logp_action, mb.adv_action);
     let (p_action, action) = action_term(net, mb.obs.clone(), o_hat.clone(), mb.action, adv, ppo);
 
     // Critic Q_O(s_t, o_hat_t) (Eq. 15), 1/2 (Q_O - R)^2.
-    let q_o = net.critic.forward(mb.obs, o_hat);
+    let q_o = net.q_taken(mb.obs, o_hat, mb.skill);
     let value = value_loss(q_o, mb.returns);
 
     let skill_entropy = p_skill.entropy().mean();
@@ -95,16 +104,19 @@ pub fn sa_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> SaLoss
 }
 
 /// Skill policy `P(o_t | s_t, o_hat_{t-1})` (Eq. 10-12), PPO-clip with `A^O` (Theorem 3.6,
-/// Eq. 8); `(old, adv)` are the stored log-probabilities and the advantages.
+/// Eq. 8); `prev` are `o_{t-1}` and their contexts, `(old, adv)` the stored log-probabilities
+/// and the advantages.
 fn skill_term(
     net: &SaNet,
     obs: Tensor<2>,
-    o_hat_prev: Tensor<2>,
+    (prev, o_hat_prev): (Tensor<1, Int>, Tensor<2>),
     skill: Tensor<1, Int>,
     (old, adv): (Tensor<1>, Tensor<1>),
     ppo: &PpoConfig,
+    noise: Option<&mut Rng>,
 ) -> (CategoricalTensor, Surrogate) {
-    let p_skill = CategoricalTensor::from_logits(net.skill_policy.forward(obs, o_hat_prev).logits);
+    let logits = net.skill_policy.logits_at(obs, prev, o_hat_prev, noise);
+    let p_skill = CategoricalTensor::from_logits(logits);
     let surrogate = clipped_surrogate(p_skill.log_prob(skill), old, adv, ppo.clip_ratio);
     (p_skill, surrogate)
 }
@@ -124,8 +136,8 @@ fn action_term(
     (p_action, surrogate)
 }
 
-/// The context the action decoder and the critic see: `W_S^T o_t` with gradients into `W_S`
-/// (the paper), or detached (`sa.detach_context`, the released code).
+/// The context the action decoder and the critic see: `W_S^T o_t` (or `W_S` itself) with
+/// gradients into `W_S` (the paper), or detached (`sa.detach_context`, the released code).
 fn context(o_hat: Tensor<2>, sa: &SaConfig) -> Tensor<2> {
     if sa.detach_context {
         o_hat.detach()
@@ -151,16 +163,23 @@ const ACTION_PHASE: [&str; 4] = [
 /// The released code's skill phase: skill PPO-clip with `A^O`, minus the skill entropy bonus,
 /// plus `1/2 (V[s_t, o_hat_{t-1}] - R^O)^2` with `V` from Eq. 5 at the current networks (`P` not
 /// detached, so that this value loss moves the skill policy too, as it does in that code).
-pub fn skill_phase_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> Loss {
+pub fn skill_phase_loss(
+    net: &SaNet,
+    mb: Batch,
+    sa: &SaConfig,
+    ppo: &PpoConfig,
+    noise: Option<&mut Rng>,
+) -> Loss {
     let table = net.skill_policy.context_table();
-    let o_hat_prev = table.select(0, mb.prev_skill);
+    let o_hat_prev = table.clone().select(0, mb.prev_skill.clone());
     let adv = (mb.old_logp_skill, mb.adv_skill);
-    let (p_skill, skill) = skill_term(net, mb.obs.clone(), o_hat_prev, mb.skill, adv, ppo);
-    let w_s = net.skill_policy.w_s.val();
-    let w_s = if sa.detach_context { w_s.detach() } else { w_s };
+    let prev = (mb.prev_skill, o_hat_prev);
+    let (p_skill, skill) = skill_term(net, mb.obs.clone(), prev, mb.skill.clone(), adv, ppo, noise);
+    let w_s = context(net.skill_policy.w_s.val(), sa);
+    let o_hat = context(table.select(0, mb.skill), sa);
     let v = v_arrival(
         p_skill.log_probs.clone().exp(),
-        net.critic.q_all(mb.obs, w_s),
+        net.q_all(mb.obs, w_s, o_hat),
     );
     let returns_skill = mb.returns_skill.expect("two_phase: the batch holds R^O");
     let value = value_loss(v, returns_skill);
@@ -175,10 +194,13 @@ pub fn skill_phase_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) 
 /// The released code's action phase: action PPO-clip with `A^A` at the stored skill,
 /// `1/2 (Q_O - R^A)^2`, minus the action entropy bonus.
 pub fn action_phase_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> Loss {
-    let o_hat = context(net.skill_policy.context_table().select(0, mb.skill), sa);
+    let o_hat = context(
+        net.skill_policy.context_table().select(0, mb.skill.clone()),
+        sa,
+    );
     let adv = (mb.old_logp_action, mb.adv_action);
     let (p_action, action) = action_term(net, mb.obs.clone(), o_hat.clone(), mb.action, adv, ppo);
-    let value = value_loss(net.critic.forward(mb.obs, o_hat), mb.returns);
+    let value = value_loss(net.q_taken(mb.obs, o_hat, mb.skill), mb.returns);
     let entropy = p_action.entropy().mean();
     Loss::actor_critic(action, value, ppo.value_coef, ACTION_PHASE).minus_bonus(
         "losses/entropy",

@@ -2,7 +2,7 @@ use burn::tensor::Device;
 use sa_core::rng::seeded;
 use sa_core::{Env, VecEnv, VecNormalize};
 use sa_ppo::{Agent, Metrics, PpoConfig, Trainer};
-use skill_action::{SaAgent, SaConfig, SaUpdate};
+use skill_action::{SaAgent, SaConfig, SaUpdate, SaVariant};
 
 fn get(m: &Metrics, k: &str) -> f64 {
     m.iter()
@@ -21,10 +21,8 @@ fn rollout_and_update(agent: &mut SaAgent, seed: u64) -> Metrics {
     t.update().unwrap()
 }
 
-#[test]
-fn ratios_are_one_in_the_first_update_step() {
-    // lr ~ 0: every minibatch sees the rollout's own parameters, so both ratios must be 1
-    // (the batched old log-probs on `valid()` equal the minibatch log-probs on autodiff).
+/// One rollout of 256 steps and the update with lr ~ 0.
+fn first_update(sa: SaConfig, seed: u64) -> Metrics {
     let ppo = PpoConfig {
         rollout_length: 256,
         epochs: 1,
@@ -32,15 +30,15 @@ fn ratios_are_one_in_the_first_update_step() {
         ..PpoConfig::default()
     };
     let space = sa_envs::make("Pendulum-v1").unwrap().action_space().clone();
-    let mut agent = SaAgent::new(
-        3,
-        space,
-        SaConfig::default(),
-        ppo,
-        &mut seeded(0, 0),
-        &Device::flex(),
-    );
-    let m = rollout_and_update(&mut agent, 1);
+    let mut agent = SaAgent::new(3, space, sa, ppo, &mut seeded(0, 0), &Device::flex());
+    rollout_and_update(&mut agent, seed)
+}
+
+#[test]
+fn ratios_are_one_in_the_first_update_step() {
+    // lr ~ 0: every minibatch sees the rollout's own parameters, so both ratios must be 1
+    // (the batched old log-probs on `valid()` equal the minibatch log-probs on autodiff).
+    let m = first_update(SaConfig::default(), 1);
     for k in ["losses/approx_kl", "losses/skill_approx_kl"] {
         assert!(get(&m, k).abs() < 1e-5, "{k} = {}", get(&m, k));
     }
@@ -113,4 +111,31 @@ fn two_phase_update_steps_both_phases_and_reports_both_value_losses() {
     ] {
         assert!(get(&m, k).is_finite(), "{k} missing from {m:?}");
     }
+}
+
+#[test]
+fn released_variant_rollout_and_update_agree_on_every_log_probability() {
+    // Without dropout, the update must see exactly the probabilities the rollout acted with:
+    // the stored skill (not a fresh one) in the action term, the start FFN at the right steps
+    // (not the released code's shifted start flag). Both approximate KLs are then ~0.
+    let sa = SaConfig {
+        dropout: 0.0,
+        ..SaConfig::default().with_variant(SaVariant::Released)
+    };
+    let m = first_update(sa, 1);
+    for k in ["losses/approx_kl", "losses/skill_approx_kl"] {
+        assert!(get(&m, k).abs() < 1e-5, "{k} = {}", get(&m, k));
+    }
+    let without = m;
+    // With dropout (0.2) the update's skill probabilities carry its masks (at this
+    // initialisation the logits are near zero, so the masks move them only slightly); the
+    // rollout, and so the action term, is untouched.
+    let m = first_update(SaConfig::default().with_variant(SaVariant::Released), 1);
+    assert_ne!(m, without);
+    assert!(get(&m, "losses/approx_kl").abs() < 1e-5);
+    // Same seed, same update, dropout masks included.
+    assert_eq!(
+        m,
+        first_update(SaConfig::default().with_variant(SaVariant::Released), 1)
+    );
 }

@@ -1,33 +1,15 @@
-use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::GradientsParams;
-use burn::tensor::{Device, Int, Tensor, TensorData};
+use burn::tensor::Device;
 use sa_core::nn::to_vec;
-use sa_core::rng::{seeded, standard_normal};
+use sa_core::rng::seeded;
 use sa_core::{BoxSpace, Space};
 use sa_critic::v_arrival;
 use sa_ppo::PpoConfig;
-use skill_action::loss::{Batch, action_phase_loss, sa_loss, skill_phase_loss};
+use skill_action::loss::{action_phase_loss, sa_loss, skill_phase_loss};
 use skill_action::{SaConfig, SaNet, SaUpdate};
 
-const S: usize = 5;
-const B: usize = 8;
-
-fn net(device: &Device, space: &Space) -> SaNet {
-    SaNet::new(S, space, &SaConfig::default(), &mut seeded(0, 0), device)
-}
-
-fn randn(rows: usize, cols: usize, seed: u64, device: &Device) -> Tensor<2> {
-    let mut rng = seeded(seed, 9);
-    let v: Vec<f32> = (0..rows * cols)
-        .map(|_| standard_normal(&mut rng) as f32)
-        .collect();
-    Tensor::from_data(TensorData::new(v, [rows, cols]), device)
-}
-
-fn ints(v: Vec<i64>, device: &Device) -> Tensor<1, Int> {
-    let n = v.len();
-    Tensor::from_data(TensorData::new(v, [n]), device)
-}
+mod common;
+use common::*;
 
 #[test]
 fn skill_probabilities_sum_to_one_and_v_is_the_expectation_of_q() {
@@ -62,57 +44,6 @@ fn skill_probabilities_sum_to_one_and_v_is_the_expectation_of_q() {
     }
 }
 
-struct GradCheck<'a> {
-    grads: &'a GradientsParams,
-    path: Vec<String>,
-    missing: Vec<String>,
-    count: usize,
-}
-
-impl ModuleVisitor for GradCheck<'_> {
-    fn enter_module(&mut self, name: &str, _: &str) {
-        self.path.push(name.into());
-    }
-    fn exit_module(&mut self, _: &str, _: &str) {
-        self.path.pop();
-    }
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        self.count += 1;
-        let nonzero = self
-            .grads
-            .get::<D>(param.id)
-            .map(|g| to_vec(g.abs().sum())[0] > 0.0)
-            .unwrap_or(false);
-        if !nonzero {
-            self.missing.push(self.path.join("."));
-        }
-    }
-}
-
-fn minibatch(d: &Device, space: &Space) -> Batch {
-    let aw = space.action_len();
-    let action = match space {
-        Space::Box(_) => randn(B, aw, 3, d),
-        Space::Discrete(_) => Tensor::from_data(
-            TensorData::new((0..B).map(|i| (i % 2) as f32).collect::<Vec<_>>(), [B, 1]),
-            d,
-        ),
-    };
-    let f = |seed: u64| randn(B, 1, seed, d).reshape([B]);
-    Batch {
-        obs: randn(B, S, 2, d),
-        prev_skill: ints(vec![4, 0, 1, 2, 3, 4, 0, 1], d),
-        skill: ints(vec![0, 1, 2, 3, 0, 1, 2, 3], d),
-        action,
-        old_logp_skill: f(4).sub_scalar(1.5),
-        old_logp_action: f(5).sub_scalar(1.0),
-        adv_skill: f(6),
-        adv_action: f(7),
-        returns: f(8),
-        returns_skill: Some(f(9)),
-    }
-}
-
 #[test]
 fn gradients_reach_every_parameter_w_s_included() {
     for space in [Space::Box(BoxSpace::symmetric(2, 1.0)), Space::Discrete(3)] {
@@ -123,20 +54,15 @@ fn gradients_reach_every_parameter_w_s_included() {
             minibatch(&d, &space),
             &SaConfig::default(),
             &PpoConfig::default(),
+            None,
         );
         let grads = GradientsParams::from_grads(loss.total.backward(), &n);
-        let mut check = GradCheck {
-            grads: &grads,
-            path: vec![],
-            missing: vec![],
-            count: 0,
-        };
-        n.visit(&mut check);
-        assert!(check.count >= 20, "{} parameter tensors", check.count);
+        let (missing, count) = gradients_missing(&grads, &n);
+        assert!(count >= 20, "{} parameter tensors", count);
         assert!(
-            check.missing.is_empty(),
+            missing.is_empty(),
             "no gradient for {:?} ({space:?})",
-            check.missing
+            missing
         );
     }
 }
@@ -158,14 +84,6 @@ fn same_seed_same_network_and_loss() {
     assert_ne!(a, other);
 }
 
-/// Whether `loss` sends a non-zero gradient into `W_S`.
-fn reaches_w_s(n: &SaNet, loss: Tensor<1>) -> bool {
-    let grads = GradientsParams::from_grads(loss.backward(), n);
-    grads
-        .get::<2>(n.skill_policy.w_s.id)
-        .is_some_and(|g| to_vec(g.abs().sum())[0] > 0.0)
-}
-
 #[test]
 fn detach_context_stops_the_decoder_and_critic_gradients_into_w_s() {
     let d = Device::flex().autodiff();
@@ -179,14 +97,14 @@ fn detach_context_stops_the_decoder_and_critic_gradients_into_w_s() {
         let n = net(&d, &space);
         // The action policy's and the critic's terms alone: W_S learns from them only when the
         // context is not detached (the paper).
-        let l = sa_loss(&n, minibatch(&d, &space), &sa, &ppo);
+        let l = sa_loss(&n, minibatch(&d, &space), &sa, &ppo, None);
         assert_eq!(
             reaches_w_s(&n, l.action_policy + l.value),
             !detach,
             "detach {detach}"
         );
         // The skill policy's term reaches W_S either way (its keys and values are W_S).
-        let l = sa_loss(&n, minibatch(&d, &space), &sa, &ppo);
+        let l = sa_loss(&n, minibatch(&d, &space), &sa, &ppo, None);
         assert!(reaches_w_s(&n, l.skill_policy), "detach {detach}");
         // The action phase of the two-phase update (decoder and critic only) likewise.
         let l = action_phase_loss(&n, minibatch(&d, &space), &sa, &ppo);
@@ -227,7 +145,7 @@ fn state_dependent_std_is_a_function_of_the_state_and_starts_at_softplus_std_ini
     let paper = net(&d, &space);
     assert!(paper.decoder.std_param.is_some() && paper.decoder.std_out.is_none());
     // The std layer learns: the action loss reaches it.
-    let l = sa_loss(&n, minibatch(&d, &space), &sa, &PpoConfig::default());
+    let l = sa_loss(&n, minibatch(&d, &space), &sa, &PpoConfig::default(), None);
     let grads = GradientsParams::from_grads(l.action_policy.backward(), &n);
     let std_out = n.decoder.std_out.as_ref().unwrap();
     assert!(grads.get::<2>(std_out.weight.id).is_some());
@@ -244,7 +162,7 @@ fn the_skill_phase_value_is_eq_5_and_moves_the_skill_policy() {
     };
     let ppo = PpoConfig::default();
     let n = net(&d, &space);
-    let l = skill_phase_loss(&n, minibatch(&d, &space), &sa, &ppo);
+    let l = skill_phase_loss(&n, minibatch(&d, &space), &sa, &ppo, None);
     let value = l
         .parts
         .iter()
@@ -268,16 +186,7 @@ fn the_skill_phase_value_is_eq_5_and_moves_the_skill_policy() {
     );
     // The value term alone reaches the skill policy (P is not detached) and the critic.
     let grads = GradientsParams::from_grads(value.1.clone().backward(), &n);
-    let mut check = GradCheck {
-        grads: &grads,
-        path: vec![],
-        missing: vec![],
-        count: 0,
-    };
-    n.skill_policy.visit(&mut check);
-    assert!(
-        check.missing.len() < check.count,
-        "no gradient into the skill policy"
-    );
+    let (missing, count) = gradients_missing(&grads, &n.skill_policy);
+    assert!(missing.len() < count, "no gradient into the skill policy");
     assert!(grads.get::<2>(n.critic.head.weight.id).is_some());
 }

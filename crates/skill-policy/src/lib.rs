@@ -9,6 +9,12 @@
 //!
 //! Previous skills are passed as indices: `0..M` are the rows of `W_S`, `M` is the start vector.
 //!
+//! Three of the SA authors' released code's choices are options, each off by default
+//! (docs/decisions.md §0.1): [`SkillQuery::TwoTokens`] (a state token and the previous skill's
+//! row as two queries, outputs concatenated), [`AttentionBlock::Transformer`] (FFN `E -> 50 -> E`
+//! with residual + LayerNorm and dropout, [`block`]) and [`EpisodeStart::Ffn`] (a separate FFN on
+//! `s` chooses an episode's first skill). [`SkillPolicy::logits_at`] applies all of them.
+//!
 //! ```
 //! use burn::tensor::{Device, Int, Tensor};
 //! use sa_skill_policy::SkillPolicyConfig;
@@ -26,10 +32,51 @@
 use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear};
-use burn::tensor::activation::{log_softmax, softmax};
+use burn::tensor::activation::{log_softmax, relu, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use sa_core::nn::{Activation, Init, Mlp, linear, orthogonal};
 use sa_core::rng::{Rng, seeded, standard_normal};
+use serde::{Deserialize, Serialize};
+
+pub mod block;
+use block::{TransformerFfn, dropout};
+
+/// What queries the skill context matrix.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SkillQuery {
+    /// One token, `s_hat = Linear(concat[s_t, o_hat_{t-1}])` (Eq. 10; the paper).
+    #[default]
+    Concat,
+    /// Two tokens, the state token `LayerNorm(ReLU(Linear(s_t)))` and `o_hat_{t-1}` (detached),
+    /// each attending over `W_S`; their outputs are concatenated before the logits layer (the
+    /// released code's `DoeContiOneOptionNet`).
+    TwoTokens,
+}
+
+/// What follows the attention.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AttentionBlock {
+    /// `LayerNorm(s_hat + attention)`, then the FFN 40-64-64 (ReLU) (A.8; the paper).
+    #[default]
+    Paper,
+    /// A post-norm transformer layer: residual + LayerNorm, FFN `E -> 50 -> E` with residual +
+    /// LayerNorm and dropout, a final LayerNorm (the released code's `SkillMhaLayer`).
+    Transformer,
+}
+
+/// How the first skill of an episode is chosen.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EpisodeStart {
+    /// The previous skill is a learnable start vector `o_hat_start` (ours, docs/decisions.md).
+    #[default]
+    StartVector,
+    /// A separate FFN on `s`, `ReLU(Linear(ReLU(Linear(s))))`, gives the first skill's logits
+    /// (the released code's `init_lin`, ReLU on the logits included).
+    Ffn,
+}
 
 /// Sizes of the skill policy (defaults: paper A.8).
 #[derive(Config, Debug)]
@@ -42,12 +89,32 @@ pub struct SkillPolicyConfig {
     /// Skill embedding size `E`.
     #[config(default = 40)]
     pub embed_dim: usize,
-    /// Hidden sizes of the FFN after attention.
+    /// Hidden sizes of the FFN after attention (`AttentionBlock::Paper`); the first is also the
+    /// hidden size of the episode-start FFN.
     #[config(default = "vec![64, 64]")]
     pub hidden: Vec<usize>,
+    #[config(default = "SkillQuery::Concat")]
+    pub query: SkillQuery,
+    #[config(default = "AttentionBlock::Paper")]
+    pub attention_block: AttentionBlock,
+    /// Hidden size of the transformer block's FFN (released code: 50).
+    #[config(default = 50)]
+    pub transformer_hidden: usize,
+    /// Dropout rate of the transformer block, in updates only (released code: 0.2).
+    #[config(default = 0.2)]
+    pub dropout: f64,
+    #[config(default = "EpisodeStart::StartVector")]
+    pub episode_start: EpisodeStart,
     /// Seed of the weight initialisation (used by `init`).
     #[config(default = 0)]
     pub seed: u64,
+}
+
+/// The state token of `SkillQuery::TwoTokens`.
+#[derive(Module, Debug)]
+pub struct StateToken {
+    pub linear: Linear,
+    pub norm: LayerNorm,
 }
 
 /// `P(o_t | s_t, o_hat_{t-1})` with the skill context matrix it attends over.
@@ -57,23 +124,30 @@ pub struct SkillPolicy {
     pub w_s: Param<Tensor<2>>,
     /// The start vector `o_hat_start`, `[E]`.
     pub start: Param<Tensor<1>>,
-    /// Eq. 10: `concat[s, o_hat_prev] -> E`.
-    pub query: Linear,
+    /// Eq. 10: `concat[s, o_hat_prev] -> E` (`SkillQuery::Concat`).
+    pub query: Option<Linear>,
     /// The single attention head's projections (PyTorch `MultiheadAttention`, 1 head).
     pub attn_q: Linear,
     pub attn_k: Linear,
     pub attn_v: Linear,
     pub attn_out: Linear,
     pub norm: LayerNorm,
-    pub ffn: Mlp,
+    /// The FFN 40-64-64 (`AttentionBlock::Paper`).
+    pub ffn: Option<Mlp>,
     pub logits: Linear,
+    /// `SkillQuery::TwoTokens`.
+    pub state_token: Option<StateToken>,
+    /// `AttentionBlock::Transformer`.
+    pub transformer: Option<TransformerFfn>,
+    /// `EpisodeStart::Ffn`.
+    pub start_ffn: Option<Mlp>,
 }
 
 /// What one forward pass computes, for rollouts and analysis.
 pub struct SkillPolicyOutput {
     /// `[B, M]` unnormalised log-probabilities of the next skill.
     pub logits: Tensor<2>,
-    /// `[B, M]` attention weights of the query over the skills.
+    /// `[B, M]` attention weights of the (first) query token over the skills.
     pub attention: Tensor<2>,
 }
 
@@ -85,8 +159,10 @@ impl SkillPolicyConfig {
     /// Initialise from an explicit generator, with the workspace's convention (docs/decisions.md
     /// §0.1): orthogonal linear layers, the logits layer scaled by 1e-3 (uniform skill
     /// probabilities at the start), `W_S` with orthonormal rows and a unit-norm start vector.
+    /// The optional parts are drawn after the paper's, so that the paper's form draws the same
+    /// weights whatever the options' code.
     pub fn init_with(&self, rng: &mut Rng, device: &Device) -> SkillPolicy {
-        let (m, e) = (self.num_skills, self.embed_dim);
+        let (m, e, s) = (self.num_skills, self.embed_dim, self.obs_dim);
         let w: Vec<f32> = orthogonal(m, e, rng)
             .into_iter()
             .map(|x| x as f32)
@@ -97,20 +173,55 @@ impl SkillPolicyConfig {
         let g: Vec<f32> = g.iter().map(|x| (x / norm) as f32).collect();
         let start = Param::from_data(TensorData::new(g, [e]), device);
         let init = Init::Orthogonal { gain: 1.0 };
+        let query = (self.query == SkillQuery::Concat).then(|| linear(s + e, e, init, rng, device));
+        let attn_q = linear(e, e, init, rng, device);
+        let attn_k = linear(e, e, init, rng, device);
+        let attn_v = linear(e, e, init, rng, device);
+        let attn_out = linear(e, e, init, rng, device);
+        let paper_block = self.attention_block == AttentionBlock::Paper;
         let mut sizes = vec![e];
         sizes.extend(&self.hidden);
-        let last = *sizes.last().unwrap_or(&e);
+        let ffn = paper_block.then(|| Mlp::new(&sizes, Activation::Relu, init, rng, device));
+        let width = if paper_block {
+            *sizes.last().unwrap_or(&e)
+        } else {
+            e
+        };
+        let tokens = match self.query {
+            SkillQuery::Concat => 1,
+            SkillQuery::TwoTokens => 2,
+        };
+        let logits = linear(
+            tokens * width,
+            m,
+            Init::Orthogonal { gain: 1e-3 },
+            rng,
+            device,
+        );
+        let state_token = (self.query == SkillQuery::TwoTokens).then(|| StateToken {
+            linear: linear(s, e, init, rng, device),
+            norm: LayerNormConfig::new(e).init(device),
+        });
+        let transformer = (!paper_block)
+            .then(|| TransformerFfn::new(e, self.transformer_hidden, self.dropout, rng, device));
+        let start_ffn = (self.episode_start == EpisodeStart::Ffn).then(|| {
+            let h = self.hidden.first().copied().unwrap_or(64);
+            Mlp::new(&[s, h, m], Activation::Relu, init, rng, device)
+        });
         SkillPolicy {
             w_s,
             start,
-            query: linear(self.obs_dim + e, e, init, rng, device),
-            attn_q: linear(e, e, init, rng, device),
-            attn_k: linear(e, e, init, rng, device),
-            attn_v: linear(e, e, init, rng, device),
-            attn_out: linear(e, e, init, rng, device),
+            query,
+            attn_q,
+            attn_k,
+            attn_v,
+            attn_out,
             norm: LayerNormConfig::new(e).init(device),
-            ffn: Mlp::new(&sizes, Activation::Relu, init, rng, device),
-            logits: linear(last, m, Init::Orthogonal { gain: 1e-3 }, rng, device),
+            ffn,
+            logits,
+            state_token,
+            transformer,
+            start_ffn,
         }
     }
 }
@@ -135,21 +246,83 @@ impl SkillPolicy {
         self.context_table().select(0, skills)
     }
 
-    /// Eq. 10-12 for `obs [B, S]` and previous contexts `[B, E]`.
+    /// Eq. 10-12 for `obs [B, S]` and previous contexts `[B, E]`, without dropout.
     pub fn forward(&self, obs: Tensor<2>, prev_context: Tensor<2>) -> SkillPolicyOutput {
-        let e = self.embed_dim() as f64;
-        let s_hat = self.query.forward(Tensor::cat(vec![obs, prev_context], 1)); // Eq. 10
+        self.forward_with(obs, prev_context, None)
+    }
+
+    /// [`SkillPolicy::forward`] with the transformer block's dropout masks drawn from `noise`
+    /// (an update); `None` is a rollout or an evaluation (no dropout).
+    pub fn forward_with(
+        &self,
+        obs: Tensor<2>,
+        prev_context: Tensor<2>,
+        mut noise: Option<&mut Rng>,
+    ) -> SkillPolicyOutput {
+        let [b, _] = obs.dims();
+        // The query tokens, stacked as rows: [B, E] (one token) or [2B, E] (two tokens).
+        let q_in = match (&self.query, &self.state_token) {
+            (Some(query), _) => query.forward(Tensor::cat(vec![obs, prev_context], 1)), // Eq. 10
+            (None, Some(t)) => {
+                let state = t.norm.forward(relu(t.linear.forward(obs)));
+                Tensor::cat(vec![state, prev_context.detach()], 0)
+            }
+            (None, None) => unreachable!("SkillPolicy: a query is always built"),
+        };
+        let p = self.transformer.as_ref().map_or(0.0, |t| t.dropout);
         // Eq. 11: softmax(q K^T / sqrt(E)) V, K and V the key and value projections of W_S.
         // They depend only on parameters: computed once per call ([M, E]), not per sample.
+        let e = self.embed_dim() as f64;
         let w_s = self.w_s.val();
         let k = self.attn_k.forward(w_s.clone());
         let v = self.attn_v.forward(w_s);
-        let q = self.attn_q.forward(s_hat.clone());
+        let q = self.attn_q.forward(q_in.clone());
         let attention = softmax(q.matmul(k.transpose()).div_scalar(e.sqrt()), 1);
-        let d = self.attn_out.forward(attention.clone().matmul(v));
-        let h = self.norm.forward(s_hat + d);
-        let logits = self.logits.forward(self.ffn.forward(h)); // Eq. 12: skill logits
-        SkillPolicyOutput { logits, attention }
+        let weights = dropout(attention.clone(), p, noise.as_deref_mut());
+        let d = dropout(
+            self.attn_out.forward(weights.matmul(v)),
+            p,
+            noise.as_deref_mut(),
+        );
+        let h = self.norm.forward(q_in + d);
+        let h = match (&self.ffn, &self.transformer) {
+            (Some(ffn), _) => ffn.forward(h),
+            (None, Some(t)) => t.forward(h, noise),
+            (None, None) => unreachable!("SkillPolicy: a block is always built"),
+        };
+        let h = match self.state_token {
+            None => h,
+            // The two tokens' outputs side by side: [B, 2W].
+            Some(_) => Tensor::cat(vec![h.clone().narrow(0, 0, b), h.narrow(0, b, b)], 1),
+        };
+        let logits = self.logits.forward(h); // Eq. 12: skill logits
+        SkillPolicyOutput {
+            logits,
+            attention: attention.narrow(0, 0, b),
+        }
+    }
+
+    /// The skill logits for previous skills `prev [B]` (index `M` = an episode start) with
+    /// their contexts `prev_context = contexts(prev)` (passed in, so that a caller holding the
+    /// context table reuses it), every option applied: at an episode start the start FFN's
+    /// logits replace the attention's (`EpisodeStart::Ffn`). `noise` as in
+    /// [`SkillPolicy::forward_with`].
+    pub fn logits_at(
+        &self,
+        obs: Tensor<2>,
+        prev: Tensor<1, Int>,
+        prev_context: Tensor<2>,
+        noise: Option<&mut Rng>,
+    ) -> Tensor<2> {
+        let logits = self.forward_with(obs.clone(), prev_context, noise).logits;
+        match &self.start_ffn {
+            None => logits,
+            Some(ffn) => {
+                let [b, m] = logits.dims();
+                let start = prev.equal_elem(m as i64).reshape([b, 1]).expand([b, m]);
+                logits.mask_where(start, ffn.forward(obs))
+            }
+        }
     }
 
     /// `P(o_t | s_t, o_hat_{t-1})`, `[B, M]`.

@@ -193,7 +193,7 @@ fn attention_is_eq_11_softmax_of_query_times_keys_of_w_s_over_sqrt_e() {
         .collect();
     for (b, (xb, cb)) in rows(x).iter().zip(rows(prev)).enumerate() {
         let input: Vec<f64> = xb.iter().chain(&cb).map(|v| *v as f64).collect();
-        let s_hat = lin(&p.query, &input);
+        let s_hat = lin(p.query.as_ref().expect("the paper's query"), &input);
         let q = lin(&p.attn_q, &s_hat);
         let scores: Vec<f64> = keys
             .iter()
@@ -236,7 +236,15 @@ fn start_vector_gets_a_gradient_only_from_rows_that_start_an_episode() {
         (
             norm(p.start.val().grad(&grads).map(to_vec)),
             norm(p.w_s.val().grad(&grads).map(to_vec)),
-            norm(p.query.weight.val().grad(&grads).map(to_vec)),
+            norm(
+                p.query
+                    .as_ref()
+                    .expect("query")
+                    .weight
+                    .val()
+                    .grad(&grads)
+                    .map(to_vec),
+            ),
         )
     };
     // No row at an episode start: the start vector is not used, its gradient is zero (or absent);

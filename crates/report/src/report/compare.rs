@@ -11,7 +11,7 @@ use sa_run::{Algo, RunPaths};
 use super::{AggregateIqm, AlgoSummary, EnvSummary, Request, ordered};
 use crate::plot::{self, Series};
 use crate::reference;
-use crate::runs::{self, RunSpec, file_safe};
+use crate::runs::{self, RunSpec, algo_of, file_safe};
 use crate::stats::{self, BOOTSTRAP_REPS, Band, Interval, WINDOW};
 
 pub(super) fn summarise_algo(
@@ -87,7 +87,7 @@ fn algo_position(algo: &str) -> Option<usize> {
 
 /// Sort key of `algo`: its position in [`Algo::ALL`] (unknown algorithms after, in name order).
 pub fn algo_rank(algo: &str) -> (usize, String) {
-    let i = algo_position(algo).unwrap_or(Algo::ALL.len());
+    let i = algo_position(algo_of(algo)).unwrap_or(Algo::ALL.len());
     (i, algo.to_owned())
 }
 
@@ -123,7 +123,7 @@ pub(super) fn compare(env: &str, mut algos: Vec<AlgoSummary>) -> EnvSummary {
     };
     let best_baseline = ranked
         .iter()
-        .find(|a| a.algo != "sa")
+        .find(|a| algo_of(&a.algo) != "sa")
         .map(|a| (a.algo.clone(), a.final_mean));
     if let Some((_, target)) = &best_baseline {
         for a in &mut algos {
@@ -176,13 +176,20 @@ pub(super) fn draw_env(
         .map(|a| a.final_step)
         .filter(|x| x.is_finite())
         .fold(0.0, f64::max);
+    // The authors' curve of each algorithm once, in the colour of its first group.
+    let mut drawn: Vec<&str> = Vec::new();
     let published: Vec<(String, Band, usize)> = env
         .algos
         .iter()
         .filter_map(|a| {
+            let algo = algo_of(&a.algo);
+            if drawn.contains(&algo) {
+                return None;
+            }
+            drawn.push(algo);
             let r = req.reference?;
-            let band = r.band(&env.env, &a.algo, grid.max(10_000), max_step)?;
-            let label = reference::paper_label(&a.algo)?;
+            let band = r.band(&env.env, algo, grid.max(10_000), max_step)?;
+            let label = reference::paper_label(algo)?;
             Some((format!("{label} (paper, gym v2)"), band, colour(&a.algo)))
         })
         .collect();

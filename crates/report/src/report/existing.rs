@@ -46,7 +46,7 @@ pub fn report_existing(
         v
     };
     let seeds: BTreeSet<u64> = specs.iter().map(|s| s.seed).collect();
-    let mut algos = uniq(|s| s.algo.clone());
+    let mut algos = uniq(RunSpec::group);
     algos.sort_by_key(|a| algo_rank(a));
     let settings = Settings {
         scale: "plot (existing runs)".into(),

@@ -17,7 +17,7 @@ use sa_run::{RunPaths, write_atomic};
 use serde::Serialize;
 
 use crate::reference::{self, PaperNumber, Reference};
-use crate::runs::RunSpec;
+use crate::runs::{RunSpec, algo_of};
 use crate::stats::{self, Band, Interval, WINDOW};
 
 pub use compare::algo_rank;
@@ -198,12 +198,13 @@ pub fn write_report(req: &Request) -> Result<Summary> {
         .with_context(|| format!("cannot create {}", figures_dir.display()))?;
 
     // env -> algo -> runs, in the order given by the settings, then by name.
-    let mut groups: BTreeMap<&str, BTreeMap<&str, Vec<&RunSpec>>> = BTreeMap::new();
+    // An algorithm's labelled variants are groups of their own (`sa-two_phase`).
+    let mut groups: BTreeMap<&str, BTreeMap<String, Vec<&RunSpec>>> = BTreeMap::new();
     for run in req.runs {
         groups
             .entry(&run.env)
             .or_default()
-            .entry(&run.algo)
+            .entry(run.group())
             .or_default()
             .push(run);
     }
@@ -213,9 +214,9 @@ pub fn write_report(req: &Request) -> Result<Summary> {
     for env in env_order {
         let by_algo = &groups[env];
         let mut algos = Vec::new();
-        for algo in ordered(by_algo.keys().copied(), &req.settings.algos) {
+        for algo in ordered(by_algo.keys().map(String::as_str), &req.settings.algos) {
             let mut a = summarise_algo(algo, &by_algo[algo], req.runs_dir, grid)?;
-            a.paper_1m = reference::lookup(req.paper, env, algo).cloned();
+            a.paper_1m = reference::lookup(req.paper, env, algo_of(algo)).cloned();
             algos.push(a);
         }
         let env_summary = compare(env, algos);
@@ -278,16 +279,16 @@ pub(crate) fn ordered<'a>(
 
 /// Each algorithm's first run's `config.toml`.
 fn hyperparameters(req: &Request) -> Vec<Hyperparameters> {
-    let mut algos: Vec<&str> = Vec::new();
+    let mut algos: Vec<String> = Vec::new();
     for run in req.runs {
-        if !algos.contains(&run.algo.as_str()) {
-            algos.push(&run.algo);
+        if !algos.contains(&run.group()) {
+            algos.push(run.group());
         }
     }
-    ordered(algos.into_iter(), &req.settings.algos)
+    ordered(algos.iter().map(String::as_str), &req.settings.algos)
         .into_iter()
         .filter_map(|algo| {
-            let run = req.runs.iter().find(|r| r.algo == algo)?;
+            let run = req.runs.iter().find(|r| r.group() == algo)?;
             let text =
                 fs::read_to_string(RunPaths::new(req.runs_dir.join(run.name())).config()).ok()?;
             Some(Hyperparameters {

@@ -32,11 +32,7 @@ fn report_from_synthetic_runs() {
     let runs_dir = root.join("runs");
     let specs: Vec<RunSpec> = [("sa", 1), ("sa", 2), ("ppo", 1)]
         .iter()
-        .map(|&(algo, seed)| RunSpec {
-            algo: algo.into(),
-            env: "Toy-v0".into(),
-            seed,
-        })
+        .map(|&(algo, seed)| RunSpec::new(algo, "Toy-v0", seed))
         .collect();
     for spec in &specs {
         write_run(&runs_dir, spec, if spec.algo == "sa" { 100.0 } else { 0.0 });
