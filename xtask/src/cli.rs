@@ -73,7 +73,7 @@ pub(crate) struct PaperTableArgs {
 
 #[derive(Args)]
 pub(crate) struct ReproduceArgs {
-    /// Preset from xtask/presets.toml (smoke, quick, pendulum, paper).
+    /// Preset from xtask/presets.toml (smoke, quick, pendulum, paper, paper-released, ablation).
     #[arg(long, default_value = "smoke")]
     pub(crate) scale: String,
     /// Environment suite: rapier (embedded, no system libraries) or mujoco (Gymnasium v5;
@@ -114,9 +114,15 @@ pub(crate) struct ReproduceArgs {
     pub(crate) executor: Executor,
     #[command(flatten)]
     pub(crate) slurm: slurm::SlurmArgs,
-    /// Print the runs still to do (and, with --executor slurm, the array script), then stop.
+    /// Print the runs still to do, in the order they would run, and how long they would take
+    /// here (and, with --executor slurm, the array script), then stop.
     #[arg(long)]
     pub(crate) dry_run: bool,
+    /// First measure each algorithm (or variant) on each env that has no rate measured here
+    /// yet: one short run (10,240 steps), `--jobs` at a time, into calibration-<suite>/ beside
+    /// the output directory. Its rates order the grid and give --dry-run's estimate.
+    #[arg(long)]
+    pub(crate) calibrate: bool,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]

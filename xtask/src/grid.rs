@@ -12,6 +12,7 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use anyhow::{Context, Result, anyhow, bail};
 use serde::{Deserialize, Serialize};
 
+use crate::estimate;
 use crate::fsutil::tail;
 pub use crate::progress::Progress;
 use crate::runs::{self, RunSpec};
@@ -62,6 +63,8 @@ pub struct GridConfig<'a> {
     pub sets: &'a [String],
     /// More `--set`s for some runs (their variant's), by run name.
     pub run_sets: &'a std::collections::BTreeMap<String, Vec<String>>,
+    /// Env-steps/s measured on this machine: the order of the runs and the dry run's estimate.
+    pub rates: &'a estimate::Rates,
 }
 
 impl GridConfig<'_> {
@@ -221,9 +224,17 @@ pub fn prepare(cfg: &GridConfig, specs: &[RunSpec]) -> Result<Prepared> {
             }
         })
         .collect();
-    let todo: VecDeque<usize> = (0..specs.len())
+    let mut todo: Vec<usize> = (0..specs.len())
         .filter(|&i| entries[i].state == RunState::Pending)
         .collect();
+    // The longest runs first (by the rates measured here), so that the last hour is not one
+    // lone long run.
+    let left: Vec<u64> = entries
+        .iter()
+        .map(|e| cfg.steps.saturating_sub(e.global_step))
+        .collect();
+    estimate::longest_first(&mut todo, &estimate::seconds(specs, &left, cfg.rates));
+    let todo = VecDeque::from(todo);
     let skipped = specs.len() - todo.len();
     if skipped > 0 {
         eprintln!(
@@ -270,14 +281,24 @@ pub fn train_args(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> Vec<Stri
     args
 }
 
-/// `--dry-run`: the runs that are not finished, and the env steps they lack.
+/// `--dry-run`: the runs that are not finished, in the order they would run, the env steps they
+/// lack, and how long they would take here.
 pub fn dry_run(cfg: &GridConfig, specs: &[RunSpec]) -> Result<()> {
     let p = prepare(cfg, specs)?;
+    let left: Vec<u64> = p
+        .start_steps
+        .iter()
+        .map(|&s| cfg.steps.saturating_sub(s))
+        .collect();
+    let secs = estimate::seconds(specs, &left, cfg.rates);
     let mut steps = 0;
     for &i in &p.todo {
-        let left = cfg.steps.saturating_sub(p.start_steps[i]);
-        steps += left;
-        println!("{}  ({left} env steps to go)", specs[i].name());
+        steps += left[i];
+        let took = match (secs[i], cfg.rates.of(&specs[i])) {
+            (Some(t), Some(r)) => format!(", ~{} at {r:.0} env-steps/s", estimate::human(t)),
+            _ => ", no rate measured here".into(),
+        };
+        println!("{}  ({} env steps to go{took})", specs[i].name(), left[i]);
     }
     println!(
         "{} runs to do ({} already finished), {steps} env steps, {} at a time",
@@ -285,6 +306,28 @@ pub fn dry_run(cfg: &GridConfig, specs: &[RunSpec]) -> Result<()> {
         p.skipped,
         cfg.jobs
     );
+    let known: Vec<f64> = p.todo.iter().filter_map(|&i| secs[i]).collect();
+    let unknown = p.todo.len() - known.len();
+    if !known.is_empty() {
+        println!(
+            "estimated wall time here: {} for the {} runs with a measured rate (rates from {} \
+             earlier runs under results/, each rate as measured there, with however many runs \
+             ran beside it){}",
+            estimate::human(estimate::wall_seconds(&known, cfg.jobs)),
+            known.len(),
+            cfg.rates.runs,
+            if unknown > 0 {
+                format!("; {unknown} runs have no measured rate and are not counted")
+            } else {
+                String::new()
+            }
+        );
+    } else {
+        println!(
+            "no estimate: no run of these algorithms on these envs has been measured here \
+             (run `cargo xtask bench`, or a smaller grid, first)"
+        );
+    }
     Ok(())
 }
 

@@ -18,6 +18,7 @@
 mod bench;
 mod cli;
 mod env_speed;
+mod estimate;
 mod fsutil;
 mod grid;
 mod machine;
@@ -175,6 +176,19 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         out.display()
     );
 
+    // Rates measured here: every run under results/, the grid's own, and the calibration's
+    // (beside the grid's output directory).
+    let results = sa_bin::workspace_root().join("results");
+    let cal_out = out
+        .parent()
+        .unwrap_or(&out)
+        .join(format!("calibration-{}", args.suite.name()));
+    let roots = [results.as_path(), out.as_path(), cal_out.as_path()];
+    let mut rates = estimate::Rates::measured(&roots);
+    if args.calibrate {
+        calibrate(&sa, &specs, &run_sets, &preset_sets, jobs, &rates, &cal_out)?;
+        rates = estimate::Rates::measured(&roots);
+    }
     let grid_cfg = grid::GridConfig {
         sa_bin: &sa,
         scale: &args.scale,
@@ -183,6 +197,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         out_dir: &out,
         sets: &preset_sets,
         run_sets: &run_sets,
+        rates: &rates,
     };
     let outcome = match args.executor {
         Executor::Slurm => slurm::run(&grid_cfg, &specs, &args.slurm, args.dry_run)?,
@@ -247,6 +262,69 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             outcome.failed.len(),
             outcome.failed.join(", "),
             runs_dir.display()
+        );
+    }
+    Ok(())
+}
+
+/// `--calibrate`: one short run (seed 1) of every (algorithm or variant, env) of the grid that
+/// has no measured rate, as a grid of its own in `out` (`results/calibration-<suite>/` beside a
+/// default output directory).
+fn calibrate(
+    sa: &Path,
+    specs: &[RunSpec],
+    run_sets: &BTreeMap<String, Vec<String>>,
+    sets: &[String],
+    jobs: usize,
+    rates: &estimate::Rates,
+    out: &Path,
+) -> Result<()> {
+    const CALIBRATION_STEPS: u64 = 10_240;
+    let mut todo: Vec<RunSpec> = Vec::new();
+    for s in specs.iter().filter(|s| rates.of(s).is_none()) {
+        let one = RunSpec {
+            seed: 1,
+            ..s.clone()
+        };
+        if !todo.contains(&one) {
+            todo.push(one);
+        }
+    }
+    if todo.is_empty() {
+        eprintln!("calibration: every run of the grid has a measured rate");
+        return Ok(());
+    }
+    eprintln!(
+        "calibration: {} short runs ({CALIBRATION_STEPS} steps each) into {}",
+        todo.len(),
+        out.display()
+    );
+    let cal_sets: BTreeMap<String, Vec<String>> = todo
+        .iter()
+        .filter_map(|s| {
+            let seeded = specs
+                .iter()
+                .find(|o| o.group() == s.group() && o.env == s.env)?;
+            Some((s.name(), run_sets.get(&seeded.name())?.clone()))
+        })
+        .collect();
+    let cfg = grid::GridConfig {
+        sa_bin: sa,
+        scale: "calibration",
+        steps: CALIBRATION_STEPS,
+        jobs,
+        out_dir: out,
+        sets,
+        run_sets: &cal_sets,
+        rates: &estimate::Rates::default(),
+    };
+    let outcome = grid::run_grid(&cfg, &todo)?;
+    if !outcome.failed.is_empty() {
+        bail!(
+            "calibration: {} run(s) failed: {} (logs in {})",
+            outcome.failed.len(),
+            outcome.failed.join(", "),
+            grid::runs_dir(out).display()
         );
     }
     Ok(())
