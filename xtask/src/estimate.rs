@@ -28,9 +28,13 @@ impl Rates {
     pub fn measured(roots: &[&Path]) -> Rates {
         let mut found: BTreeMap<(String, String), Vec<(u64, f64)>> = BTreeMap::new();
         let mut runs = 0;
-        let inside_another = |r: &Path| roots.iter().any(|o| *o != r && r.starts_with(o));
-        for root in roots.iter().filter(|r| !inside_another(r)) {
+        let mut seen = std::collections::BTreeSet::new();
+        for root in roots {
             visit(root, MAX_DEPTH, &mut |dir| {
+                // A run under two roots (the grid's output inside results/) counts once.
+                if !seen.insert(fs::canonicalize(dir).unwrap_or_else(|_| dir.to_path_buf())) {
+                    return;
+                }
                 if let (Some(spec), Some(steps_rate)) = (spec_from_config(dir), last_sps(dir)) {
                     runs += 1;
                     found
@@ -51,6 +55,11 @@ impl Rates {
             })
             .collect();
         Rates { by_key, runs }
+    }
+
+    /// Whether `spec`'s own group has been measured on its env (what `--calibrate` asks).
+    pub fn has_own(&self, spec: &RunSpec) -> bool {
+        self.by_key.contains_key(&(spec.group(), spec.env.clone()))
     }
 
     /// The rate of `spec`: its own group's on its env, else its algorithm's there (a variant
@@ -175,7 +184,7 @@ mod tests {
         run("b", &cfg(""), &[(1_000_000, 1200.0)]);
         run("c", &cfg(""), &[(4096, 100.0)]); // short: its rate is mostly start-up
         run("d", &cfg("two_phase"), &[(1_000_000, 600.0)]);
-        let rates = Rates::measured(&[&root, &root.join("g")]);
+        let rates = Rates::measured(&[&root, &root.join("g")]); // g is inside root: counted once
         let _ = fs::remove_dir_all(&root);
         assert_eq!(rates.runs, 4);
         let spec = |label: &str, env: &str| RunSpec {

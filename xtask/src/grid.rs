@@ -38,6 +38,9 @@ pub enum RunState {
 pub struct ManifestEntry {
     pub name: String,
     pub algo: String,
+    /// The variant's label (absent for a plain run).
+    #[serde(skip_serializing_if = "String::is_empty")]
+    pub label: String,
     pub env: String,
     pub seed: u64,
     pub state: RunState,
@@ -217,6 +220,7 @@ pub fn prepare(cfg: &GridConfig, specs: &[RunSpec]) -> Result<Prepared> {
             ManifestEntry {
                 name,
                 algo: s.algo.clone(),
+                label: s.label.clone(),
                 env: s.env.clone(),
                 seed: s.seed,
                 state,

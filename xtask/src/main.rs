@@ -155,6 +155,15 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     if specs.is_empty() {
         bail!("the grid has no runs: no variant of --algos runs on --envs");
     }
+    for algo in &algos {
+        if !specs.iter().any(|s| &s.algo == algo) {
+            eprintln!(
+                "warning: {algo} has no run in this grid: none of its variants in \
+                 xtask/presets.toml runs on {}",
+                envs.join(", ")
+            );
+        }
+    }
 
     if args.executor == Executor::Slurm {
         // Bad Slurm settings are refused before the build and before anything is submitted.
@@ -281,7 +290,7 @@ fn calibrate(
 ) -> Result<()> {
     const CALIBRATION_STEPS: u64 = 10_240;
     let mut todo: Vec<RunSpec> = Vec::new();
-    for s in specs.iter().filter(|s| rates.of(s).is_none()) {
+    for s in specs.iter().filter(|s| !rates.has_own(s)) {
         let one = RunSpec {
             seed: 1,
             ..s.clone()

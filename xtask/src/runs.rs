@@ -13,7 +13,19 @@ use sa_run::RunPaths;
 pub fn config_mismatch(run_dir: &Path, sets: &[String]) -> Option<String> {
     let text = fs::read_to_string(RunPaths::new(run_dir).config()).ok()?;
     let config: toml::Value = toml::from_str(&text).ok()?;
-    for set in &sa_run::config::expand_sa_variant(sets) {
+    // After the variant's expansion the last setting of a key is the one the run was given.
+    let expanded = sa_run::config::expand_sa_variant(sets);
+    let key_of = |s: &String| s.split_once('=').map(|(k, _)| k.trim().to_owned());
+    let last: Vec<&String> = expanded
+        .iter()
+        .enumerate()
+        .filter(|(i, s)| {
+            let k = key_of(s);
+            !expanded[i + 1..].iter().any(|later| key_of(later) == k)
+        })
+        .map(|(_, s)| s)
+        .collect();
+    for set in last {
         let (key, value) = set.split_once('=')?;
         let (key, value) = (key.trim(), value.trim());
         let wanted = toml::from_str::<toml::Table>(&format!("v = {value}"))
@@ -77,6 +89,21 @@ mod tests {
         )
         .unwrap();
         assert_eq!(config_mismatch(&dir, &sets(&["sa.variant=paper"])), None);
+        // A switch given after the variant is the run's setting, not the variant's.
+        assert_eq!(
+            config_mismatch(
+                &dir,
+                &sets(&["sa.variant=paper", "sa.update=\"two_phase\""])
+            ),
+            Some("sa.update = \"joint\"".into())
+        );
+        assert_eq!(
+            config_mismatch(
+                &dir,
+                &sets(&["sa.update=\"two_phase\"", "sa.update=\"joint\""])
+            ),
+            None
+        );
         assert_eq!(
             config_mismatch(&dir, &sets(&["sa.variant=released"])),
             Some("sa.detach_context = false".into())

@@ -92,7 +92,9 @@ fn target_dir(root: &Path) -> PathBuf {
 pub fn build(features: &[&str]) -> Result<PathBuf> {
     let root = workspace_root();
     let cargo = env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-    let mut args = vec!["build", "-p", "sa-experiments", "--bin", "sa"];
+    // `--workspace`: the features of the dependencies are resolved for the whole workspace, as
+    // `cargo test --workspace` resolves them, so that both share one build of burn.
+    let mut args = vec!["build", "--workspace", "--bin", "sa"];
     let joined = features.join(",");
     if !features.is_empty() {
         args.extend(["--features", &joined]);

@@ -300,14 +300,22 @@ fn calibration_measures_each_algorithm_and_the_dry_run_orders_and_estimates_the_
     let out = text(&o);
     // One short run per algorithm, beside the grid's directory.
     for algo in ["ppo", "sa"] {
-        let run = root.join(format!("calibration-rapier/runs/{algo}__rapier-Reacher-v0__s1"));
+        let run = root.join(format!(
+            "calibration-rapier/runs/{algo}__rapier-Reacher-v0__s1"
+        ));
         assert!(run.join("metrics.csv").is_file(), "{}", run.display());
     }
     // Every run has an estimate; SA (the slower) comes first, though listed second.
-    let lines: Vec<&str> = out.lines().filter(|l| l.contains("env steps to go")).collect();
+    let lines: Vec<&str> = out
+        .lines()
+        .filter(|l| l.contains("env steps to go"))
+        .collect();
     assert_eq!(lines.len(), 4, "{out}");
     assert!(lines.iter().all(|l| l.contains("env-steps/s")), "{out}");
-    assert!(lines[0].starts_with("sa__") && lines[1].starts_with("sa__"), "{out}");
+    assert!(
+        lines[0].starts_with("sa__") && lines[1].starts_with("sa__"),
+        "{out}"
+    );
     assert!(out.contains("estimated wall time here: "), "{out}");
     assert!(!root.join("grid/runs/sa__rapier-Reacher-v0__s1").exists());
 }

@@ -18,8 +18,9 @@ pub const FONT: &str = "sans-serif";
 pub const X_LABEL: &str = "environment steps";
 pub const Y_LABEL: &str = "episode return (20-episode moving average)";
 
-/// Line colours, one per algorithm (colour-blind friendly "Okabe-Ito" set).
-pub const COLOURS: [RGBColor; 7] = [
+/// Line colours, one per algorithm (the colour-blind friendly "Okabe-Ito" set), then more for
+/// a grid's variants (Paul Tol's "muted" set and a few others).
+pub const COLOURS: [RGBColor; 20] = [
     RGBColor(0, 114, 178),
     RGBColor(213, 94, 0),
     RGBColor(0, 158, 115),
@@ -27,6 +28,19 @@ pub const COLOURS: [RGBColor; 7] = [
     RGBColor(230, 159, 0),
     RGBColor(86, 180, 233),
     RGBColor(0, 0, 0),
+    RGBColor(51, 34, 136),
+    RGBColor(136, 204, 238),
+    RGBColor(68, 170, 153),
+    RGBColor(17, 119, 51),
+    RGBColor(153, 153, 51),
+    RGBColor(221, 204, 119),
+    RGBColor(204, 102, 119),
+    RGBColor(136, 34, 85),
+    RGBColor(170, 68, 153),
+    RGBColor(102, 102, 102),
+    RGBColor(166, 86, 40),
+    RGBColor(127, 201, 127),
+    RGBColor(190, 174, 212),
 ];
 
 /// One algorithm's curve in a figure.

@@ -144,7 +144,7 @@ fn episode_start_ffn_chooses_the_first_skill_and_learns_only_from_episode_starts
     };
     let grad = |loss: Tensor<1>| {
         let grads = GradientsParams::from_grads(loss.backward(), &n);
-        let g = grads.get::<2>(ffn.layers[0].weight.id);
+        let g = grads.get::<2>(ffn.hidden.layers[0].weight.id);
         g.map_or(0.0, |g| to_vec(g.abs().sum())[0])
     };
     assert_eq!(grad(fresh().narrow(0, 1, 4).sum()), 0.0);

@@ -140,7 +140,22 @@ pub struct SkillPolicy {
     /// `AttentionBlock::Transformer`.
     pub transformer: Option<TransformerFfn>,
     /// `EpisodeStart::Ffn`.
-    pub start_ffn: Option<Mlp>,
+    pub start_ffn: Option<StartFfn>,
+}
+
+/// The released code's first-skill network: `ReLU(Linear(ReLU(Linear(s))))`, its output layer
+/// scaled by 1e-3 as every output layer here (a near-uniform first skill at the start).
+#[derive(Module, Debug)]
+pub struct StartFfn {
+    pub hidden: Mlp,
+    pub logits: Linear,
+}
+
+impl StartFfn {
+    /// The first skill's logits for `obs [B, S]`: `[B, M]`, never negative.
+    pub fn forward(&self, obs: Tensor<2>) -> Tensor<2> {
+        relu(self.logits.forward(self.hidden.forward(obs)))
+    }
 }
 
 /// What one forward pass computes, for rollouts and analysis.
@@ -206,7 +221,10 @@ impl SkillPolicyConfig {
             .then(|| TransformerFfn::new(e, self.transformer_hidden, self.dropout, rng, device));
         let start_ffn = (self.episode_start == EpisodeStart::Ffn).then(|| {
             let h = self.hidden.first().copied().unwrap_or(64);
-            Mlp::new(&[s, h, m], Activation::Relu, init, rng, device)
+            StartFfn {
+                hidden: Mlp::new(&[s, h], Activation::Relu, init, rng, device),
+                logits: linear(h, m, Init::Orthogonal { gain: 1e-3 }, rng, device),
+            }
         });
         SkillPolicy {
             w_s,
@@ -325,12 +343,13 @@ impl SkillPolicy {
         }
     }
 
-    /// `P(o_t | s_t, o_hat_{t-1})`, `[B, M]`.
+    /// `P(o_t | s_t, o_hat_{t-1})`, `[B, M]`, from the attention (Eq. 10-12); with
+    /// `EpisodeStart::Ffn` the start rows' are [`SkillPolicy::logits_at`]'s.
     pub fn probs(&self, obs: Tensor<2>, prev_context: Tensor<2>) -> Tensor<2> {
         softmax(self.forward(obs, prev_context).logits, 1)
     }
 
-    /// `log P(o_t | s_t, o_hat_{t-1})`, `[B, M]`.
+    /// `log P(o_t | s_t, o_hat_{t-1})`, `[B, M]`, from the attention (as [`SkillPolicy::probs`]).
     pub fn log_probs(&self, obs: Tensor<2>, prev_context: Tensor<2>) -> Tensor<2> {
         log_softmax(self.forward(obs, prev_context).logits, 1)
     }

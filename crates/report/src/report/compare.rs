@@ -131,7 +131,11 @@ pub(super) fn compare(env: &str, mut algos: Vec<AlgoSummary>) -> EnvSummary {
         }
     }
     // The paper's claim: SA reaches DAC+PPO's final return in about 40% of DAC+PPO's steps.
-    let find = |name: &str| algos.iter().find(|a| a.algo == name);
+    // The algorithm itself, or its first variant (`sa-paper`, `dac-exact` in `ablation`).
+    let find = |name: &str| {
+        let exact = algos.iter().find(|a| a.algo == name);
+        exact.or_else(|| algos.iter().find(|a| algo_of(&a.algo) == name))
+    };
     let sa_steps_fraction_of_dac = match (find("sa"), find("dac")) {
         (Some(sa), Some(dac)) if dac.final_mean.is_finite() && dac.final_step > 0.0 => {
             stats::steps_to_reach(&sa.curve, dac.final_mean).map(|s| s / dac.final_step)
@@ -159,16 +163,13 @@ pub(super) fn draw_env(
     grid: u64,
 ) -> Result<()> {
     // Each algorithm keeps its colour in every figure and report.
-    let colour = |algo: &str| {
-        algo_position(algo).unwrap_or_else(|| {
-            Algo::ALL.len()
-                + req
-                    .settings
-                    .algos
-                    .iter()
-                    .position(|a| a == algo)
-                    .unwrap_or(0)
-        })
+    // With labelled variants, each group its own colour by its place in the grid's list.
+    let place = |algo: &str| req.settings.algos.iter().position(|a| a == algo);
+    let variants = req.settings.algos.iter().any(|a| algo_of(a) != a.as_str());
+    let colour = |algo: &str| match (variants, algo_position(algo)) {
+        (false, Some(i)) => i,
+        (false, None) => Algo::ALL.len() + place(algo).unwrap_or(0),
+        (true, _) => place(algo).unwrap_or(req.settings.algos.len()),
     };
     let max_step = env
         .algos
