@@ -25,6 +25,7 @@
 //! ```
 
 mod cartpole;
+pub mod dmc;
 mod hex;
 pub mod humanoid;
 #[cfg(feature = "mujoco")]
