@@ -55,6 +55,22 @@ pub struct TrainConfig {
     pub algo: Algo,
     pub env: String,
     pub total_steps: u64,
+    /// A second task (`--then-env`): after `switch_at` env steps the run abandons its running
+    /// episodes and trains on this env, networks, optimiser and normaliser carried over. Empty:
+    /// one task.
+    #[serde(default)]
+    pub then_env: String,
+    /// When the second task starts: at the end of the first iteration that reaches this step.
+    #[serde(default)]
+    pub switch_at: u64,
+    /// Start from the networks of another run's checkpoint (`--init-from`; same algorithm,
+    /// same observation and action sizes), with a fresh optimiser, frozen as a switch to a
+    /// second task freezes (`sa.transfer_freeze`). Empty: fresh networks.
+    #[serde(default)]
+    pub init_from: String,
+    /// With `init_from`: also start from that run's observation normaliser.
+    #[serde(default = "yes")]
+    pub init_normalizer: bool,
     pub seed: u64,
     /// A free-form name of this run's variant (e.g. `two_phase`): a grid's run directory is
     /// `ALGO-LABEL__ENV__sSEED` and its report groups runs by `ALGO-LABEL`. Empty: none.
@@ -117,6 +133,10 @@ impl Default for TrainConfig {
             algo: Algo::Sa,
             env: "Pendulum-v1".into(),
             total_steps: 1_000_000,
+            then_env: String::new(),
+            switch_at: 0,
+            init_from: String::new(),
+            init_normalizer: true,
             seed: 1,
             label: String::new(),
             backend: Backend::Flex,
@@ -407,6 +427,8 @@ impl TrainConfig {
         if self.total_steps == 0 {
             return Err(ConfigError::new("total_steps", 0, "must be at least 1").into());
         }
+        self.validate_transfer(env.as_ref())?;
+        self.validate_init_from(env.as_ref())?;
         if self.checkpoint_every == 0 {
             return Err(ConfigError::new("checkpoint_every", 0, "must be at least 1").into());
         }
@@ -423,6 +445,93 @@ impl TrainConfig {
                 "flat_ppo",
                 format!("{:?}", self.flat_ppo),
                 "hidden sizes must be at least 1 and entropy_coef not negative",
+            )
+            .into());
+        }
+        Ok(())
+    }
+
+    /// `init_from` must be a checkpoint of this algorithm whose networks fit this env.
+    fn validate_init_from(&self, env: &dyn sa_core::Env) -> Result<(), ConfigLoadError> {
+        if self.init_from.is_empty() {
+            return Ok(());
+        }
+        let bad = |why: String| ConfigError::new("init_from", &self.init_from, &why).into();
+        let path = std::path::Path::new(&self.init_from);
+        if !path.is_file() {
+            return Err(bad(
+                "no such checkpoint file (a run's checkpoints/latest.ckpt)".into(),
+            ));
+        }
+        let ck = crate::checkpoint::Checkpoint::load(path).map_err(|e| bad(e.to_string()))?;
+        if ck.config.algo != self.algo {
+            return Err(bad(format!(
+                "a {} checkpoint cannot start a {} run",
+                ck.config.algo, self.algo
+            )));
+        }
+        let obs = env.observation_space().dim();
+        if ck.obs_dim != obs || &ck.action_space != env.action_space() {
+            return Err(bad(format!(
+                "its networks are for {} ({} observations, {:?}), not for {} ({obs}, {:?})",
+                ck.config.env,
+                ck.obs_dim,
+                ck.action_space,
+                self.env,
+                env.action_space()
+            )));
+        }
+        Ok(())
+    }
+
+    /// A second task must fit the first's networks, and switch inside the run.
+    fn validate_transfer(&self, first: &dyn sa_core::Env) -> Result<(), ConfigLoadError> {
+        if self.then_env.is_empty() {
+            if self.switch_at != 0 {
+                return Err(ConfigError::new(
+                    "switch_at",
+                    self.switch_at,
+                    "there is no second task: set then_env (--then-env) too",
+                )
+                .into());
+            }
+            return Ok(());
+        }
+        if self.switch_at == 0 {
+            return Err(ConfigError::new(
+                "switch_at",
+                0,
+                &format!(
+                    "the switch to {} must come after step 0 (--switch-at N)",
+                    self.then_env
+                ),
+            )
+            .into());
+        }
+        if self.switch_at >= self.total_steps {
+            // A run trained in parts may stop before its switch and continue past it.
+            tracing::warn!(
+                "the run ends (step {}) before its switch to {} (step {}); --resume with more --steps continues past it",
+                self.total_steps,
+                self.then_env,
+                self.switch_at
+            );
+        }
+        let second = sa_envs::make(&self.then_env)?;
+        let (o1, o2) = (
+            first.observation_space().dim(),
+            second.observation_space().dim(),
+        );
+        if o1 != o2 || first.action_space() != second.action_space() {
+            return Err(ConfigError::new(
+                "then_env",
+                &self.then_env,
+                &format!(
+                    "its observations ({o2}) and actions ({:?}) must have the sizes of {}'s ({o1}, {:?}): the networks carry over",
+                    second.action_space(),
+                    self.env,
+                    first.action_space()
+                ),
             )
             .into());
         }

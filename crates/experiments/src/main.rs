@@ -37,6 +37,19 @@ enum Command {
         /// flex (default, fastest here) or ndarray.
         #[arg(long)]
         backend: Option<String>,
+        /// A second task: after --switch-at steps, train on this env (same observation and
+        /// action sizes), networks, optimiser and normaliser carried over; SA freezes W_S
+        /// (sa.transfer_freeze).
+        #[arg(long, value_name = "ENV")]
+        then_env: Option<String>,
+        /// The step of the switch to --then-env (accepts 1e6).
+        #[arg(long, value_name = "N")]
+        switch_at: Option<String>,
+        /// Start from the networks of this checkpoint (another run's, same algorithm and
+        /// sizes) with a fresh optimiser; SA freezes as a switch does (sa.transfer_freeze);
+        /// init_normalizer=false starts a fresh observation normaliser.
+        #[arg(long, value_name = "CHECKPOINT")]
+        init_from: Option<PathBuf>,
         /// A TOML file of settings (any key of the resolved config.toml). Precedence: the
         /// defaults < this file < the flags given explicitly < --set.
         #[arg(long)]
@@ -142,8 +155,16 @@ fn flag_overrides(
     steps: Option<&str>,
     seed: Option<u64>,
     backend: Option<&str>,
+    (then_env, switch_at): (Option<String>, Option<&str>),
 ) -> Result<Vec<(String, toml::Value)>> {
     let mut flags = Vec::new();
+    if let Some(e) = then_env {
+        flags.push(("then_env".to_string(), toml::Value::String(e)));
+    }
+    if let Some(s) = switch_at {
+        let n = sa_run::parse_steps(s).map_err(|e| anyhow::anyhow!("--switch-at {s}: {e}"))?;
+        flags.push(("switch_at".into(), toml::Value::Integer(n as i64)));
+    }
     if let Some(a) = algo {
         flags.push(("algo".to_string(), toml::Value::String(a)));
     }
@@ -192,20 +213,37 @@ fn run(cli: Cli) -> Result<()> {
             steps,
             seed,
             backend,
+            then_env,
+            switch_at,
+            init_from,
             config,
             sets,
             out,
             resume,
             no_tensorboard,
         } => {
+            let transfer = (then_env, switch_at.as_deref());
             let request = ConfigRequest {
                 file: config,
-                flags: flag_overrides(algo, env, steps.as_deref(), seed, backend.as_deref())?
-                    .into_iter()
-                    .chain(no_tensorboard.then(|| ("tensorboard".into(), false.into())))
-                    .collect(),
+                flags: flag_overrides(
+                    algo,
+                    env,
+                    steps.as_deref(),
+                    seed,
+                    backend.as_deref(),
+                    transfer,
+                )?
+                .into_iter()
+                .chain(no_tensorboard.then(|| ("tensorboard".into(), false.into())))
+                .collect(),
                 sets,
             };
+            let mut request = request;
+            if let Some(p) = init_from {
+                let p = std::path::absolute(&p).unwrap_or(p);
+                let p = toml::Value::String(p.display().to_string());
+                request.flags.push(("init_from".into(), p));
+            }
             // Without --out the directory follows from the settings.
             let out = match out {
                 Some(out) => out,

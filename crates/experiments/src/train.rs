@@ -10,11 +10,11 @@ use crate::metrics::{MetricsWriter, truncate_after};
 use crate::progress::Progress;
 use crate::run_dir::{Resumable, RunDir, RunState};
 use crate::signals::{self, StopRequest};
-use anyhow::{Result, anyhow, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use sa_core::{Env, VecEnv, VecNormalize};
 use sa_ppo::{Agent, Metrics, TrainError, Trainer};
 use sa_run::config::config_header;
-use sa_run::metrics::{EPISODIC_LENGTH, EPISODIC_RETURN};
+use sa_run::metrics::{EPISODIC_LENGTH, EPISODIC_RETURN, EPISODIC_TASK};
 use sa_run::paths::{CONFIG_TOML, METRICS_CSV};
 use std::collections::VecDeque;
 use std::panic::AssertUnwindSafe;
@@ -26,10 +26,63 @@ fn git_commit() -> &'static str {
 }
 
 pub fn make_envs(cfg: &TrainConfig) -> Result<VecEnv<Box<dyn Env>>> {
+    make_envs_of(cfg, &cfg.env)
+}
+
+fn make_envs_of(cfg: &TrainConfig, id: &str) -> Result<VecEnv<Box<dyn Env>>> {
     let envs = (0..cfg.ppo.num_envs)
-        .map(|_| sa_envs::make(&cfg.env))
+        .map(|_| sa_envs::make(id))
         .collect::<Result<Vec<_>, _>>()?;
     Ok(VecEnv::new(envs))
+}
+
+/// `--init-from` (its algorithm and sizes checked with the config): the networks (and the
+/// normaliser, with `init_normalizer`) of another run's checkpoint, a fresh optimiser, and the
+/// freeze of a transfer.
+fn init_from(
+    cfg: &TrainConfig,
+    agent: &mut dyn Agent,
+    envs: &mut VecNormalize<Box<dyn Env>>,
+) -> Result<()> {
+    let path = Path::new(&cfg.init_from);
+    let ck = Checkpoint::load(path).with_context(|| format!("--init-from {}", path.display()))?;
+    let networks = sa_ppo::AgentState {
+        params: ck.agent.params,
+        ..agent.state()
+    };
+    agent
+        .load_state(&networks)
+        .map_err(|e| anyhow!("--init-from {}: {e}", path.display()))?;
+    if cfg.init_normalizer {
+        envs.normalizer = ck.state.normalizer;
+    }
+    agent.switch_task();
+    tracing::info!("started from the networks of {}", path.display());
+    Ok(())
+}
+
+/// Whether a run at `global_step` (a checkpoint's) has switched to its second task: the switch
+/// comes at the end of the first iteration that reaches `switch_at`, before its checkpoint.
+fn switched_at(cfg: &TrainConfig, global_step: u64) -> bool {
+    !cfg.then_env.is_empty() && global_step >= cfg.switch_at
+}
+
+/// The switch to the second task (reference: the DAC code's transfer runs): the running
+/// episodes are abandoned (none is logged), the second task's envs reset with the seed
+/// `seed + switch_at` (env `i` with `+ i`), the agent's per-episode state starts afresh, and
+/// the agent freezes what a transfer freezes. Networks, optimiser and normaliser carry over.
+fn switch_task(cfg: &TrainConfig, t: &mut RunTrainer) -> Result<()> {
+    t.envs.envs = make_envs_of(cfg, &cfg.then_env)?;
+    t.obs = t.envs.reset(Some(cfg.seed.wrapping_add(cfg.switch_at)));
+    (0..t.envs.num_envs()).for_each(|i| t.agent.episode_end(i));
+    t.agent.switch_task();
+    tracing::info!(
+        "step {}: switched from {} to {}",
+        t.global_step,
+        cfg.env,
+        cfg.then_env
+    );
+    Ok(())
 }
 
 /// A run stopped by SIGINT or SIGTERM after writing its checkpoint (`sa` exits with
@@ -148,7 +201,15 @@ fn resume_point(cfg: &TrainConfig, run: &RunDir, resume: bool) -> Result<Option<
 /// The envs and the agent, fresh or as the checkpoint left them; the metric files are cut
 /// back to the checkpoint's step.
 fn start(cfg: &TrainConfig, dir: &Path, resumed: Option<Resumable>) -> Result<RunTrainer> {
-    let mut envs = VecNormalize::new(make_envs(cfg)?);
+    let at = resumed
+        .as_ref()
+        .map_or(0, |r| r.checkpoint.state.global_step);
+    let task = if switched_at(cfg, at) {
+        &cfg.then_env
+    } else {
+        &cfg.env
+    };
+    let mut envs = VecNormalize::new(make_envs_of(cfg, task)?);
     let (obs_dim, action_space) = (envs.obs_dim(), envs.action_space().clone());
     let mut agent = make_agent(cfg, obs_dim, &action_space);
     let Some(Resumable {
@@ -159,6 +220,9 @@ fn start(cfg: &TrainConfig, dir: &Path, resumed: Option<Resumable>) -> Result<Ru
     else {
         // A run that died before its first checkpoint starts over.
         truncate_after(dir, 0)?;
+        if !cfg.init_from.is_empty() {
+            init_from(cfg, &mut *agent, &mut envs)?;
+        }
         return Ok(Trainer::new(agent, envs, cfg.seed));
     };
     if ck.obs_dim != obs_dim || ck.action_space != action_space {
@@ -170,6 +234,9 @@ fn start(cfg: &TrainConfig, dir: &Path, resumed: Option<Resumable>) -> Result<Ru
     agent
         .load_state(&ck.agent)
         .map_err(|e| anyhow!("checkpoint {}: {e}", path.display()))?;
+    if switched_at(cfg, at) || !cfg.init_from.is_empty() {
+        agent.switch_task();
+    }
     let st = ck.state;
     envs.normalizer = st.normalizer;
     let obs = if st.envs.is_null() {
@@ -277,13 +344,15 @@ fn log_iteration(
     episodes: Vec<(u64, f64, usize)>,
     m: &Metrics,
     recent: &mut Recent,
+    task: Option<f64>,
 ) -> Result<()> {
     for (step, ret, length) in episodes {
         recent.push(ret);
-        let row = [
+        let mut row = vec![
             (EPISODIC_RETURN.into(), ret),
             (EPISODIC_LENGTH.into(), length as f64),
         ];
+        row.extend(task.map(|k| (EPISODIC_TASK.into(), k)));
         metrics.write(step, &row)?;
     }
     if t.iteration % cfg.log_every == 0 || t.global_step >= cfg.total_steps {
@@ -317,6 +386,7 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
     run.status(RunState::Running, t.global_step, cfg.total_steps, "")?;
     let mut progress = Progress::new(cfg.total_steps, t.global_step);
     let mut recent = Recent::default();
+    let mut switched = switched_at(&cfg, t.global_step);
     while t.global_step < cfg.total_steps {
         let mut episodes = Vec::new();
         let m = t.iteration(|step, eps| {
@@ -325,8 +395,14 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
         });
         run.at(t.global_step, cfg.total_steps);
         let m = m.map_err(|e| failed(e, &t, run))?;
-        log_iteration(&cfg, &t, &mut metrics, episodes, &m, &mut recent)?;
+        // A two-task run also records which task each episode was (0 the first, 1 the second).
+        let task = (!cfg.then_env.is_empty()).then_some(if switched { 1.0 } else { 0.0 });
+        log_iteration(&cfg, &t, &mut metrics, episodes, &m, &mut recent, task)?;
         fault::point("metrics.flushed");
+        if !cfg.then_env.is_empty() && !switched && t.global_step >= cfg.switch_at {
+            switch_task(&cfg, &mut t)?;
+            switched = true;
+        }
         progress.update(t.global_step, t.steps_per_second(), recent.mean());
         let stopping = stop.signal();
         let last = t.global_step >= cfg.total_steps;

@@ -9,7 +9,7 @@
 //! per-op overhead, so this is several times fewer ops than a per-tensor optimiser. A parameter
 //! without a gradient in a step is treated as having a zero gradient.
 
-use burn::module::{Module, ModuleMapper, ModuleVisitor, Param};
+use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::optim::GradientsParams;
 use burn::tensor::Gradients;
 use burn::tensor::{Tensor, TensorData};
@@ -48,6 +48,8 @@ pub struct Adam {
     sizes: Vec<usize>,
     /// Moments loaded from a checkpoint, moved onto the device at the next step.
     pending: Vec<Option<(Vec<f32>, Vec<f32>)>>,
+    /// Parameters that no step moves (a transfer's frozen parts); their moments still update.
+    frozen: Vec<ParamId>,
 }
 
 /// Adam's state as plain numbers (checkpoints).
@@ -77,17 +79,22 @@ impl ModuleVisitor for Gather<'_> {
     }
 }
 
-/// Subtracts each parameter's slice of the flat update.
-struct Apply {
+/// Subtracts each parameter's slice of the flat update (none from a frozen one).
+struct Apply<'a> {
     update: Tensor<1>,
     offset: usize,
+    frozen: &'a [ParamId],
 }
 
-impl ModuleMapper for Apply {
+impl ModuleMapper for Apply<'_> {
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
+        let n = param.shape().num_elements();
+        if self.frozen.contains(&param.id) {
+            self.offset += n;
+            return param;
+        }
         let (id, tensor, mapper) = param.consume();
         let shape = tensor.shape();
-        let n = shape.num_elements();
         let require_grad = tensor.is_require_grad();
         let u = self
             .update
@@ -111,7 +118,17 @@ impl Adam {
             moments: None,
             sizes: Vec::new(),
             pending: Vec::new(),
+            frozen: Vec::new(),
         }
+    }
+
+    /// From now on no step moves the parameters `ids` (their values stay bit for bit).
+    pub fn freeze(&mut self, ids: Vec<ParamId>) {
+        self.frozen = ids;
+    }
+
+    pub fn frozen(&self) -> &[ParamId] {
+        &self.frozen
     }
 
     pub fn steps(&self) -> u64 {
@@ -185,7 +202,11 @@ impl Adam {
             / v.clone().sqrt().add_scalar(c.eps * bias2_sqrt);
         self.moments = Some((m, v));
         self.sizes = gather.sizes;
-        let module = module.map(&mut Apply { update, offset: 0 });
+        let module = module.map(&mut Apply {
+            update,
+            offset: 0,
+            frozen: &self.frozen,
+        });
         (module, norm)
     }
 
@@ -222,6 +243,7 @@ impl Adam {
             moments: None,
             sizes: Vec::new(),
             pending: state.moments,
+            frozen: Vec::new(),
         }
     }
 }

@@ -63,6 +63,10 @@ pub trait Agent {
     fn episode_end(&mut self, env_index: usize);
     fn state(&self) -> AgentState;
     fn load_state(&mut self, state: &AgentState) -> Result<(), String>;
+    /// The run switched to its second task (`--then-env`): freeze what a transfer freezes. The
+    /// baselines carry everything over and keep training (the DAC code), so by default nothing.
+    /// Also called after `load_state` when a checkpoint is from after the switch.
+    fn switch_task(&mut self) {}
 }
 
 /// A boxed agent, or one borrowed mutably, is an agent (`sa train` picks the algorithm at run
@@ -96,6 +100,9 @@ macro_rules! delegate_agent {
             }
             fn load_state(&mut self, state: &AgentState) -> Result<(), String> {
                 (**self).load_state(state)
+            }
+            fn switch_task(&mut self) {
+                (**self).switch_task()
             }
         }
     )*};

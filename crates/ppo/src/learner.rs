@@ -258,13 +258,29 @@ impl<M: Module> Learner<M> {
         }
     }
 
+    /// Change the network in place (e.g. a flag of a frozen part); the inference copy follows.
+    pub fn map_net(&mut self, f: impl FnOnce(M) -> M) {
+        let net = self.net.take().expect("Learner: network present");
+        self.net = Some(f(net));
+        self.actor = None;
+    }
+
+    /// From now on no optimiser step moves the parameters of `net` that `pick` returns (a
+    /// transfer's frozen parts): their values stay bit for bit. A later `load_state` keeps it.
+    pub fn freeze(&mut self, pick: impl FnOnce(&M) -> Vec<burn::module::ParamId>) {
+        let ids = pick(self.net());
+        self.adam.freeze(ids);
+    }
+
     /// Load parameters and Adam's moments; a state of other shapes is refused and leaves the
     /// learner as it was.
     pub fn load_state(&mut self, state: &AgentState) -> Result<(), String> {
         check_snapshot(self.net(), &state.params).map_err(|e| e.to_string())?;
         let net = self.net.take().expect("Learner: network present");
         self.net = Some(load_snapshot(net, &state.params).map_err(|e| e.to_string())?);
+        let frozen = self.adam.frozen().to_vec();
         self.adam = Adam::from_state(self.adam.config, state.adam.clone());
+        self.adam.freeze(frozen);
         self.actor = None;
         Ok(())
     }

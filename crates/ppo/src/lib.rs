@@ -41,6 +41,6 @@ pub use gae::{GaeInput, GaeOutput, advantages_and_returns, gae, next_values, nor
 pub use learner::{Epochs, Learner, Loss, Minibatch, PPO_NAMES, Phase, mean_grad_norm};
 pub use loss::{Surrogate, clipped_surrogate, value_loss};
 pub use minibatch::minibatches;
-pub use params::{NamedTensor, SnapshotError, check_snapshot, load_snapshot, snapshot};
+pub use params::{NamedTensor, SnapshotError, check_snapshot, load_snapshot, param_ids, snapshot};
 pub use rollout::Rollout;
 pub use trainer::{TrainError, Trainer};

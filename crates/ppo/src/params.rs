@@ -142,3 +142,16 @@ pub fn load_snapshot<M: Module>(module: M, snap: &[NamedTensor]) -> Result<M, Sn
     check_snapshot(&module, snap)?;
     Ok(module.map(&mut Load { snap, index: 0 }))
 }
+
+/// The ids of every float parameter of `module` (for [`crate::Learner::freeze`]).
+pub fn param_ids<M: Module>(module: &M) -> Vec<burn::module::ParamId> {
+    struct Ids(Vec<burn::module::ParamId>);
+    impl ModuleVisitor for Ids {
+        fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+            self.0.push(param.id);
+        }
+    }
+    let mut ids = Ids(Vec::new());
+    module.visit(&mut ids);
+    ids.0
+}

@@ -11,6 +11,8 @@ pub const CSV_COLUMNS: [&str; 3] = ["global_step", "metric", "value"];
 pub const EPISODIC_RETURN: &str = "charts/episodic_return";
 /// The length of one finished episode.
 pub const EPISODIC_LENGTH: &str = "charts/episodic_length";
+/// Which task an episode was, in a two-task (transfer) run: 0 the first, 1 the second.
+pub const EPISODIC_TASK: &str = "charts/episodic_task";
 /// Env-steps per second of the iteration.
 pub const SPS: &str = "charts/SPS";
 /// The iteration (rollout + update) count.

@@ -14,10 +14,10 @@ use sa_critic::v_arrival;
 use sa_ppo::util::{float1, float2, int1, sample_classes, sample_gaussian};
 use sa_ppo::{
     Agent, AgentState, Epochs, Learner, Loss, Metrics, Minibatch, Outcome, PpoConfig, Rollout,
-    UpdateError, env_actions, mean_grad_norm, next_values,
+    UpdateError, env_actions, mean_grad_norm, next_values, param_ids,
 };
 use sa_run::metrics::{skill_duration, skill_usage};
-use sa_skill_policy::AttentionBlock;
+use sa_skill_policy::{AttentionBlock, TransferFreeze};
 use serde::{Deserialize, Serialize};
 
 /// One rollout: the shared part and each step's previous and chosen skill, in the same order.
@@ -38,6 +38,10 @@ struct EnvTrack {
     /// Length of the current run of one skill, per env.
     run: Vec<usize>,
     updates: u64,
+    /// Finished skill runs since the last update: `(skill, length)` (kept in the checkpoint:
+    /// a transfer's switch ends episodes between an update and its checkpoint).
+    #[serde(default)]
+    durations: Vec<(usize, usize)>,
 }
 
 /// The Skill-Action agent (Algorithm 1, A.7).
@@ -48,8 +52,6 @@ pub struct SaAgent {
     obs_dim: usize,
     action_space: Space,
     track: EnvTrack,
-    /// Finished skill runs in the current rollout: `(skill, length)`.
-    durations: Vec<(usize, usize)>,
     buf: SaRollout,
 }
 
@@ -74,12 +76,12 @@ impl SaAgent {
                 prev: vec![m; n],
                 run: vec![0; n],
                 updates: 0,
+                durations: Vec::new(),
             },
             sa,
             ppo,
             obs_dim,
             action_space,
-            durations: Vec::new(),
             buf: SaRollout::default(),
         }
     }
@@ -242,7 +244,7 @@ impl Agent for SaAgent {
                 self.track.run[i] += 1;
             } else {
                 if prev != m && self.track.run[i] > 0 {
-                    self.durations.push((prev, self.track.run[i]));
+                    self.track.durations.push((prev, self.track.run[i]));
                 }
                 self.track.run[i] = 1;
             }
@@ -397,7 +399,7 @@ impl Agent for SaAgent {
             .sum::<f64>();
         metrics.push(("losses/policy_loss".into(), pl));
         metrics.push(("skill/entropy".into(), skill_entropy as f64));
-        let durations = std::mem::take(&mut self.durations);
+        let durations = std::mem::take(&mut self.track.durations);
         if !durations.is_empty() {
             let mean =
                 durations.iter().map(|(_, l)| *l as f64).sum::<f64>() / durations.len() as f64;
@@ -434,7 +436,9 @@ impl Agent for SaAgent {
         let m = self.sa.num_skills;
         if let Some(prev) = self.track.prev.get_mut(env_index) {
             if *prev != m && self.track.run[env_index] > 0 {
-                self.durations.push((*prev, self.track.run[env_index]));
+                self.track
+                    .durations
+                    .push((*prev, self.track.run[env_index]));
             }
             *prev = m;
             self.track.run[env_index] = 0;
@@ -444,6 +448,24 @@ impl Agent for SaAgent {
     fn state(&self) -> AgentState {
         self.learner
             .state(serde_json::to_value(&self.track).unwrap_or_default())
+    }
+
+    /// The paper's transfer (§4.4): `W_S` frozen (`sa.transfer_freeze = "context"`), or the
+    /// whole skill policy, or nothing. Frozen parameters get no gradient (detached) and no
+    /// optimiser step, so their values stay bit for bit.
+    fn switch_task(&mut self) {
+        let freeze = self.sa.transfer_freeze;
+        if freeze == TransferFreeze::None {
+            return;
+        }
+        self.learner.freeze(|net: &SaNet| match freeze {
+            TransferFreeze::SkillPolicy => param_ids(&net.skill_policy),
+            _ => vec![net.skill_policy.w_s.id],
+        });
+        self.learner.map_net(|mut net: SaNet| {
+            net.skill_policy.frozen = Some(freeze);
+            net
+        });
     }
 
     fn load_state(&mut self, state: &AgentState) -> Result<(), String> {

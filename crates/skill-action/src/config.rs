@@ -2,7 +2,7 @@
 
 use sa_critic::CriticHead;
 use sa_ppo::{ConfigError, PpoConfig};
-use sa_skill_policy::{AttentionBlock, EpisodeStart, SkillQuery};
+use sa_skill_policy::{AttentionBlock, EpisodeStart, SkillQuery, TransferFreeze};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +45,9 @@ pub struct SaConfig {
     /// `start_vector`: a learnable `o_hat_start` is the previous skill at an episode start.
     /// `ffn`: a separate FFN on `s` chooses the first skill (released code).
     pub episode_start: EpisodeStart,
+    /// What a switch to a second task freezes (`--then-env`): `context` (`W_S`, the paper),
+    /// `skill_policy` (all of it, the authors' transfer code) or `none`.
+    pub transfer_freeze: TransferFreeze,
 }
 
 /// Every switch at once: `sa.variant = "paper" | "released"`.
@@ -99,6 +102,7 @@ impl Default for SaConfig {
             dropout: 0.2,
             critic_head: CriticHead::PerSkill,
             episode_start: EpisodeStart::StartVector,
+            transfer_freeze: TransferFreeze::Context,
         }
     }
 }

@@ -39,7 +39,7 @@ pub use agent::SaAgent;
 pub use config::{SaConfig, SaUpdate, SaVariant};
 pub use net::SaNet;
 pub use sa_critic::CriticHead;
-pub use sa_skill_policy::{AttentionBlock, EpisodeStart, SkillQuery};
+pub use sa_skill_policy::{AttentionBlock, EpisodeStart, SkillQuery, TransferFreeze};
 
 pub use sa_action_decoder as action_decoder;
 pub use sa_critic as critic;

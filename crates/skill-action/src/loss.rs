@@ -175,7 +175,7 @@ pub fn skill_phase_loss(
     let adv = (mb.old_logp_skill, mb.adv_skill);
     let prev = (mb.prev_skill, o_hat_prev);
     let (p_skill, skill) = skill_term(net, mb.obs.clone(), prev, mb.skill.clone(), adv, ppo, noise);
-    let w_s = context(net.skill_policy.w_s.val(), sa);
+    let w_s = context(net.skill_policy.w_s_val(), sa);
     let o_hat = context(table.select(0, mb.skill), sa);
     let v = v_arrival(
         p_skill.log_probs.clone().exp(),

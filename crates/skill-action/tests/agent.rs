@@ -2,7 +2,7 @@ use burn::tensor::Device;
 use sa_core::rng::seeded;
 use sa_core::{Env, VecEnv, VecNormalize};
 use sa_ppo::{Agent, Metrics, PpoConfig, Trainer};
-use skill_action::{SaAgent, SaConfig, SaUpdate, SaVariant};
+use skill_action::{SaAgent, SaConfig, SaUpdate, SaVariant, TransferFreeze};
 
 fn get(m: &Metrics, k: &str) -> f64 {
     m.iter()
@@ -138,4 +138,67 @@ fn released_variant_rollout_and_update_agree_on_every_log_probability() {
         m,
         first_update(SaConfig::default().with_variant(SaVariant::Released), 1)
     );
+}
+
+#[test]
+fn a_task_switch_freezes_w_s_bit_for_bit_or_the_skill_policy_or_nothing() {
+    let ppo = PpoConfig {
+        rollout_length: 256,
+        epochs: 2,
+        lr: 1e-3,
+        ..PpoConfig::default()
+    };
+    let space = sa_envs::make("Pendulum-v1").unwrap().action_space().clone();
+    // Parameter values by name, after one update, then after a switch and two more.
+    let run = |freeze: TransferFreeze| {
+        let sa = SaConfig {
+            transfer_freeze: freeze,
+            ..SaConfig::default()
+        };
+        let mut a = SaAgent::new(
+            3,
+            space.clone(),
+            sa,
+            ppo.clone(),
+            &mut seeded(0, 0),
+            &Device::flex(),
+        );
+        rollout_and_update(&mut a, 1);
+        let at_switch = a.state();
+        a.switch_task();
+        rollout_and_update(&mut a, 2);
+        // The freeze survives a checkpoint round trip (load_state keeps it).
+        let mut b = SaAgent::new(
+            3,
+            space.clone(),
+            SaConfig {
+                transfer_freeze: freeze,
+                ..SaConfig::default()
+            },
+            ppo.clone(),
+            &mut seeded(9, 0),
+            &Device::flex(),
+        );
+        b.switch_task();
+        b.load_state(&a.state()).unwrap();
+        rollout_and_update(&mut b, 3);
+        (at_switch, b.state())
+    };
+    let moved = |before: &sa_ppo::AgentState, after: &sa_ppo::AgentState, prefix: &str| {
+        before
+            .params
+            .iter()
+            .zip(&after.params)
+            .filter(|(p, _)| p.name.starts_with(prefix))
+            .any(|(p, q)| p.values != q.values)
+    };
+    let (s, e) = run(TransferFreeze::Context);
+    assert!(!moved(&s, &e, "skill_policy.w_s"), "W_S moved");
+    assert!(moved(&s, &e, "skill_policy.attn_q"));
+    assert!(moved(&s, &e, "decoder") && moved(&s, &e, "critic"));
+    let (s, e) = run(TransferFreeze::SkillPolicy);
+    assert!(!moved(&s, &e, "skill_policy"), "the skill policy moved");
+    assert!(moved(&s, &e, "decoder") && moved(&s, &e, "critic"));
+    let (s, e) = run(TransferFreeze::None);
+    assert!(moved(&s, &e, "skill_policy.w_s"));
 }

@@ -78,6 +78,19 @@ pub enum EpisodeStart {
     Ffn,
 }
 
+/// What a transfer to a second task freezes (`sa.transfer_freeze`; paper §4.4).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TransferFreeze {
+    /// `W_S` alone (the paper: "the skill context matrix is frozen").
+    #[default]
+    Context,
+    /// The whole skill policy, `W_S` included (the SA authors' transfer code of Nov 2020).
+    SkillPolicy,
+    /// Nothing: every network keeps learning.
+    None,
+}
+
 /// Sizes of the skill policy (defaults: paper A.8).
 #[derive(Config, Debug)]
 pub struct SkillPolicyConfig {
@@ -141,6 +154,10 @@ pub struct SkillPolicy {
     pub transformer: Option<TransformerFfn>,
     /// `EpisodeStart::Ffn`.
     pub start_ffn: Option<StartFfn>,
+    /// Set after a transfer's switch: what no gradient reaches any more (the optimiser must
+    /// also leave those parameters alone, see `sa_ppo::Learner::freeze`).
+    #[module(skip)]
+    pub frozen: Option<TransferFreeze>,
 }
 
 /// The released code's first-skill network: `ReLU(Linear(ReLU(Linear(s))))`, its output layer
@@ -240,6 +257,7 @@ impl SkillPolicyConfig {
             state_token,
             transformer,
             start_ffn,
+            frozen: None,
         }
     }
 }
@@ -253,10 +271,18 @@ impl SkillPolicy {
         self.w_s.shape()[1]
     }
 
+    /// `W_S`, detached once a transfer has frozen it.
+    pub fn w_s_val(&self) -> Tensor<2> {
+        match self.frozen {
+            Some(TransferFreeze::Context | TransferFreeze::SkillPolicy) => self.w_s.val().detach(),
+            Some(TransferFreeze::None) | None => self.w_s.val(),
+        }
+    }
+
     /// `[M + 1, E]`: the rows of `W_S`, then the start vector (index `M`).
     pub fn context_table(&self) -> Tensor<2> {
         let e = self.embed_dim();
-        Tensor::cat(vec![self.w_s.val(), self.start.val().reshape([1, e])], 0)
+        Tensor::cat(vec![self.w_s_val(), self.start.val().reshape([1, e])], 0)
     }
 
     /// The context vectors `o_hat` of skill indices `[B]` (index `M` = the start vector): `[B, E]`.
@@ -291,7 +317,7 @@ impl SkillPolicy {
         // Eq. 11: softmax(q K^T / sqrt(E)) V, K and V the key and value projections of W_S.
         // They depend only on parameters: computed once per call ([M, E]), not per sample.
         let e = self.embed_dim() as f64;
-        let w_s = self.w_s.val();
+        let w_s = self.w_s_val();
         let k = self.attn_k.forward(w_s.clone());
         let v = self.attn_v.forward(w_s);
         let q = self.attn_q.forward(q_in.clone());
@@ -333,13 +359,17 @@ impl SkillPolicy {
         noise: Option<&mut Rng>,
     ) -> Tensor<2> {
         let logits = self.forward_with(obs.clone(), prev_context, noise).logits;
-        match &self.start_ffn {
+        let logits = match &self.start_ffn {
             None => logits,
             Some(ffn) => {
                 let [b, m] = logits.dims();
                 let start = prev.equal_elem(m as i64).reshape([b, 1]).expand([b, m]);
                 logits.mask_where(start, ffn.forward(obs))
             }
+        };
+        match self.frozen {
+            Some(TransferFreeze::SkillPolicy) => logits.detach(),
+            _ => logits,
         }
     }
 
