@@ -3,9 +3,9 @@
 //! The dependency-free classic-control tasks: [`Pendulum`] (`Pendulum-v1`,
 //! continuous) and [`CartPole`] (`CartPole-v1`, discrete), both exactly as Gymnasium defines
 //! them; the rapier locomotion suite ([`planar`], [`humanoid`]); and Gymnasium's ten MuJoCo v5
-//! envs ([`MUJOCO_IDS`]), registered in every build but built only with the `mujoco` feature
-//! (see [`EnvFamily`]). [`make`] builds a registered env with its time limit; [`registry`]
-//! lists them.
+//! envs ([`MUJOCO_IDS`]) and twelve DeepMind Control Suite tasks ([`DMC_IDS`], [`dmc`]),
+//! registered in every build but built only with the `mujoco` feature (see [`EnvFamily`]).
+//! [`make`] builds a registered env with its time limit; [`registry`] lists them.
 //! This crate does not depend on burn.
 //!
 //! ```
@@ -69,13 +69,17 @@ impl EnvSpec {
 
     /// Whether this env runs on MuJoCo (and so needs the `mujoco` feature).
     pub fn needs_mujoco(&self) -> bool {
-        self.family == EnvFamily::Mujoco
+        self.family.needs_mujoco()
     }
 }
 
 /// Gymnasium's ten MuJoCo `-v5` env ids, in registry order. They are registered in every build;
 /// with the `mujoco` feature each is built by its `mujoco::MjTask`, whose `ID` is the same.
 pub use sa_run::envs::MUJOCO_IDS;
+
+/// The DeepMind Control Suite task ids (`dmc/<domain>-<task>`), in registry order; with the
+/// `mujoco` feature each is built by [`dmc::make_task`].
+pub use sa_run::envs::DMC_IDS;
 
 /// Why `make` gave no env.
 #[derive(Debug, thiserror::Error)]
@@ -150,6 +154,7 @@ pub fn registry() -> &'static [EnvSpec] {
         },
     ];
     specs.extend(mujoco_specs());
+    specs.extend(dmc_specs());
     specs
     })
 }
@@ -199,21 +204,24 @@ fn mujoco_specs() -> Vec<EnvSpec> {
     ]
 }
 
+/// Why a MuJoCo-backed id cannot be built without the `mujoco` feature.
+#[cfg(not(feature = "mujoco"))]
+fn unavailable(id: &'static str) -> Result<Box<dyn Env>, MakeError> {
+    Err(MakeError::Unavailable {
+        id: id.to_string(),
+        reason: format!(
+            "this build has no MuJoCo backend: `{id}` needs the `mujoco` feature. Install \
+             MuJoCo with `cargo xtask setup-mujoco`, then build and run with \
+             `--features mujoco`, e.g. \
+             `cargo run -p sa-experiments --features mujoco --bin sa -- train --env {id}`"
+        ),
+    })
+}
+
 /// Without the `mujoco` feature: the ten MuJoCo ids, registered so that `make` says what they
 /// need instead of "unknown env id".
 #[cfg(not(feature = "mujoco"))]
 fn mujoco_specs() -> Vec<EnvSpec> {
-    fn unavailable(id: &'static str) -> Result<Box<dyn Env>, MakeError> {
-        Err(MakeError::Unavailable {
-            id: id.to_string(),
-            reason: format!(
-                "this build has no MuJoCo backend: `{id}` needs the `mujoco` feature. Install \
-                 MuJoCo with `cargo xtask setup-mujoco`, then build and run with \
-                 `--features mujoco`, e.g. \
-                 `cargo run -p sa-experiments --features mujoco --bin sa -- train --env {id}`"
-            ),
-        })
-    }
     MUJOCO_IDS
         .iter()
         .map(|&id| EnvSpec {
@@ -223,6 +231,59 @@ fn mujoco_specs() -> Vec<EnvSpec> {
             build: unavailable,
         })
         .collect()
+}
+
+/// The DeepMind Control Suite tasks (feature `mujoco`), in the order of [`DMC_IDS`].
+#[cfg(feature = "mujoco")]
+fn dmc_specs() -> Vec<EnvSpec> {
+    fn build(id: &'static str) -> Result<Box<dyn Env>, MakeError> {
+        let unavailable = |reason: String| MakeError::Unavailable {
+            id: id.to_string(),
+            reason,
+        };
+        match dmc::make_task(id) {
+            Some(Ok(env)) => Ok(with_limit(env)),
+            Some(Err(e)) => Err(unavailable(e.to_string())),
+            None => Err(unavailable("not a ported dm_control task".into())),
+        }
+    }
+    DMC_IDS
+        .iter()
+        .map(|&id| EnvSpec {
+            id,
+            description: dmc_description(id),
+            family: EnvFamily::Dmc,
+            build,
+        })
+        .collect()
+}
+
+/// Without the `mujoco` feature: the suite ids, registered so that `make` says what they need.
+#[cfg(not(feature = "mujoco"))]
+fn dmc_specs() -> Vec<EnvSpec> {
+    DMC_IDS
+        .iter()
+        .map(|&id| EnvSpec {
+            id,
+            description: "DeepMind Control Suite on MuJoCo (needs the `mujoco` feature)",
+            family: EnvFamily::Dmc,
+            build: unavailable,
+        })
+        .collect()
+}
+
+/// What `sa list-envs` says of a suite task.
+#[cfg_attr(not(feature = "mujoco"), allow(dead_code))]
+fn dmc_description(id: &str) -> &'static str {
+    match id {
+        "dmc/cheetah-backward"
+        | "dmc/walker-squat"
+        | "dmc/walker-backward"
+        | "dmc/fish-downleft" => {
+            "MuJoCo, a dm_control 1.0.50 domain with the DAC code base's reward, 1000-step limit"
+        }
+        _ => "MuJoCo, dm_control 1.0.50's suite task exactly, 1000-step limit",
+    }
 }
 
 /// An env id that is not registered.

@@ -1,7 +1,8 @@
-//! The registry knows Gymnasium's ten MuJoCo v5 ids in every build: with the `mujoco` feature
-//! they build, without it `make` says what they need instead of "unknown env id".
+//! The registry knows Gymnasium's ten MuJoCo v5 ids and the twelve DeepMind Control Suite ids in
+//! every build: with the `mujoco` feature they build, without it `make` says what they need
+//! instead of "unknown env id".
 
-use sa_envs::{EnvFamily, MUJOCO_IDS, MakeError, make, registry};
+use sa_envs::{DMC_IDS, EnvFamily, MUJOCO_IDS, MakeError, make, registry};
 
 #[test]
 fn every_mujoco_id_is_registered_exactly_once_as_a_mujoco_env() {
@@ -11,15 +12,31 @@ fn every_mujoco_id_is_registered_exactly_once_as_a_mujoco_env() {
         assert_eq!(specs[0].family, EnvFamily::Mujoco, "{id}");
         assert!(specs[0].needs_mujoco(), "{id}");
     }
-    let mujoco: Vec<&str> = registry()
-        .iter()
-        .filter(|s| s.needs_mujoco())
-        .map(|s| s.id)
-        .collect();
+    let of = |family: EnvFamily| -> Vec<&str> {
+        registry()
+            .iter()
+            .filter(|s| s.family == family)
+            .map(|s| s.id)
+            .collect()
+    };
     assert_eq!(
-        mujoco, MUJOCO_IDS,
+        of(EnvFamily::Mujoco),
+        MUJOCO_IDS,
         "the MuJoCo specs are MUJOCO_IDS, in order"
     );
+    assert_eq!(
+        of(EnvFamily::Dmc),
+        DMC_IDS,
+        "the suite specs are DMC_IDS, in order"
+    );
+    for s in registry() {
+        assert_eq!(
+            s.needs_mujoco(),
+            matches!(s.family, EnvFamily::Mujoco | EnvFamily::Dmc),
+            "{}",
+            s.id
+        );
+    }
     let mut ids: Vec<&str> = registry().iter().map(|s| s.id).collect();
     ids.sort_unstable();
     ids.dedup();
@@ -58,10 +75,22 @@ fn mujoco_task_ids_agree_with_the_registered_id_list() {
     }
 }
 
+/// With the feature, every suite id builds an env of that id, with dm_control's 1000-step
+/// episodes as its time limit.
+#[cfg(feature = "mujoco")]
+#[test]
+fn every_dmc_id_builds_with_a_1000_step_limit() {
+    for id in DMC_IDS {
+        let env = make(id).unwrap_or_else(|e| panic!("{id}: {e}"));
+        assert_eq!(env.id(), id);
+        assert_eq!(env.max_episode_steps(), Some(1000), "{id}");
+    }
+}
+
 #[cfg(not(feature = "mujoco"))]
 #[test]
 fn a_mujoco_id_without_the_feature_is_unavailable_and_says_how_to_get_it() {
-    for id in MUJOCO_IDS {
+    for id in MUJOCO_IDS.into_iter().chain(DMC_IDS) {
         match make(id) {
             Err(e @ MakeError::Unavailable { .. }) => {
                 let msg = e.to_string();

@@ -375,12 +375,12 @@ fn run(cli: Cli) -> Result<()> {
             Ok(())
         }
         Command::ListEnvs => {
-            println!("{:<26} {:>8} {:<24} description", "id", "obs", "action");
+            println!("{:<30} {:>8} {:<24} description", "id", "obs", "action");
             for spec in sa_envs::registry() {
                 let env = match spec.make() {
                     Ok(env) => env,
                     Err(e) => {
-                        println!("{:<26} {:>8} {:<24} unavailable: {e}", spec.id, "-", "-");
+                        println!("{:<30} {:>8} {:<24} unavailable: {e}", spec.id, "-", "-");
                         continue;
                     }
                 };
@@ -391,7 +391,7 @@ fn run(cli: Cli) -> Result<()> {
                     sa_core::Space::Discrete(n) => format!("Discrete({n})"),
                 };
                 println!(
-                    "{:<26} {:>8} {:<24} {}",
+                    "{:<30} {:>8} {:<24} {}",
                     spec.id,
                     env.observation_space().dim(),
                     act,

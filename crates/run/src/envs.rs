@@ -12,12 +12,15 @@ pub enum EnvFamily {
     /// Gymnasium's MuJoCo `-v5` envs ([`MUJOCO_IDS`]): registered in every build, built only
     /// with `sa-envs`' `mujoco` feature.
     Mujoco,
+    /// The DeepMind Control Suite tasks on MuJoCo ([`DMC_IDS`], `dmc/<domain>-<task>`): like
+    /// [`EnvFamily::Mujoco`], registered in every build and built only with the `mujoco` feature.
+    Dmc,
 }
 
 impl EnvFamily {
     /// Whether a build needs the `mujoco` feature for envs of this family.
     pub fn needs_mujoco(self) -> bool {
-        self == EnvFamily::Mujoco
+        matches!(self, EnvFamily::Mujoco | EnvFamily::Dmc)
     }
 }
 
@@ -33,6 +36,23 @@ pub const MUJOCO_IDS: [&str; 10] = [
     "HumanoidStandup-v5",
     "InvertedPendulum-v5",
     "InvertedDoublePendulum-v5",
+];
+
+/// The DeepMind Control Suite tasks (dm_control 1.0.50, four of them the DAC code base's custom
+/// ones), `dmc/<domain>-<task>` with dm_control's domain and task names, in registry order.
+pub const DMC_IDS: [&str; 12] = [
+    "dmc/cartpole-balance",
+    "dmc/cartpole-balance_sparse",
+    "dmc/reacher-easy",
+    "dmc/reacher-hard",
+    "dmc/cheetah-run",
+    "dmc/cheetah-backward",
+    "dmc/walker-stand",
+    "dmc/walker-walk",
+    "dmc/walker-squat",
+    "dmc/walker-backward",
+    "dmc/fish-upright",
+    "dmc/fish-downleft",
 ];
 
 /// The envs that are not MuJoCo ones, in registry order, with their families.
@@ -52,6 +72,7 @@ pub fn catalogue() -> impl Iterator<Item = (&'static str, EnvFamily)> {
     OTHER_ENVS
         .into_iter()
         .chain(MUJOCO_IDS.into_iter().map(|id| (id, EnvFamily::Mujoco)))
+        .chain(DMC_IDS.into_iter().map(|id| (id, EnvFamily::Dmc)))
 }
 
 /// The family of a registered env id; `None` for an id that is not registered.
@@ -59,7 +80,8 @@ pub fn family(id: &str) -> Option<EnvFamily> {
     catalogue().find(|(i, _)| *i == id).map(|(_, f)| f)
 }
 
-/// Whether `id` is one of Gymnasium's MuJoCo envs (and so needs the `mujoco` feature).
+/// Whether `id` runs on MuJoCo (one of Gymnasium's MuJoCo envs or a DeepMind Control Suite
+/// task) and so needs the `mujoco` feature.
 pub fn needs_mujoco(id: &str) -> bool {
     family(id).is_some_and(EnvFamily::needs_mujoco)
 }
@@ -81,5 +103,7 @@ mod tests {
         assert_eq!(family("Pong-v5"), None);
         assert!(needs_mujoco("HalfCheetah-v5") && !needs_mujoco("rapier/HalfCheetah-v0"));
         assert!(!needs_mujoco("Pong-v5"));
+        assert_eq!(family("dmc/walker-walk"), Some(EnvFamily::Dmc));
+        assert!(needs_mujoco("dmc/cartpole-balance"));
     }
 }

@@ -118,8 +118,22 @@ impl Tolerance {
         })
     }
 
-    /// The value at `x`, in `[0, 1]`.
+    /// The value at `x`, in `[0, 1]`, as `tolerance(x, ...)` gives it for a scalar `x` (a Python
+    /// float or a numpy scalar such as `physics.named.data.xpos['torso', 'z']`). numpy squares a
+    /// scalar with `**2`, which is the C library's `pow(t, 2)`; that differs from `t * t` in the
+    /// last bit for about one argument in a thousand, so this squares with `pow` too.
     pub fn eval(&self, x: f64) -> f64 {
+        self.value(x, |t| t.powf(std::hint::black_box(2.0)))
+    }
+
+    /// The value at `x` as one element of `tolerance(array, ...)` (cartpole's control and
+    /// angular-velocity terms): numpy squares array elements by multiplication, `t * t`.
+    pub fn eval_array(&self, x: f64) -> f64 {
+        self.value(x, |t| t * t)
+    }
+
+    /// The value with `square` as numpy's `**2`.
+    fn value(&self, x: f64, square: impl Fn(f64) -> f64) -> f64 {
         if self.lower <= x && x <= self.upper {
             return 1.0;
         }
@@ -133,15 +147,15 @@ impl Tolerance {
         } / self.margin;
         let sx = d * self.scale;
         match self.sigmoid {
-            Sigmoid::Gaussian => (-0.5 * sx * sx).exp(),
+            Sigmoid::Gaussian => (-0.5 * square(sx)).exp(),
             Sigmoid::Hyperbolic => 1.0 / sx.cosh(),
-            Sigmoid::LongTail => 1.0 / (sx * sx + 1.0),
+            Sigmoid::LongTail => 1.0 / (square(sx) + 1.0),
             Sigmoid::Reciprocal => 1.0 / (sx.abs() + 1.0),
             Sigmoid::Cosine if sx.abs() < 1.0 => (1.0 + (PI * sx).cos()) / 2.0,
             Sigmoid::Linear if sx.abs() < 1.0 => 1.0 - sx,
-            Sigmoid::Quadratic if sx.abs() < 1.0 => 1.0 - sx * sx,
+            Sigmoid::Quadratic if sx.abs() < 1.0 => 1.0 - square(sx),
             Sigmoid::Cosine | Sigmoid::Linear | Sigmoid::Quadratic => 0.0,
-            Sigmoid::TanhSquared => 1.0 - sx.tanh().powi(2),
+            Sigmoid::TanhSquared => 1.0 - square(sx.tanh()),
         }
     }
 

@@ -23,8 +23,8 @@ use std::sync::Arc;
 #[derive(Debug, thiserror::Error)]
 pub enum MujocoError {
     #[error(
-        "Gymnasium's MJCF file {0} is missing: run `cargo xtask setup-mujoco` (or set SA_MUJOCO_DIR \
-         to an installation made by it)"
+        "the MJCF file {0} (of the installed gymnasium or dm_control package) is missing: run \
+         `cargo xtask setup-mujoco` (or set SA_MUJOCO_DIR to an installation made by it)"
     )]
     MissingAsset(PathBuf),
     #[error("MuJoCo could not load {path}: {reason}")]
