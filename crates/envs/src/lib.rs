@@ -123,6 +123,12 @@ pub fn registry() -> &'static [EnvSpec] {
             build: |_| Ok(with_limit(PlanarEnv::<planar::HalfCheetah>::new())),
         },
         EnvSpec {
+            id: "rapier/HalfCheetahBackward-v0",
+            description: "the planar runner rewarded for running backward (transfer from rapier/HalfCheetah-v0)",
+            family: EnvFamily::Rapier,
+            build: |_| Ok(with_limit(PlanarEnv::<planar::HalfCheetahBackward>::new())),
+        },
+        EnvSpec {
             id: "rapier/Swimmer-v0",
             description: "3-link swimmer in a viscous fluid (rapier2d), 8 obs, 2 actions, 1000-step limit",
             family: EnvFamily::Rapier,

@@ -4,7 +4,9 @@
 use sa_core::rng::{Rng, seeded, uniform};
 use sa_core::{Env, EnvError};
 use sa_envs::humanoid::HumanoidStandup;
-use sa_envs::planar::{HalfCheetah, Hopper, PlanarEnv, PlanarTask, Reacher, Swimmer, Walker2d};
+use sa_envs::planar::{
+    HalfCheetah, HalfCheetahBackward, Hopper, PlanarEnv, PlanarTask, Reacher, Swimmer, Walker2d,
+};
 
 fn random_action(rng: &mut Rng, n: usize, bound: f64) -> Vec<f64> {
     (0..n).map(|_| uniform(rng, -bound, bound)).collect()
@@ -358,6 +360,40 @@ fn cheetah_open_loop_gait_runs_forward_and_its_mirror_backward() {
         assert!(
             fwd < 0.0 && x < -1.0,
             "seed {seed}: mirrored gait: forward reward {fwd}, x {x}"
+        );
+    }
+}
+
+#[test]
+fn the_backward_cheetah_rewards_the_mirrored_gait_and_only_the_reward_differs() {
+    // A faster travelling wave than `cheetah_gait`'s (14 rad/s, a lag of 1.5 per joint) at 0.7
+    // of the torque, found by a small sweep: it runs backward for more than its control cost.
+    let gait = |t: usize| -> Vec<f64> {
+        let time = t as f64 * 0.05;
+        (0..6)
+            .map(|j| {
+                let leg = if j >= 3 { std::f64::consts::PI } else { 0.0 };
+                0.7 * (14.0 * time - 1.5 * (j % 3) as f64 + leg).sin()
+            })
+            .collect()
+    };
+    for seed in 0..3 {
+        let mut fwd = PlanarEnv::<HalfCheetah>::new();
+        let mut back = PlanarEnv::<HalfCheetahBackward>::new();
+        assert_eq!(fwd.reset(Some(seed)), back.reset(Some(seed)));
+        let (mut total_fwd, mut total_back) = (0.0, 0.0);
+        for t in 0..400 {
+            let a = gait(t);
+            let (f, b) = (fwd.step(&a).unwrap(), back.step(&a).unwrap());
+            assert_eq!(f.obs, b.obs, "seed {seed}: the physics is the same");
+            let ctrl = f.info[3].1;
+            assert_eq!(b.reward, -f.info[1].1 + ctrl);
+            total_fwd += f.reward;
+            total_back += b.reward;
+        }
+        assert!(
+            total_back > 100.0 && total_fwd < 0.0,
+            "seed {seed}: backward env {total_back}, forward env {total_fwd}"
         );
     }
 }

@@ -56,10 +56,11 @@ pub const DMC_IDS: [&str; 12] = [
 ];
 
 /// The envs that are not MuJoCo ones, in registry order, with their families.
-pub const OTHER_ENVS: [(&str, EnvFamily); 8] = [
+pub const OTHER_ENVS: [(&str, EnvFamily); 9] = [
     ("Pendulum-v1", EnvFamily::ClassicControl),
     ("CartPole-v1", EnvFamily::ClassicControl),
     ("rapier/HalfCheetah-v0", EnvFamily::Rapier),
+    ("rapier/HalfCheetahBackward-v0", EnvFamily::Rapier),
     ("rapier/Swimmer-v0", EnvFamily::Rapier),
     ("rapier/Reacher-v0", EnvFamily::Rapier),
     ("rapier/Hopper-v0", EnvFamily::Rapier),

@@ -162,3 +162,40 @@ impl PlanarTask for HalfCheetah {
         }
     }
 }
+
+/// `rapier/HalfCheetahBackward-v0`: the same cheetah rewarded for running backward, the mirror of
+/// the forward reward: `-x_velocity - 0.1 |a|^2` (`reward_forward` is `-x_velocity`). With
+/// `rapier/HalfCheetah-v0` it is a transfer pair that needs no MuJoCo (`--then-env`), as
+/// dm_control's `cheetah-run -> cheetah-backward` is with it.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct HalfCheetahBackward;
+
+impl PlanarTask for HalfCheetahBackward {
+    const ID: &'static str = "rapier/HalfCheetahBackward-v0";
+    const MAX_EPISODE_STEPS: usize = HalfCheetah::MAX_EPISODE_STEPS;
+
+    fn model() -> PlanarModel {
+        HalfCheetah::model()
+    }
+
+    fn obs_dim() -> usize {
+        HalfCheetah::obs_dim()
+    }
+
+    fn initial_state(&mut self, init_qpos: &[f64], rng: &mut Rng) -> (Vec<f64>, Vec<f64>) {
+        HalfCheetah.initial_state(init_qpos, rng)
+    }
+
+    fn observe(&self, sim: &PlanarSim) -> Vec<f64> {
+        HalfCheetah.observe(sim)
+    }
+
+    fn outcome(&self, before: &[f64], sim: &PlanarSim, action: &[f64]) -> TaskOutcome {
+        let mut out = HalfCheetah.outcome(before, sim, action);
+        let x_velocity = out.info[1].1;
+        let ctrl_cost = CTRL_COST * sum_sq(action);
+        out.reward = -x_velocity - ctrl_cost;
+        out.info[2].1 = -x_velocity; // reward_forward
+        out
+    }
+}

@@ -14,7 +14,7 @@ pub mod swimmer;
 pub mod walker2d;
 
 pub use env::{PlanarEnv, PlanarTask};
-pub use half_cheetah::HalfCheetah;
+pub use half_cheetah::{HalfCheetah, HalfCheetahBackward};
 pub use hopper::Hopper;
 pub use reacher::Reacher;
 pub use sim::PlanarSim;
