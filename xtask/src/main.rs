@@ -139,7 +139,12 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             );
         }
     }
-    let runs = presets::grid_runs(&algos, &envs, seeds, args.seeds, &preset.variants);
+    let mut runs = presets::grid_runs(&algos, &envs, seeds, args.seeds, &preset.variants);
+    presets::add_transfer(
+        &mut runs,
+        &preset.then,
+        preset.switch_at.unwrap_or(steps / 2),
+    );
     let specs: Vec<RunSpec> = runs.iter().map(|r| r.spec.clone()).collect();
     let run_sets: BTreeMap<String, Vec<String>> = runs
         .iter()

@@ -18,6 +18,8 @@ pub enum Suite {
     Rapier,
     /// Gymnasium's MuJoCo v5 suite (`cargo xtask setup-mujoco` first).
     Mujoco,
+    /// The DeepMind Control Suite's tasks on MuJoCo (`dmc/...`; `cargo xtask setup-mujoco` first).
+    Dmc,
 }
 
 impl Suite {
@@ -25,6 +27,7 @@ impl Suite {
         match self {
             Suite::Rapier => "rapier",
             Suite::Mujoco => "mujoco",
+            Suite::Dmc => "dmc",
         }
     }
 }
@@ -45,6 +48,15 @@ pub struct Preset {
     pub rapier: Vec<String>,
     /// Environments on the MuJoCo suite.
     pub mujoco: Vec<String>,
+    /// Environments on the DeepMind Control Suite (`--suite dmc`).
+    #[serde(default)]
+    pub dmc: Vec<String>,
+    /// Two tasks per run: the second task of each first-task env (`then_env`), switched to at
+    /// `switch_at` (half the steps if absent).
+    #[serde(default)]
+    pub then: BTreeMap<String, String>,
+    #[serde(default)]
+    pub switch_at: Option<u64>,
     /// Runs of an algorithm with settings of their own. An algorithm with variants runs as
     /// its variants only (each on the envs it names, or on all of them).
     #[serde(default)]
@@ -122,6 +134,16 @@ pub fn grid_runs(
     runs
 }
 
+/// Each run on a first task of `then` also gets its second task and the switch step.
+pub fn add_transfer(runs: &mut [GridRun], then: &BTreeMap<String, String>, switch_at: u64) {
+    for r in runs {
+        if let Some(second) = then.get(&r.spec.env) {
+            r.sets.push(format!("then_env=\"{second}\""));
+            r.sets.push(format!("switch_at={switch_at}"));
+        }
+    }
+}
+
 /// The report's groups in the grid's order (`ALGO`, or `ALGO-LABEL` per variant).
 pub fn groups(runs: &[GridRun]) -> Vec<String> {
     let mut out: Vec<String> = Vec::new();
@@ -140,6 +162,7 @@ impl Preset {
         match suite {
             Suite::Rapier => &self.rapier,
             Suite::Mujoco => &self.mujoco,
+            Suite::Dmc => &self.dmc,
         }
     }
 }
@@ -289,6 +312,31 @@ mod tests {
                 assert_eq!(four, authors_four, "{}", r.spec.env);
             }
         }
+    }
+
+    #[test]
+    fn transfer_smoke_runs_each_pair_as_two_tasks_switching_halfway() {
+        let p = get("transfer-smoke").unwrap();
+        for suite in [Suite::Rapier, Suite::Dmc] {
+            let envs = p.envs(suite).to_vec();
+            let mut runs = grid_runs(&p.algos, &envs, p.seeds, None, &p.variants);
+            add_transfer(&mut runs, &p.then, p.switch_at.unwrap_or(p.steps / 2));
+            assert_eq!(runs.len(), envs.len() * 6 * 2, "{suite:?}");
+            for r in &runs {
+                let second = &p.then[&r.spec.env];
+                assert_eq!(
+                    r.sets,
+                    [
+                        format!("then_env=\"{second}\""),
+                        format!("switch_at={}", p.steps / 2)
+                    ]
+                );
+            }
+        }
+        assert_eq!(
+            p.then["rapier/HalfCheetah-v0"],
+            "rapier/HalfCheetahBackward-v0"
+        );
     }
 
     #[test]

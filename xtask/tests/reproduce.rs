@@ -320,6 +320,67 @@ fn calibration_measures_each_algorithm_and_the_dry_run_orders_and_estimates_the_
     assert!(!root.join("grid/runs/sa__rapier-Reacher-v0__s1").exists());
 }
 
+#[test]
+fn transfer_smoke_switches_task_in_every_run_on_rapier_and_on_dmc() {
+    for (suite, algos, steps, pairs) in [
+        (
+            "rapier",
+            "sa,ppo",
+            "8192",
+            vec![("rapier/HalfCheetah-v0", "rapier/HalfCheetahBackward-v0")],
+        ),
+        (
+            "dmc",
+            "sa",
+            "4096",
+            vec![
+                ("dmc/cartpole-balance", "dmc/cartpole-balance_sparse"),
+                ("dmc/cheetah-run", "dmc/cheetah-backward"),
+            ],
+        ),
+    ] {
+        let out = tmp(&format!("transfer-{suite}"));
+        let o = xtask()
+            .args([
+                "reproduce-paper",
+                "--scale",
+                "transfer-smoke",
+                "--suite",
+                suite,
+            ])
+            .args([
+                "--algos", algos, "--seeds", "1", "--steps", steps, "--jobs", "2",
+            ])
+            .args(["--no-skill-analysis", "--out"])
+            .arg(&out)
+            .arg("--sa-bin")
+            .arg(sa_bin())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{suite}: {}", text(&o));
+        for algo in algos.split(',') {
+            for (first, second) in &pairs {
+                let dir = out.join(format!("runs/{algo}__{}__s1", first.replace('/', "-")));
+                let config: toml::Table = toml::from_str(&read(&dir.join("config.toml"))).unwrap();
+                assert_eq!(config["then_env"].as_str(), Some(*second));
+                let half: i64 = steps.parse::<i64>().unwrap() / 2;
+                assert_eq!(config["switch_at"].as_integer(), Some(half));
+                let metrics = read(&dir.join("metrics.csv"));
+                for task in [0, 1] {
+                    let row = format!(",charts/episodic_task,{task}");
+                    // The DMC episodes are 1000 steps: the short cheetah run sees both tasks too.
+                    assert!(
+                        metrics.contains(&row),
+                        "{}: no episode of task {task}",
+                        dir.display()
+                    );
+                }
+            }
+        }
+        assert!(out.join("report.md").is_file());
+    }
+}
+
 /// The grid of the resume test: two runs on Pendulum, one after the other.
 fn resume_grid(out: &Path, steps: &str) -> Command {
     let mut cmd = xtask();
