@@ -7,6 +7,12 @@ use sa_experiments::config::{Backend, ConfigRequest, TrainConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// mimalloc instead of the system allocator: a training step allocates and frees many small
+/// tensors (docs/benchmarks.md, "Where the time goes"). It changes no result: allocation order
+/// and addresses never enter the maths.
+#[global_allocator]
+static GLOBAL: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 #[derive(Parser)]
 #[command(
     name = "sa",
