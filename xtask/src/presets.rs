@@ -340,6 +340,31 @@ mod tests {
     }
 
     #[test]
+    fn transfer_runs_the_six_pairs_with_the_authors_settings() {
+        let p = get("transfer").unwrap();
+        let envs = p.envs(Suite::Dmc).to_vec();
+        let mut runs = grid_runs(&p.algos, &envs, p.seeds, None, &p.variants);
+        add_transfer(&mut runs, &p.then, p.switch_at.unwrap_or(p.steps / 2));
+        assert_eq!(runs.len(), 6 * 6 * 10);
+        assert_eq!((p.steps, p.switch_at), (2_000_000, Some(1_000_000)));
+        for r in &runs {
+            assert!(r.sets.contains(&"switch_at=1000000".to_string()));
+            if r.spec.algo == "sa" {
+                let e = if ["dmc/reacher-easy", "dmc/walker-squat"].contains(&r.spec.env.as_str()) {
+                    "sa.embed_dim=30"
+                } else {
+                    "sa.embed_dim=20"
+                };
+                assert!(
+                    r.sets.iter().any(|s| s == e) && r.sets.iter().any(|s| s == "ppo.num_envs=4")
+                );
+                assert!(r.spec.label.is_empty(), "SA's runs keep the plain name");
+            }
+        }
+        assert!(p.sets.iter().any(|s| s == "options.activation=\"relu\""));
+    }
+
+    #[test]
     fn list_parsing() {
         assert_eq!(parse_list("sa, ppo,,"), ["sa", "ppo"]);
     }

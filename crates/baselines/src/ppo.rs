@@ -24,6 +24,9 @@ use serde::{Deserialize, Serialize};
 #[serde(deny_unknown_fields, default)]
 pub struct FlatPpoConfig {
     pub hidden: Vec<usize>,
+    /// The gate of both bodies: `tanh` (DAC on MuJoCo) or `relu` (DAC on the DeepMind Control
+    /// Suite).
+    pub activation: Activation,
     pub entropy_coef: f64,
 }
 
@@ -31,6 +34,7 @@ impl Default for FlatPpoConfig {
     fn default() -> Self {
         Self {
             hidden: vec![64, 64],
+            activation: Activation::Tanh,
             entropy_coef: 0.0,
         }
     }
@@ -84,9 +88,9 @@ impl ActorCritic {
         sizes.extend(&cfg.hidden);
         let last = *sizes.last().unwrap_or(&obs_dim);
         let out_dim = action_space.policy_dim();
-        let actor_body = Mlp::new(&sizes, Activation::Tanh, hidden_init, rng, device);
+        let actor_body = Mlp::new(&sizes, cfg.activation, hidden_init, rng, device);
         let actor_out = linear(last, out_dim, out_init, rng, device);
-        let critic_body = Mlp::new(&sizes, Activation::Tanh, hidden_init, rng, device);
+        let critic_body = Mlp::new(&sizes, cfg.activation, hidden_init, rng, device);
         let critic_out = linear(last, 1, out_init, rng, device);
         let std_param = (!action_space.is_discrete())
             .then(|| Param::from_data(TensorData::new(vec![0f32; out_dim], [out_dim]), device));

@@ -342,3 +342,33 @@ fn option_agent_state_round_trips_exactly() {
         );
     }
 }
+
+#[test]
+fn the_relu_gate_changes_every_option_agents_updates_and_tanh_stays_the_default() {
+    // Same seed, same weights (the gate draws nothing): only the nonlinearity differs, so the
+    // first update's losses differ; the default is DAC's MuJoCo gate, tanh.
+    assert_eq!(
+        OptionsConfig::default().activation,
+        sa_core::nn::Activation::Tanh
+    );
+    for algo in ["dac", "ahp", "ppoc", "oc"] {
+        let (ppo, envs) = if algo == "oc" {
+            (small_ppo(5, 4), 4)
+        } else {
+            (small_ppo(256, 1), 1)
+        };
+        let relu = OptionsConfig {
+            activation: sa_core::nn::Activation::Relu,
+            ..OptionsConfig::default()
+        };
+        let mut a = make(algo, OptionsConfig::default(), ppo.clone(), 3);
+        let mut b = make(algo, relu, ppo, 3);
+        assert_eq!(
+            params(&a.state().params),
+            params(&b.state().params),
+            "{algo}"
+        );
+        let (ma, mb) = (one_update(&mut *a, envs, 1), one_update(&mut *b, envs, 1));
+        assert_ne!(ma, mb, "{algo}: the gate made no difference");
+    }
+}

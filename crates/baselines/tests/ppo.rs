@@ -12,6 +12,10 @@ fn get(m: &Metrics, k: &str) -> f64 {
 }
 
 fn run(env_id: &str, lr: f64) -> Metrics {
+    run_with(env_id, lr, FlatPpoConfig::default())
+}
+
+fn run_with(env_id: &str, lr: f64, cfg: FlatPpoConfig) -> Metrics {
     let env = sa_envs::make(env_id).unwrap();
     let d = env.observation_space().dim();
     let ppo = PpoConfig {
@@ -23,7 +27,7 @@ fn run(env_id: &str, lr: f64) -> Metrics {
     let agent = PpoAgent::new(
         d,
         env.action_space().clone(),
-        FlatPpoConfig::default(),
+        cfg,
         ppo,
         &mut seeded(0, 0),
         &Device::flex(),
@@ -41,4 +45,18 @@ fn ratio_is_one_in_the_first_update_step_for_both_heads() {
         assert_eq!(get(&m, "losses/clipfrac"), 0.0, "{env}");
         assert!(get(&m, "losses/entropy") > 0.0);
     }
+}
+
+#[test]
+fn the_relu_gate_changes_the_update_and_tanh_stays_the_default() {
+    use sa_core::nn::Activation;
+    assert_eq!(FlatPpoConfig::default().activation, Activation::Tanh);
+    let relu = FlatPpoConfig {
+        activation: Activation::Relu,
+        ..FlatPpoConfig::default()
+    };
+    assert_ne!(
+        run("Pendulum-v1", 3e-4),
+        run_with("Pendulum-v1", 3e-4, relu)
+    );
 }

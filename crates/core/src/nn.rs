@@ -77,11 +77,21 @@ pub fn orthogonal(rows: usize, cols: usize, rng: &mut Rng) -> Vec<f64> {
     out
 }
 
-/// Hidden-layer nonlinearity of an [`Mlp`].
+/// Hidden-layer nonlinearity of an [`Mlp`] (config values `relu`, `tanh`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Activation {
     Relu,
     Tanh,
+}
+
+impl Activation {
+    pub fn apply<const D: usize>(self, x: Tensor<D>) -> Tensor<D> {
+        match self {
+            Activation::Relu => burn::tensor::activation::relu(x),
+            Activation::Tanh => tanh(x),
+        }
+    }
 }
 
 /// `Linear -> act -> Linear -> act ...`: the activation follows every layer, the last one
@@ -115,11 +125,7 @@ impl Mlp {
 
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
         for l in &self.layers {
-            x = l.forward(x);
-            x = match self.activation {
-                Activation::Relu => burn::tensor::activation::relu(x),
-                Activation::Tanh => tanh(x),
-            };
+            x = self.activation.apply(l.forward(x));
         }
         x
     }

@@ -89,15 +89,18 @@ fn cartpole_falls_and_terminates() {
 #[test]
 fn registry_lists_sizes_and_unknown_ids_name_the_known_ones() {
     let ids: Vec<&str> = registry().iter().map(|s| s.id).collect();
-    // The pure-Rust envs come first, then Gymnasium's ten v5 envs (registered in every build;
-    // built only with the `mujoco` feature).
-    assert_eq!(ids.len(), 18, "{ids:?}");
+    // The pure-Rust envs come first, then Gymnasium's ten v5 envs and the DeepMind Control
+    // Suite's twelve tasks (registered in every build; built only with the `mujoco` feature).
+    assert_eq!(ids.len(), 9 + 10 + 12, "{ids:?}");
+    assert!(ids[9..19].iter().all(|id| id.ends_with("-v5")), "{ids:?}");
+    assert!(ids[19..].iter().all(|id| id.starts_with("dmc/")), "{ids:?}");
     assert_eq!(
-        ids[..8],
+        ids[..9],
         [
             "Pendulum-v1",
             "CartPole-v1",
             "rapier/HalfCheetah-v0",
+            "rapier/HalfCheetahBackward-v0",
             "rapier/Swimmer-v0",
             "rapier/Reacher-v0",
             "rapier/Hopper-v0",

@@ -111,6 +111,16 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
             &["`sa.update`", "`joint` or `two_phase`"],
         ),
         (
+            vec![
+                "train",
+                "--algo",
+                "ppo",
+                "--set",
+                "flat_ppo.activation=sigmoid",
+            ],
+            &["`flat_ppo.activation`", "`relu` or `tanh`"],
+        ),
+        (
             vec!["train", "--set", "sa.variant=bogus"],
             &["`sa.variant`", "`paper` or `released`"],
         ),

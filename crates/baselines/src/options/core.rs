@@ -29,7 +29,8 @@ impl Core {
     ) -> Self {
         let device = device.clone().autodiff();
         let a = box_space(&action_space).dim();
-        let net = OptionNet::new(obs_dim, a, opt.num_options, &opt.hidden, rng, &device);
+        let body = (opt.hidden.as_slice(), opt.activation);
+        let net = OptionNet::new(obs_dim, a, opt.num_options, body, rng, &device);
         Self {
             learner: Learner::new(net, ppo.adam(), device),
             track: Track::new(opt.num_options, ppo.num_envs),

@@ -12,6 +12,7 @@ pub(crate) use core::delegate_to_core;
 pub use net::{OptionNet, OptionOut, StackedMlp, log_pi_all, pick};
 
 use sa_core::distributions::DiagGaussian;
+use sa_core::nn::Activation;
 use sa_core::rng::Rng;
 use sa_core::{BoxSpace, Space};
 use sa_ppo::Rollout;
@@ -27,6 +28,9 @@ pub struct OptionsConfig {
     pub num_options: usize,
     /// Hidden sizes of every body of the option network (DAC: 64, 64).
     pub hidden: Vec<usize>,
+    /// The gate of every body: `tanh` (DAC on MuJoCo) or `relu` (DAC on the DeepMind Control
+    /// Suite).
+    pub activation: Activation,
     /// Reproduce the DAC code's quirks: element-wise beta in the continuation distribution,
     /// `log(p + 1e-5)` instead of exact log-densities, AHP's beta at the current option and at
     /// forced starts (docs/decisions.md §2.0, §2.3). Off: the maths as written.
@@ -52,6 +56,7 @@ impl Default for OptionsConfig {
         Self {
             num_options: 4,
             hidden: vec![64, 64],
+            activation: Activation::Tanh,
             dac_compat: false,
             dac_epochs: 5,
             dac_entropy_coef: 0.01,

@@ -24,8 +24,12 @@ const LN_SQRT_2PI: f32 = 0.918_938_5;
 pub struct StackedMlp {
     pub weights: Vec<Param<Tensor<3>>>,
     pub biases: Vec<Param<Tensor<3>>>,
+    /// Whether the activation also follows the last layer.
     #[module(skip)]
     pub tanh_last: bool,
+    /// The gate of every layer (DAC: tanh on MuJoCo, ReLU on the DeepMind Control Suite).
+    #[module(skip)]
+    pub activation: Activation,
 }
 
 impl StackedMlp {
@@ -36,7 +40,7 @@ impl StackedMlp {
         sizes: &[usize],
         gain: f64,
         last_gain: f64,
-        tanh_last: bool,
+        (tanh_last, activation): (bool, Activation),
         rng: &mut Rng,
         device: &Device,
     ) -> Self {
@@ -68,6 +72,7 @@ impl StackedMlp {
             weights,
             biases,
             tanh_last,
+            activation,
         }
     }
 
@@ -78,7 +83,7 @@ impl StackedMlp {
         for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
             h = h.matmul(w.val()) + b.val();
             if l + 1 < n || self.tanh_last {
-                h = sa_core::nn::tanh(h);
+                h = self.activation.apply(h);
             }
         }
         h
@@ -122,7 +127,7 @@ impl OptionNet {
         obs_dim: usize,
         action_dim: usize,
         num_options: usize,
-        hidden: &[usize],
+        (hidden, gate): (&[usize], Activation),
         rng: &mut Rng,
         device: &Device,
     ) -> Self {
@@ -134,21 +139,21 @@ impl OptionNet {
         let mut sizes = vec![obs_dim];
         sizes.extend(hidden);
         let h = *sizes.last().unwrap_or(&obs_dim);
-        let master_body = Mlp::new(&sizes, Activation::Tanh, hidden_init, rng, device);
+        let master_body = Mlp::new(&sizes, gate, hidden_init, rng, device);
         let master_out = linear(h, m, out_init, rng, device);
-        let critic_body = Mlp::new(&sizes, Activation::Tanh, hidden_init, rng, device);
+        let critic_body = Mlp::new(&sizes, gate, hidden_init, rng, device);
         let q_out = linear(h, m, out_init, rng, device);
         let u_out = linear(h, m + 1, out_init, rng, device);
         let mut head = sizes.clone();
         head.push(action_dim);
-        let pi = StackedMlp::new(m, &head, 1.0, 1e-3, false, rng, device);
+        let pi = StackedMlp::new(m, &head, 1.0, 1e-3, (false, gate), rng, device);
         let std_param = Param::from_data(
             TensorData::new(vec![0f32; m * action_dim], [m, action_dim]),
             device,
         );
         let mut beta_sizes = sizes;
         beta_sizes.push(1);
-        let beta = StackedMlp::new(m, &beta_sizes, 1.0, 1e-3, false, rng, device);
+        let beta = StackedMlp::new(m, &beta_sizes, 1.0, 1e-3, (false, gate), rng, device);
         Self {
             master_body,
             master_out,
