@@ -192,7 +192,11 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
 
     // Rates measured here: every run under results/, the grid's own, and the calibration's
     // (beside the grid's output directory).
-    let results = sa_bin::workspace_root().join("results");
+    // `XTASK_RATES_FROM` replaces results/ (the tests point it at an empty directory, so that
+    // a user's earlier grids do not change their order).
+    let results = std::env::var_os("XTASK_RATES_FROM")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| sa_bin::workspace_root().join("results"));
     let cal_out = out
         .parent()
         .unwrap_or(&out)

@@ -10,6 +10,8 @@ use std::time::{Duration, Instant};
 fn xtask() -> Command {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtask"));
     cmd.env("RAYON_NUM_THREADS", "1");
+    // No rates from the user's own results/: the grids' order must not depend on them.
+    cmd.env("XTASK_RATES_FROM", "/nonexistent/xtask-test-rates");
     cmd
 }
 

@@ -8,7 +8,10 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 fn xtask() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_xtask"))
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtask"));
+    // No rates from the user's own results/ (they would reorder the grids).
+    cmd.env("XTASK_RATES_FROM", "/nonexistent/xtask-test-rates");
+    cmd
 }
 
 /// `sa`, built by the same `cargo test --workspace` next to the xtask binary.
