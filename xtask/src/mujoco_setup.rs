@@ -114,6 +114,9 @@ pub fn run(args: SetupMujocoArgs) -> Result<()> {
             .arg(&staging)
             .args(&pins)
             .status()
+            .inspect_err(|_| {
+                let _ = fs::remove_dir_all(&staging);
+            })
             .with_context(|| {
                 format!(
                     "cannot run `{} -m pip`; is Python 3 with pip installed?",

@@ -61,9 +61,16 @@ fn xtask_uses_the_runtime_cargo_manifest_dir_as_its_workspace() {
     cmd.env("CARGO_MANIFEST_DIR", fake.0.join("xtask"))
         .current_dir(std::env::temp_dir());
     let out = setup_mujoco_in(&mut cmd, &fake.0);
-    let site = fake.0.join(".mujoco").join("python");
-    assert!(out.contains(&site.display().to_string()), "{out}");
-    assert!(site.is_dir(), "{} was not created: {out}", site.display());
+    // pip installs into `.mujoco/python.new` first (then swaps it in): the target is inside
+    // the fake checkout, and a failed install leaves no half-made directory behind.
+    let staging = fake.0.join(".mujoco").join("python.new");
+    assert!(out.contains(&staging.display().to_string()), "{out}");
+    assert!(fake.0.join(".mujoco").is_dir(), "{out}");
+    assert!(
+        !staging.exists(),
+        "{} was left behind: {out}",
+        staging.display()
+    );
 }
 
 #[test]
@@ -72,7 +79,14 @@ fn xtask_run_directly_finds_the_workspace_of_the_current_directory() {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtask"));
     cmd.env_remove("CARGO_MANIFEST_DIR").current_dir(&fake.0);
     let out = setup_mujoco_in(&mut cmd, &fake.0);
-    let site = fake.0.join(".mujoco").join("python");
-    assert!(out.contains(&site.display().to_string()), "{out}");
-    assert!(site.is_dir(), "{} was not created: {out}", site.display());
+    // pip installs into `.mujoco/python.new` first (then swaps it in): the target is inside
+    // the fake checkout, and a failed install leaves no half-made directory behind.
+    let staging = fake.0.join(".mujoco").join("python.new");
+    assert!(out.contains(&staging.display().to_string()), "{out}");
+    assert!(fake.0.join(".mujoco").is_dir(), "{out}");
+    assert!(
+        !staging.exists(),
+        "{} was left behind: {out}",
+        staging.display()
+    );
 }
