@@ -285,56 +285,6 @@ pub fn train_args(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> Vec<Stri
     args
 }
 
-/// `--dry-run`: the runs that are not finished, in the order they would run, the env steps they
-/// lack, and how long they would take here.
-pub fn dry_run(cfg: &GridConfig, specs: &[RunSpec]) -> Result<()> {
-    let p = prepare(cfg, specs)?;
-    let left: Vec<u64> = p
-        .start_steps
-        .iter()
-        .map(|&s| cfg.steps.saturating_sub(s))
-        .collect();
-    let secs = estimate::seconds(specs, &left, cfg.rates);
-    let mut steps = 0;
-    for &i in &p.todo {
-        steps += left[i];
-        let took = match (secs[i], cfg.rates.of(&specs[i])) {
-            (Some(t), Some(r)) => format!(", ~{} at {r:.0} env-steps/s", estimate::human(t)),
-            _ => ", no rate measured here".into(),
-        };
-        println!("{}  ({} env steps to go{took})", specs[i].name(), left[i]);
-    }
-    println!(
-        "{} runs to do ({} already finished), {steps} env steps, {} at a time",
-        p.todo.len(),
-        p.skipped,
-        cfg.jobs
-    );
-    let known: Vec<f64> = p.todo.iter().filter_map(|&i| secs[i]).collect();
-    let unknown = p.todo.len() - known.len();
-    if !known.is_empty() {
-        println!(
-            "estimated wall time here: {} for the {} runs with a measured rate (rates from {} \
-             earlier runs under results/, each rate as measured there, with however many runs \
-             ran beside it){}",
-            estimate::human(estimate::wall_seconds(&known, cfg.jobs)),
-            known.len(),
-            cfg.rates.runs,
-            if unknown > 0 {
-                format!("; {unknown} runs have no measured rate and are not counted")
-            } else {
-                String::new()
-            }
-        );
-    } else {
-        println!(
-            "no estimate: no run of these algorithms on these envs has been measured here \
-             (run `cargo xtask bench`, or a smaller grid, first)"
-        );
-    }
-    Ok(())
-}
-
 /// Runs every run of `specs` that is not finished yet, `cfg.jobs` at a time.
 pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
     let Prepared {

@@ -219,7 +219,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
     };
     let outcome = match args.executor {
         Executor::Slurm => slurm::run(&grid_cfg, &specs, &args.slurm, args.dry_run)?,
-        Executor::Local if args.dry_run => return grid::dry_run(&grid_cfg, &specs),
+        Executor::Local if args.dry_run => return estimate::dry_run(&grid_cfg, &specs),
         Executor::Local => grid::run_grid(&grid_cfg, &specs)?,
     };
     let wall = outcome.wall_time.as_secs_f64();

@@ -53,19 +53,12 @@ fn setup_mujoco_in(cmd: &mut Command, fake: &Path) -> String {
     out
 }
 
-#[test]
-fn xtask_uses_the_runtime_cargo_manifest_dir_as_its_workspace() {
-    let fake = FakeCheckout::new("env");
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtask"));
-    // As `cargo xtask` (`cargo run --package xtask`) run in the fake checkout sets it.
-    cmd.env("CARGO_MANIFEST_DIR", fake.0.join("xtask"))
-        .current_dir(std::env::temp_dir());
-    let out = setup_mujoco_in(&mut cmd, &fake.0);
-    // pip installs into `.mujoco/python.new` first (then swaps it in): the target is inside
-    // the fake checkout, and a failed install leaves no half-made directory behind.
-    let staging = fake.0.join(".mujoco").join("python.new");
+/// pip installs into `.mujoco/python.new` first (then swaps it in): the target is inside the
+/// fake checkout, and a failed install leaves no half-made directory behind.
+fn assert_installed_into(checkout: &std::path::Path, out: &str) {
+    let staging = checkout.join(".mujoco").join("python.new");
     assert!(out.contains(&staging.display().to_string()), "{out}");
-    assert!(fake.0.join(".mujoco").is_dir(), "{out}");
+    assert!(checkout.join(".mujoco").is_dir(), "{out}");
     assert!(
         !staging.exists(),
         "{} was left behind: {out}",
@@ -74,19 +67,21 @@ fn xtask_uses_the_runtime_cargo_manifest_dir_as_its_workspace() {
 }
 
 #[test]
+fn xtask_uses_the_runtime_cargo_manifest_dir_as_its_workspace() {
+    let fake = FakeCheckout::new("env");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtask"));
+    // As `cargo xtask` (`cargo run --package xtask`) run in the fake checkout sets it.
+    cmd.env("CARGO_MANIFEST_DIR", fake.0.join("xtask"))
+        .current_dir(std::env::temp_dir());
+    let out = setup_mujoco_in(&mut cmd, &fake.0);
+    assert_installed_into(&fake.0, &out);
+}
+
+#[test]
 fn xtask_run_directly_finds_the_workspace_of_the_current_directory() {
     let fake = FakeCheckout::new("cwd");
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtask"));
     cmd.env_remove("CARGO_MANIFEST_DIR").current_dir(&fake.0);
     let out = setup_mujoco_in(&mut cmd, &fake.0);
-    // pip installs into `.mujoco/python.new` first (then swaps it in): the target is inside
-    // the fake checkout, and a failed install leaves no half-made directory behind.
-    let staging = fake.0.join(".mujoco").join("python.new");
-    assert!(out.contains(&staging.display().to_string()), "{out}");
-    assert!(fake.0.join(".mujoco").is_dir(), "{out}");
-    assert!(
-        !staging.exists(),
-        "{} was left behind: {out}",
-        staging.display()
-    );
+    assert_installed_into(&fake.0, &out);
 }
