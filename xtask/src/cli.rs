@@ -60,13 +60,18 @@ pub(crate) struct AnalyzeArgs {
 pub(crate) struct PaperTableArgs {
     /// The SA authors' curves (columns env, algorithm, variant, run, step, return_last20_mean,
     /// episodes; plain or gzip-compressed), or `paper` for the shipped
-    /// crates/report/data/reference/sa_paper_mujoco_curves.csv.gz.
+    /// crates/report/data/reference/sa_paper_mujoco_curves.csv.gz (with `--transfer`:
+    /// sa_paper_transfer_curves.csv.gz).
     #[arg(long, value_name = "FILE.csv[.gz]|paper", default_value = reference::SHIPPED_WORD)]
     pub(crate) reference: PathBuf,
     /// The step of the table.
-    #[arg(long, default_value = "1e6", value_parser = sa_run::parse_steps)]
+    #[arg(long, default_value = "1e6", value_parser = sa_run::parse_steps, conflicts_with = "transfer")]
     pub(crate) step: u64,
-    /// Output [default: crates/report/data/paper_1m.csv].
+    /// The transfer table instead: every pair at the end of task 1 (1M) and of task 2 (2M),
+    /// into crates/report/data/paper_transfer.csv.
+    #[arg(long)]
+    pub(crate) transfer: bool,
+    /// Output [default: crates/report/data/paper_1m.csv, or paper_transfer.csv].
     #[arg(long, value_name = "FILE.csv")]
     pub(crate) out: Option<PathBuf>,
 }

@@ -8,7 +8,8 @@
 //!   an SA checkpoint (paper §4.2-4.3): figures and `analysis.md`.
 //! - `cargo xtask paper-table [--reference FILE.csv[.gz]]`: regenerate
 //!   `crates/report/data/paper_1m.csv`, the paper's numbers at 1M steps (by default from the
-//!   authors' curves shipped in `crates/report/data/reference/`).
+//!   authors' curves shipped in `crates/report/data/reference/`); with `--transfer`,
+//!   `crates/report/data/paper_transfer.csv`, their transfer numbers at 1M and 2M steps.
 //! - `cargo xtask bench`: env-steps per second of whole training runs, one
 //!   thread each, per algorithm and backend (results/bench/bench.md).
 //!
@@ -125,7 +126,13 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
             args.suite.name()
         )),
     };
-    let reference = load_reference(args.reference.as_deref())?;
+    // `--reference paper` means the authors' transfer curves for a grid that switches tasks.
+    let kind = if preset.then.is_empty() {
+        Shipped::Mujoco
+    } else {
+        Shipped::Transfer
+    };
+    let reference = load_reference(args.reference.as_deref(), kind)?;
     let (paper, paper_source) = reference::paper_numbers(reference.as_ref())?;
     fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
 
@@ -352,7 +359,17 @@ fn plot_existing(args: PlotArgs) -> Result<()> {
     let runs_dir = absolute(&args.runs)?;
     let out = absolute(&args.out)?;
     // A bad reference file is refused before anything is read or drawn.
-    let reference = load_reference(args.reference.as_deref())?;
+    // `--reference paper` means the authors' transfer curves for runs that switch tasks.
+    let switching = sa_report::runs::discover(&runs_dir)
+        .unwrap_or_default()
+        .iter()
+        .any(|r| report::switch_of(&runs_dir, r).is_some());
+    let kind = if switching {
+        Shipped::Transfer
+    } else {
+        Shipped::Mujoco
+    };
+    let reference = load_reference(args.reference.as_deref(), kind)?;
     // The grid's own record, when the runs directory is a reproduce-paper output's.
     let timing = runs_dir
         .parent()
@@ -367,9 +384,10 @@ fn plot_existing(args: PlotArgs) -> Result<()> {
     Ok(())
 }
 
-/// The `--reference` curves of `reproduce-paper` and `plot` (MuJoCo ones for `paper`), if given.
-fn load_reference(arg: Option<&Path>) -> Result<Option<Reference>> {
-    arg.map(|a| reference_file(a, Shipped::Mujoco)).transpose()
+/// The `--reference` curves of `reproduce-paper` and `plot` (for `paper`, the shipped file of
+/// `kind`), if given.
+fn load_reference(arg: Option<&Path>, kind: Shipped) -> Result<Option<Reference>> {
+    arg.map(|a| reference_file(a, kind)).transpose()
 }
 
 /// Reads a `--reference` argument, named in the report relative to the workspace.
@@ -441,17 +459,44 @@ fn sa_features_for_checkpoint(checkpoint: &Path) -> Vec<&'static str> {
 }
 
 fn paper_table(args: PaperTableArgs) -> Result<()> {
-    let reference = reference_file(&args.reference, Shipped::Mujoco)?;
-    let table = reference::paper_table(&reference, args.step as f64);
+    let kind = if args.transfer {
+        Shipped::Transfer
+    } else {
+        Shipped::Mujoco
+    };
+    let reference = reference_file(&args.reference, kind)?;
+    if reference.pairs != args.transfer {
+        bail!(
+            "{} is keyed by {}; {}",
+            reference.source,
+            if reference.pairs {
+                "transfer pair"
+            } else {
+                "env"
+            },
+            if reference.pairs {
+                "pass --transfer for the transfer table"
+            } else {
+                "the transfer table needs a file with a `pair` column"
+            }
+        );
+    }
+    let (table, default_out) = if args.transfer {
+        let table = reference::transfer::transfer_table(&reference);
+        (table, reference::transfer::TRANSFER_TABLE)
+    } else {
+        let table = reference::paper_table(&reference, args.step as f64);
+        (table, reference::PAPER_TABLE)
+    };
     let out = match &args.out {
         Some(p) => absolute(p)?,
-        None => sa_bin::workspace_root().join(reference::PAPER_TABLE),
+        None => sa_bin::workspace_root().join(default_out),
     };
     write_atomic(&out, reference::table_csv(&table)?.as_bytes())?;
     for p in &table {
         println!(
-            "{:<28} {:<8} n={:<3} {:.1} ± {:.1}",
-            p.env, p.algorithm, p.n, p.mean, p.stderr
+            "{:<34} {:<8} n={:<3} at {:>7} {:.1} ± {:.1}",
+            p.env, p.algorithm, p.n, p.step, p.mean, p.stderr
         );
     }
     println!("wrote {} ({} cells)", out.display(), table.len());

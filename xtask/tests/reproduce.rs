@@ -353,13 +353,40 @@ fn transfer_smoke_switches_task_in_every_run_on_rapier_and_on_dmc() {
             .args([
                 "--algos", algos, "--seeds", "1", "--steps", steps, "--jobs", "2",
             ])
-            .args(["--no-skill-analysis", "--out"])
+            .args(["--no-skill-analysis", "--reference", "paper", "--out"])
             .arg(&out)
             .arg("--sa-bin")
             .arg(sa_bin())
             .output()
             .unwrap();
         assert!(o.status.success(), "{suite}: {}", text(&o));
+        // The report's transfer section: one pair per first task, none reported per env.
+        let summary: serde_json::Value =
+            serde_json::from_str(&read(&out.join("summary.json"))).unwrap();
+        assert_eq!(summary["envs"].as_array().map(Vec::len), Some(0), "{suite}");
+        let reported = summary["transfer"].as_array().unwrap();
+        assert_eq!(reported.len(), pairs.len(), "{suite}");
+        let md = read(&out.join("report.md"));
+        assert!(md.contains("## Transfer (paper §4.4, Figure 5)"), "{md}");
+        for (pair, (first, second)) in reported.iter().zip(&pairs) {
+            assert_eq!(pair["env"].as_str(), Some(*first));
+            assert_eq!(pair["then_env"].as_str(), Some(*second));
+            assert!(out.join(pair["figure_png"].as_str().unwrap()).is_file());
+            // The authors ran the DMC pairs, not the rapier one.
+            let sa = &pair["algos"][0];
+            assert_eq!(sa["algo"], "sa");
+            assert_eq!(
+                sa["task2"]["authors"]["n"].is_u64(),
+                suite == "dmc",
+                "{pair}"
+            );
+        }
+        // `--reference paper` is the authors' transfer file for a grid that switches tasks
+        // (their curves start at 10k steps: nothing to draw beside these short runs).
+        assert_eq!(
+            summary["reference_curves"].as_str(),
+            Some("crates/report/data/reference/sa_paper_transfer_curves.csv.gz")
+        );
         for algo in algos.split(',') {
             for (first, second) in &pairs {
                 let dir = out.join(format!("runs/{algo}__{}__s1", first.replace('/', "-")));

@@ -4,11 +4,14 @@
 //!
 //! - [`stats`]: the paper's curve statistic (20-episode moving average, common grid, mean ±
 //!   standard error), the IQM and the stratified bootstrap (rliable's method);
-//! - [`reference`]: the SA authors' published curves (shipped in `data/reference/`, gzip) and
-//!   the paper's numbers at 1M steps (`data/paper_1m.csv`, embedded);
+//! - [`reference`]: the SA authors' published curves (shipped in `data/reference/`, gzip),
+//!   the paper's numbers at 1M steps (`data/paper_1m.csv`, embedded) and their transfer numbers
+//!   at the end of each task (`data/paper_transfer.csv`, embedded; [`reference::transfer`]);
 //! - [`runs`]: which run directories a folder holds, their metrics and episode returns;
 //! - [`report`]: `report.md`, `summary.json` and one learning-curve figure per env
-//!   ([`report_existing`] for a folder of runs, [`report::write_report`] for a chosen set);
+//!   ([`report_existing`] for a folder of runs, [`report::write_report`] for a chosen set); runs
+//!   that switch task get a transfer section instead: one figure per pair with the switch
+//!   marked, both tasks' final returns, the ranking on the second task;
 //! - [`skills`]: the skill figures of an SA run from its `skills.json` (`sa analyze`);
 //! - [`plot`]: the figures' shared drawing (PNG and SVG, embedded font).
 //!

@@ -124,8 +124,20 @@ pub(crate) use draw_both;
 
 /// Draws the figure for `env` into `png` and `svg`.
 pub fn plot_env(env: &str, series: &[Series], png: &Path, svg: &Path) -> Result<()> {
+    plot_marked(env, series, &[], png, svg)
+}
+
+/// [`plot_env`] with a dotted vertical line and its label at each `(step, label)` of `markers`
+/// (a transfer run's switch of task).
+pub fn plot_marked(
+    title: &str,
+    series: &[Series],
+    markers: &[(f64, String)],
+    png: &Path,
+    svg: &Path,
+) -> Result<()> {
     ensure_font()?;
-    draw_both!(png, svg, SIZE, |root| draw(root, env, series));
+    draw_both!(png, svg, SIZE, |root| draw(root, title, series, markers));
     Ok(())
 }
 
@@ -190,6 +202,7 @@ fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     env: &str,
     series: &[Series],
+    markers: &[(f64, String)],
 ) -> Result<()>
 where
     DB::ErrorType: 'static,
@@ -204,7 +217,7 @@ where
         .margin_right(LEGEND_WIDTH + 20)
         .x_label_area_size(48)
         .y_label_area_size(72)
-        .build_cartesian_2d(x_range, y_range)
+        .build_cartesian_2d(x_range, y_range.clone())
         .map_err(err)?;
     chart
         .configure_mesh()
@@ -258,6 +271,26 @@ where
                 .draw_series(LineSeries::new(line, style))
                 .map_err(err)?;
         }
+    }
+
+    for (x, label) in markers {
+        let (y0, y1) = (y_range.start, y_range.end);
+        let grey = RGBColor(90, 90, 90);
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(*x, y0), (*x, y1)],
+                3,
+                4,
+                grey.stroke_width(1),
+            ))
+            .map_err(err)?;
+        chart
+            .draw_series(std::iter::once(Text::new(
+                label.clone(),
+                (*x, y1),
+                (FONT, 13).into_font().color(&grey),
+            )))
+            .map_err(err)?;
     }
 
     // The legend, right of the plot (the plotting area clips what is drawn outside it).

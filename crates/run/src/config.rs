@@ -133,8 +133,31 @@ pub fn identity(config_toml: &str) -> Option<(String, String, u64)> {
     ))
 }
 
+/// A run's task switch from its `config.toml` text: `(then_env, switch_at)` when it trains on
+/// `then_env` from step `switch_at` on; None for a run on one task.
+pub fn task_switch(config_toml: &str) -> Option<(String, u64)> {
+    let value: toml::Table = toml::from_str(config_toml).ok()?;
+    let then_env = value.get("then_env")?.as_str()?;
+    if then_env.is_empty() {
+        return None;
+    }
+    let switch_at = u64::try_from(value.get("switch_at")?.as_integer()?).ok()?;
+    Some((then_env.to_owned(), switch_at))
+}
+
 #[cfg(test)]
 mod identity_tests {
+    #[test]
+    fn task_switch_reads_then_env_and_switch_at() {
+        let text = "algo = \"sa\"\nenv = \"dmc/cheetah-run\"\nthen_env = \"dmc/cheetah-backward\"\nswitch_at = 1000000\n";
+        assert_eq!(
+            super::task_switch(text),
+            Some(("dmc/cheetah-backward".into(), 1_000_000))
+        );
+        assert_eq!(super::task_switch("then_env = \"\"\nswitch_at = 5\n"), None);
+        assert_eq!(super::task_switch("algo = \"sa\"\n"), None);
+    }
+
     #[test]
     fn identity_reads_algo_env_and_seed() {
         let text = format!(

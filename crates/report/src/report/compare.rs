@@ -81,7 +81,7 @@ impl AlgoSummary {
 }
 
 /// The position of `algo` in the usual order ([`Algo::ALL`]), which also picks its colour.
-fn algo_position(algo: &str) -> Option<usize> {
+pub(super) fn algo_position(algo: &str) -> Option<usize> {
     Algo::ALL.iter().position(|a| a.name() == algo)
 }
 
@@ -92,7 +92,7 @@ pub fn algo_rank(algo: &str) -> (usize, String) {
 }
 
 /// The seed of every bootstrap in a report (reports are reproducible).
-const BOOTSTRAP_SEED: u64 = 20_211_129;
+pub(super) const BOOTSTRAP_SEED: u64 = 20_211_129;
 
 /// Winner, best baseline, steps to reach it, and SA's steps relative to DAC+PPO's.
 pub(super) fn compare(env: &str, mut algos: Vec<AlgoSummary>) -> EnvSummary {
@@ -162,54 +162,28 @@ pub(super) fn draw_env(
     figures_dir: &Path,
     grid: u64,
 ) -> Result<()> {
-    // Each algorithm keeps its colour in every figure and report.
-    // With labelled variants, each group its own colour by its place in the grid's list.
-    let place = |algo: &str| req.settings.algos.iter().position(|a| a == algo);
-    let variants = req.settings.algos.iter().any(|a| algo_of(a) != a.as_str());
-    let colour = |algo: &str| match (variants, algo_position(algo)) {
-        (false, Some(i)) => i,
-        (false, None) => Algo::ALL.len() + place(algo).unwrap_or(0),
-        (true, _) => place(algo).unwrap_or(req.settings.algos.len()),
-    };
+    let colour = |algo: &str| group_colour(&req.settings.algos, algo);
     let max_step = env
         .algos
         .iter()
         .map(|a| a.final_step)
         .filter(|x| x.is_finite())
         .fold(0.0, f64::max);
-    // The authors' curve of each algorithm once, in the colour of its first group.
-    let mut drawn: Vec<&str> = Vec::new();
-    let published: Vec<(String, Band, usize)> = env
+    let ours: Vec<(&str, &Band)> = env
         .algos
         .iter()
-        .filter_map(|a| {
-            let algo = algo_of(&a.algo);
-            if drawn.contains(&algo) {
-                return None;
-            }
-            drawn.push(algo);
-            let r = req.reference?;
-            let band = r.band(&env.env, algo, grid.max(10_000), max_step)?;
-            let label = reference::paper_label(algo)?;
-            Some((format!("{label} (paper, gym v2)"), band, colour(&a.algo)))
-        })
+        .map(|a| (a.algo.as_str(), &a.curve))
         .collect();
-    let mut series: Vec<Series> = env
-        .algos
-        .iter()
-        .map(|a| Series {
-            label: &a.algo,
-            band: &a.curve,
-            colour: colour(&a.algo),
-            dashed: false,
-        })
-        .collect();
-    series.extend(published.iter().map(|(label, band, c)| Series {
-        label,
-        band,
-        colour: *c,
-        dashed: true,
-    }));
+    let published = published_once(&ours, &colour, |algo| {
+        let band = req
+            .reference?
+            .band(&env.env, algo, grid.max(10_000), max_step)?;
+        Some((
+            format!("{} (paper, gym v2)", reference::paper_label(algo)?),
+            band,
+        ))
+    });
+    let series = figure_series(&ours, &published, &colour);
     let stem = file_safe(&env.env);
     plot::plot_env(
         &env.env,
@@ -218,6 +192,61 @@ pub(super) fn draw_env(
         &figures_dir.join(format!("{stem}.svg")),
     )
     .with_context(|| format!("cannot draw the figure for {}", env.env))
+}
+
+/// The authors' curve of each algorithm of `groups` once (its first group's colour), from
+/// `band_of(algo)`: `(label, band)`.
+pub(super) fn published_once(
+    groups: &[(&str, &Band)],
+    colour: &dyn Fn(&str) -> usize,
+    band_of: impl Fn(&str) -> Option<(String, Band)>,
+) -> Vec<(String, Band, usize)> {
+    let mut drawn: Vec<&str> = Vec::new();
+    groups
+        .iter()
+        .filter_map(|&(group, _)| {
+            let algo = algo_of(group);
+            if drawn.contains(&algo) {
+                return None;
+            }
+            drawn.push(algo);
+            let (label, band) = band_of(algo)?;
+            Some((label, band, colour(group)))
+        })
+        .collect()
+}
+
+/// A figure's series: our groups' curves solid, then the published ones dashed.
+pub(super) fn figure_series<'a>(
+    ours: &[(&'a str, &'a Band)],
+    published: &'a [(String, Band, usize)],
+    colour: &dyn Fn(&str) -> usize,
+) -> Vec<Series<'a>> {
+    let solid = ours.iter().map(|&(label, band)| Series {
+        label,
+        band,
+        colour: colour(label),
+        dashed: false,
+    });
+    let dashed = published.iter().map(|(label, band, c)| Series {
+        label,
+        band,
+        colour: *c,
+        dashed: true,
+    });
+    solid.chain(dashed).collect()
+}
+
+/// The colour of a report group: each algorithm keeps its colour in every figure and report;
+/// with labelled variants in the grid (`groups`), each group its own by its place in the list.
+pub(super) fn group_colour(groups: &[String], algo: &str) -> usize {
+    let place = |algo: &str| groups.iter().position(|a| a == algo);
+    let variants = groups.iter().any(|a| algo_of(a) != a.as_str());
+    match (variants, algo_position(algo)) {
+        (false, Some(i)) => i,
+        (false, None) => Algo::ALL.len() + place(algo).unwrap_or(0),
+        (true, _) => place(algo).unwrap_or(groups.len()),
+    }
 }
 
 /// Per algorithm: IQM over all envs' runs of final returns min-max normalised per env (0 = the

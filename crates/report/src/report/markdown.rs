@@ -106,7 +106,9 @@ pub(super) fn markdown(s: &Summary) -> String {
         );
     }
 
-    let _ = writeln!(md, "## Results\n");
+    if !s.envs.is_empty() {
+        let _ = writeln!(md, "## Results\n");
+    }
     for env in &s.envs {
         let _ = writeln!(md, "### {}\n", env.env);
         let target = match &env.best_baseline {
@@ -187,6 +189,10 @@ pub(super) fn markdown(s: &Summary) -> String {
             );
         }
         md.push('\n');
+    }
+
+    if let Some(source) = &s.transfer_source {
+        md.push_str(&super::transfer::markdown(&s.transfer, source));
     }
 
     if !s.skill_analyses.is_empty() {

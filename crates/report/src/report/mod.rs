@@ -6,6 +6,7 @@ mod existing;
 mod markdown;
 #[cfg(test)]
 mod tests;
+mod transfer;
 
 use std::collections::BTreeMap;
 use std::fs;
@@ -25,6 +26,7 @@ use compare::{aggregate_iqm, compare, draw_env, summarise_algo};
 pub use existing::report_existing;
 pub use markdown::format_duration;
 use markdown::markdown;
+pub use transfer::{PairAlgo, PairSummary, TaskFinal, switch_of};
 
 /// Settings of the grid, recorded verbatim in the report.
 #[derive(Debug, Clone, Serialize)]
@@ -179,6 +181,12 @@ pub struct Summary {
     pub machine: Machine,
     pub failed_runs: Vec<String>,
     pub envs: Vec<EnvSummary>,
+    /// Transfer pairs (runs that switch task), each with both tasks' results.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub transfer: Vec<PairSummary>,
+    /// Where the authors' transfer numbers came from (with `transfer`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub transfer_source: Option<String>,
 }
 
 const STATISTIC: &str = "per run: moving average of episode returns over the last 20 episodes \
@@ -199,8 +207,14 @@ pub fn write_report(req: &Request) -> Result<Summary> {
 
     // env -> algo -> runs, in the order given by the settings, then by name.
     // An algorithm's labelled variants are groups of their own (`sa-two_phase`).
+    // Runs that switch task are the transfer section's; the others are reported per env.
     let mut groups: BTreeMap<&str, BTreeMap<String, Vec<&RunSpec>>> = BTreeMap::new();
+    let mut switching = Vec::new();
     for run in req.runs {
+        if let Some((then_env, switch_at)) = transfer::switch_of(req.runs_dir, run) {
+            switching.push((run, then_env, switch_at));
+            continue;
+        }
         groups
             .entry(&run.env)
             .or_default()
@@ -224,6 +238,12 @@ pub fn write_report(req: &Request) -> Result<Summary> {
         envs.push(env_summary);
     }
     let aggregate_iqm = aggregate_iqm(&envs, &req.settings.algos);
+    let (transfer, transfer_source) = if switching.is_empty() {
+        (Vec::new(), None)
+    } else {
+        let (pairs, source) = transfer::summarise_pairs(req, &switching, &figures_dir, grid)?;
+        (pairs, Some(source))
+    };
 
     let summary = Summary {
         settings: req.settings.clone(),
@@ -248,6 +268,8 @@ pub fn write_report(req: &Request) -> Result<Summary> {
         skill_analyses: req.skills.to_vec(),
         hyperparameters: hyperparameters(req),
         envs,
+        transfer,
+        transfer_source,
     };
 
     let json = serde_json::to_string_pretty(&summary).context("cannot serialise the summary")?;

@@ -95,3 +95,132 @@ fn report_from_synthetic_runs() {
     assert!(svg.contains("<svg") && svg.contains("Toy-v0"));
     let _ = fs::remove_dir_all(&root);
 }
+
+/// A transfer run: episodes every 200 steps, returns `before` on task 1 and `after + ep` on task 2.
+fn write_transfer_run(runs_dir: &Path, spec: &RunSpec, switch_at: u64, before: f64, after: f64) {
+    let dir = runs_dir.join(spec.name());
+    fs::create_dir_all(&dir).unwrap();
+    let mut csv = String::from("global_step,metric,value\n");
+    for ep in 1..=40u64 {
+        let step = ep * 200;
+        let value = if step <= switch_at {
+            before + ep as f64
+        } else {
+            after + ep as f64
+        };
+        csv.push_str(&format!(
+            "{step},{},{value}\n",
+            sa_run::metrics::EPISODIC_RETURN
+        ));
+    }
+    fs::write(dir.join("metrics.csv"), csv).unwrap();
+    fs::write(dir.join("status.json"), r#"{"state":"finished"}"#).unwrap();
+    fs::write(
+        dir.join("config.toml"),
+        format!(
+            "algo = \"{}\"\nenv = \"{}\"\nseed = {}\nthen_env = \"dmc/cheetah-backward\"\nswitch_at = {switch_at}\n",
+            spec.algo, spec.env, spec.seed
+        ),
+    )
+    .unwrap();
+}
+
+#[test]
+fn transfer_runs_get_both_tasks_finals_ranks_and_the_authors_numbers() {
+    let root = std::env::temp_dir().join(format!("sa-report-transfer-{}", std::process::id()));
+    let runs_dir = root.join("runs");
+    let switch_at = 4000;
+    let specs: Vec<RunSpec> = [("sa", 1), ("sa", 2), ("ppo", 1)]
+        .iter()
+        .map(|&(algo, seed)| RunSpec::new(algo, "dmc/cheetah-run", seed))
+        .collect();
+    for spec in &specs {
+        // PPO is better on task 1, SA on task 2 (by its seed, so its runs differ).
+        let (before, after) = match spec.algo.as_str() {
+            "sa" => (100.0, 500.0 + 10.0 * spec.seed as f64),
+            _ => (300.0, 50.0),
+        };
+        write_transfer_run(&runs_dir, spec, switch_at, before, after);
+    }
+    let settings = Settings {
+        scale: "test".into(),
+        suite: Some("dmc".into()),
+        algos: vec!["sa".into(), "ppo".into()],
+        envs: vec!["dmc/cheetah-run".into()],
+        seeds: vec![1, 2],
+        steps: 8000,
+        jobs: None,
+        runs_dir: runs_dir.display().to_string(),
+        sets: Vec::new(),
+    };
+    let summary = write_report(&Request {
+        settings: &settings,
+        runs_dir: &runs_dir,
+        runs: &specs,
+        failed: &[],
+        timing: None,
+        out_dir: &root,
+        reference: None,
+        paper: &[],
+        paper_source: "none".into(),
+        skills: &[],
+    })
+    .unwrap();
+    assert!(
+        summary.envs.is_empty(),
+        "transfer runs are not reported per env"
+    );
+    let pair = &summary.transfer[0];
+    assert_eq!(
+        (pair.env.as_str(), pair.then_env.as_str()),
+        ("dmc/cheetah-run", "dmc/cheetah-backward")
+    );
+    assert_eq!(pair.authors_pair.as_deref(), Some("cheetah-run->backward"));
+    let (sa, ppo) = (&pair.algos[0], &pair.algos[1]);
+    assert_eq!((sa.algo.as_str(), sa.n_runs), ("sa", 2));
+    // Task 1: episodes 1..=20 (steps 200..=4000), the mean of all 20 = before + 10.5.
+    assert_eq!(sa.task1.step, 4000.0);
+    assert_eq!(sa.task1.per_run, [110.5, 110.5]);
+    assert_eq!(ppo.task1.per_run, [310.5]);
+    // Task 2: episodes 21..=40 only (none of task 1 in the window), at step 8000.
+    assert_eq!(sa.task2.step, 8000.0);
+    assert_eq!(sa.task2.per_run, [540.5, 550.5]);
+    assert_eq!(ppo.task2.per_run, [80.5]);
+    assert_eq!((sa.rank_task2, ppo.rank_task2), (1, 2));
+    assert_eq!(pair.sa_rank_task2, Some(1));
+    // The authors' numbers from the embedded table: 10 runs of each at 1M and at 2M.
+    for a in [sa, ppo] {
+        let (t1, t2) = (
+            a.task1.authors.as_ref().unwrap(),
+            a.task2.authors.as_ref().unwrap(),
+        );
+        assert_eq!((t1.step, t2.step, t1.n, t2.n), (1e6, 2e6, 10, 10));
+    }
+    // In the authors' runs SA is above PPO on cheetah-backward.
+    assert_eq!(pair.authors_sa_rank_task2, Some(1));
+    // The curve holds both tasks' grid points, task 2's after the switch.
+    assert!(sa.curve.xs.iter().any(|&x| x <= 4000.0) && sa.curve.xs.iter().any(|&x| x > 4000.0));
+
+    let md = fs::read_to_string(root.join("report.md")).unwrap();
+    assert!(md.contains("## Transfer"), "{md}");
+    assert!(
+        md.contains("### dmc/cheetah-run → dmc/cheetah-backward (switch at 4k)"),
+        "{md}"
+    );
+    assert!(
+        md.contains(
+            "SA's place on task 2: 1 of 2; among the same algorithms in the authors' runs: 1."
+        ),
+        "{md}"
+    );
+    assert!(!md.contains("## Results"), "{md}");
+    let svg = fs::read_to_string(root.join(&pair.figure_svg)).unwrap();
+    assert!(svg.contains("switch") && svg.contains("dmc/cheetah-run -&gt; dmc/cheetah-backward"));
+    let json: serde_json::Value =
+        serde_json::from_str(&fs::read_to_string(root.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(
+        json["transfer"][0]["algos"][0]["task2"]["per_run"][1],
+        550.5
+    );
+    let _ = fs::remove_dir_all(&root);
+}
