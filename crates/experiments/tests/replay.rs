@@ -321,11 +321,53 @@ fn a_mujoco_state_of_1e308_stops_the_replay_with_an_error() {
 
 /// The replay command against Gymnasium's Python env (the parity harness's script), with the
 /// registered time limits on both sides: Reacher-v5 is truncated at step 50 by both.
+/// Runs one of the parity harness's Python scripts (`crates/envs/tests/python/`) on `req`.
+#[cfg(feature = "mujoco")]
+fn python(script: &str, req: &Value) -> Value {
+    use std::io::Write;
+    let script = format!(
+        "{}/../envs/tests/python/{script}",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let mut child = Command::new("python3")
+        .arg(&script)
+        .env("PYTHONPATH", sa_envs::mujoco::mujoco_dir().join("python"))
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("python3 runs (cargo xtask setup-mujoco installs its packages)");
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(req.to_string().as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{script} failed:\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Equal within 1e-9, absolute or relative (the parity harness's tolerance).
+#[cfg(feature = "mujoco")]
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9_f64.max(1e-9 * a.abs().max(b.abs()))
+}
+
+#[cfg(feature = "mujoco")]
+fn same(a: &Value, b: &Value) -> bool {
+    let (a, b) = (f64s(a), f64s(b));
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| close(*x, y))
+}
+
 #[cfg(feature = "mujoco")]
 #[test]
 fn replay_of_mujoco_envs_matches_gymnasium() {
     use sa_core::rng::{seeded, uniform};
-    use std::io::Write;
     for (id, steps) in [
         ("HalfCheetah-v5", 200),
         ("Reacher-v5", 60),
@@ -353,29 +395,9 @@ fn replay_of_mujoco_envs_matches_gymnasium() {
         ));
         let ours = read_json(&d.join("out.json"));
 
-        let script = concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../envs/tests/python/gym_replay.py"
-        );
-        let mut child = Command::new("python3")
-            .arg(script)
-            .env("PYTHONPATH", sa_envs::mujoco::mujoco_dir().join("python"))
-            .stdin(std::process::Stdio::piped())
-            .stdout(std::process::Stdio::piped())
-            .spawn()
-            .unwrap();
         let req =
             json!({"env": id, "qpos": qpos, "qvel": qvel, "actions": actions, "wrapped": true});
-        child
-            .stdin
-            .take()
-            .unwrap()
-            .write_all(req.to_string().as_bytes())
-            .unwrap();
-        let py: Value = serde_json::from_slice(&child.wait_with_output().unwrap().stdout).unwrap();
-
-        let close = |a: f64, b: f64| (a - b).abs() <= 1e-9_f64.max(1e-9 * a.abs().max(b.abs()));
-        let same = |a: &Value, b: &Value| f64s(a).iter().zip(f64s(b)).all(|(x, y)| close(*x, y));
+        let py = python("gym_replay.py", &req);
         assert!(same(&ours["obs0"], &py["obs0"]), "{id} obs0");
         let (o, p) = (
             ours["steps"].as_array().unwrap(),
@@ -400,6 +422,77 @@ fn replay_of_mujoco_envs_matches_gymnasium() {
         if id == "Reacher-v5" {
             assert!(!o[48]["truncated"].as_bool().unwrap());
             assert!(o[49]["truncated"].as_bool().unwrap());
+        }
+    }
+}
+
+/// The replay command on DeepMind Control Suite ids against dm_control's own task (the parity
+/// harness's script): from `{"seed": S}` alone (dm_control's reset with that seed), and from that
+/// reset with a `qpos`/`qvel` set after it. One custom task of the DAC code (`cheetah-backward`),
+/// and cartpole to the time limit (step 1000 is the last, truncated, in both).
+#[cfg(feature = "mujoco")]
+#[test]
+fn replay_of_dmc_tasks_from_a_seed_and_from_a_state_matches_dm_control() {
+    use sa_core::rng::{seeded, uniform};
+    for (id, steps) in [
+        ("dmc/cheetah-backward", 150),
+        ("dmc/reacher-hard", 150),
+        ("dmc/cartpole-balance_sparse", 1000),
+    ] {
+        let d = tmp(&id.replace('/', "-"));
+        let seed = 5u64;
+        let mut env = sa_envs::make(id).unwrap();
+        env.reset(Some(seed));
+        let (qpos, qvel) = env.physical_state().unwrap();
+        // A state of our choosing: the seeded reset's, moved.
+        let qpos: Vec<f64> = qpos
+            .iter()
+            .enumerate()
+            .map(|(i, q)| q + 0.01 * i as f64)
+            .collect();
+        let qvel: Vec<f64> = qvel.iter().map(|v| v - 0.2).collect();
+        let n = env.action_space().action_len();
+        let mut rng = seeded(seed, 3);
+        let actions: Vec<Vec<f64>> = (0..steps)
+            .map(|_| (0..n).map(|_| uniform(&mut rng, -1.3, 1.3)).collect())
+            .collect();
+        write(&d.join("a.json"), &json!(actions).to_string());
+        let (domain, task) = id["dmc/".len()..].split_once('-').unwrap();
+        for state in [None, Some(json!({"qpos": qpos, "qvel": qvel}))] {
+            let mut init = json!({"seed": seed});
+            if let Some(s) = &state {
+                init["qpos"] = s["qpos"].clone();
+                init["qvel"] = s["qvel"].clone();
+            }
+            write(&d.join("init.json"), &init.to_string());
+            ok(&replay(
+                id,
+                Some(&d.join("init.json")),
+                &d.join("a.json"),
+                &d.join("out.json"),
+            ));
+            let ours = read_json(&d.join("out.json"));
+            let req = json!({"domain": domain, "task": task, "runs": [
+                {"seed": seed, "episodes": [{"actions": actions, "state": state}]}
+            ]});
+            let theirs = &python("dmc_replay.py", &req)["runs"][0]["episodes"][0];
+            let what = format!("{id} from {init}");
+            assert!(same(&ours["obs0"], &theirs["obs0"]), "{what}: obs0");
+            let (o, p) = (
+                ours["steps"].as_array().unwrap(),
+                theirs["steps"].as_array().unwrap(),
+            );
+            assert_eq!(o.len(), p.len(), "{what}");
+            for (t, (a, b)) in o.iter().zip(p).enumerate() {
+                assert!(same(&a["obs"], &b["obs"]), "{what}: step {t} obs");
+                let (ra, rb) = (a["reward"].as_f64().unwrap(), b["reward"].as_f64().unwrap());
+                assert!(close(ra, rb), "{what}: step {t} reward {ra} vs {rb}");
+                assert_eq!(a["terminated"], false, "{what}: step {t}");
+                assert_eq!(a["truncated"], b["last"], "{what}: step {t}");
+            }
+            if steps == 1000 {
+                assert_eq!(o[999]["truncated"], true, "{what}");
+            }
         }
     }
 }
