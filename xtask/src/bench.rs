@@ -68,8 +68,9 @@ pub struct BenchArgs {
     /// Only the env-speed tables: no training runs.
     #[arg(long)]
     env_speed_only: bool,
-    /// Build `sa` with the `mujoco` feature and add the MuJoCo table: ours, the physics alone
-    /// and Gymnasium's Python envs (`cargo xtask setup-mujoco` first).
+    /// Build `sa` with the `mujoco` feature and add the MuJoCo tables: ours, the physics alone
+    /// and the Python reference (Gymnasium's envs; dm_control's suite tasks), `cargo xtask
+    /// setup-mujoco` first.
     #[arg(long)]
     mujoco: bool,
 }
@@ -293,11 +294,12 @@ pub fn run(args: BenchArgs) -> Result<()> {
     } else {
         render_env_speed(&machine, &command, &speeds)
     };
-    let mujoco = if args.mujoco && args.env_speed_steps > 0 {
-        mujoco_speed::measure(&sa, args.env_speed_steps)?
-    } else {
-        Vec::new()
-    };
+    let mut mujoco = Vec::new();
+    if args.mujoco && args.env_speed_steps > 0 {
+        for suite in [mujoco_speed::Suite::Gymnasium, mujoco_speed::Suite::Dmc] {
+            mujoco.extend(mujoco_speed::measure(&sa, suite, args.env_speed_steps)?);
+        }
+    }
     if !mujoco.is_empty() {
         speed_md.push('\n');
         speed_md.push_str(&mujoco_speed::render(&machine, &command, &mujoco));

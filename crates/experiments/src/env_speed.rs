@@ -56,10 +56,13 @@ pub fn measure(id: &str, steps: u64, seed: u64) -> Result<EnvSpeed, anyhow::Erro
     })
 }
 
-/// The physics-only rate of a MuJoCo env (`None` for other envs or without the feature).
+/// The physics-only rate of a MuJoCo env or DeepMind Control Suite task (`None` for other envs
+/// or without the feature).
 pub fn physics(id: &str, steps: u64, seed: u64) -> Result<Option<f64>, anyhow::Error> {
     #[cfg(feature = "mujoco")]
-    if let Some(r) = sa_envs::mujoco::physics_rate(id, steps, seed) {
+    if let Some(r) = sa_envs::mujoco::physics_rate(id, steps, seed)
+        .or_else(|| sa_envs::dmc::physics_rate(id, steps, seed))
+    {
         return Ok(Some(r?));
     }
     let _ = (id, steps, seed);

@@ -176,6 +176,58 @@ impl<T: DmcTask> DmcEnv<T> {
         &self.rng
     }
 
+    /// Env-steps/s of the physics alone (the ceiling of a step of this task on this libmujoco):
+    /// first `steps` uniformly random actions from `reset(Some(seed))` through the env, reset
+    /// at the time limit, recording each episode's initial `(qpos, qvel)` and actions; then each
+    /// episode is set up again (a timed `reset`, the task's own physics, for example cheetah's
+    /// 200 settling steps; then `set_physical_state` to the recorded start) and its actions
+    /// replayed as `ctrl` + the legacy `Physics.step(n_sub_steps)` alone, timed. Same
+    /// trajectories, no reward, observation or checks.
+    pub fn physics_rate(&mut self, steps: u64, seed: u64) -> Result<f64, EnvError> {
+        let Space::Box(b) = &self.act_space else {
+            unreachable!("suite tasks have box actions")
+        };
+        let (low, high) = (b.low.clone(), b.high.clone());
+        let mut rng = sa_core::rng::seeded(seed, 99);
+        let start_of = |env: &Self| env.physical_state().expect("the env was reset");
+        let mut episodes = Vec::new();
+        self.reset(Some(seed));
+        let mut current = (start_of(self), Vec::new());
+        let mut action = vec![0.0; low.len()];
+        for _ in 0..steps {
+            for (i, a) in action.iter_mut().enumerate() {
+                *a = sa_core::rng::uniform(&mut rng, low[i], high[i]);
+            }
+            current.1.extend_from_slice(&action);
+            self.step(&action)?;
+            if current.1.len() / low.len() >= self.max_steps {
+                self.reset(None);
+                episodes.push(std::mem::replace(
+                    &mut current,
+                    (start_of(self), Vec::new()),
+                ));
+            }
+        }
+        episodes.push(current);
+        let mut seconds = 0.0;
+        for ((qpos, qvel), actions) in &episodes {
+            // The reset is the task's own physics (cheetah's 200 settling steps): timed.
+            let start = std::time::Instant::now();
+            self.reset(None);
+            seconds += start.elapsed().as_secs_f64();
+            self.set_physical_state(qpos, qvel)?;
+            let start = std::time::Instant::now();
+            for a in actions.chunks_exact(low.len()) {
+                self.physics.data_mut().ctrl_mut().copy_from_slice(a);
+                self.physics
+                    .step(self.n_sub_steps)
+                    .map_err(|e| self.bad_state(e.to_string()))?;
+            }
+            seconds += start.elapsed().as_secs_f64();
+        }
+        Ok(steps as f64 / seconds.max(1e-12))
+    }
+
     fn bad_state(&self, reason: impl Into<String>) -> EnvError {
         EnvError::BadState {
             env: self.id.into(),

@@ -45,6 +45,52 @@ pub use reacher::{Reacher, ReacherTask};
 #[cfg(feature = "mujoco")]
 pub use walker::{Walker, WalkerTask};
 
+/// `f::<Domain>(variant, args...)` for the suite task `id` (one of [`crate::DMC_IDS`]); `return
+/// None` from the calling function for any other id. The one table of ids and their domains.
+#[cfg(feature = "mujoco")]
+macro_rules! by_id {
+    ($id:expr, $f:ident $(, $arg:expr)*) => {
+        match $id {
+            "dmc/cartpole-balance" => $f::<Cartpole>(CartpoleTask::Balance $(, $arg)*),
+            "dmc/cartpole-balance_sparse" => $f::<Cartpole>(CartpoleTask::BalanceSparse $(, $arg)*),
+            "dmc/reacher-easy" => $f::<Reacher>(ReacherTask::Easy $(, $arg)*),
+            "dmc/reacher-hard" => $f::<Reacher>(ReacherTask::Hard $(, $arg)*),
+            "dmc/cheetah-run" => $f::<Cheetah>(CheetahTask::Run $(, $arg)*),
+            "dmc/cheetah-backward" => $f::<Cheetah>(CheetahTask::Backward $(, $arg)*),
+            "dmc/walker-stand" => $f::<Walker>(WalkerTask::Stand $(, $arg)*),
+            "dmc/walker-walk" => $f::<Walker>(WalkerTask::Walk $(, $arg)*),
+            "dmc/walker-squat" => $f::<Walker>(WalkerTask::Squat $(, $arg)*),
+            "dmc/walker-backward" => $f::<Walker>(WalkerTask::Backward $(, $arg)*),
+            "dmc/fish-upright" => $f::<Fish>(FishTask::Upright $(, $arg)*),
+            "dmc/fish-downleft" => $f::<Fish>(FishTask::Downleft $(, $arg)*),
+            _ => return None,
+        }
+    };
+}
+
+/// The physics-only rate of the suite task `id` ([`DmcEnv::physics_rate`]); `None` for an id
+/// that is not one of [`crate::DMC_IDS`].
+#[cfg(feature = "mujoco")]
+pub fn physics_rate(
+    id: &str,
+    steps: u64,
+    seed: u64,
+) -> Option<Result<f64, crate::mujoco::MujocoError>> {
+    fn rate<T: DmcTask>(
+        v: T::Variant,
+        steps: u64,
+        seed: u64,
+    ) -> Result<f64, crate::mujoco::MujocoError> {
+        let mut env = DmcEnv::<T>::new(v)?;
+        env.physics_rate(steps, seed)
+            .map_err(|e| crate::mujoco::MujocoError::Load {
+                path: format!("dm_control/suite/{}.xml", T::DOMAIN).into(),
+                reason: e.to_string(),
+            })
+    }
+    Some(by_id!(id, rate, steps, seed))
+}
+
 /// Build the suite task `id` (one of [`crate::DMC_IDS`], `dmc/<domain>-<task>`), without its
 /// time limit; `None` for an id that is not one.
 #[cfg(feature = "mujoco")]
@@ -54,19 +100,5 @@ pub fn make_task(id: &str) -> Option<Result<Box<dyn sa_core::Env>, crate::mujoco
     ) -> Result<Box<dyn sa_core::Env>, crate::mujoco::MujocoError> {
         DmcEnv::<T>::new(v).map(|e| Box::new(e) as Box<dyn sa_core::Env>)
     }
-    Some(match id {
-        "dmc/cartpole-balance" => boxed::<Cartpole>(CartpoleTask::Balance),
-        "dmc/cartpole-balance_sparse" => boxed::<Cartpole>(CartpoleTask::BalanceSparse),
-        "dmc/reacher-easy" => boxed::<Reacher>(ReacherTask::Easy),
-        "dmc/reacher-hard" => boxed::<Reacher>(ReacherTask::Hard),
-        "dmc/cheetah-run" => boxed::<Cheetah>(CheetahTask::Run),
-        "dmc/cheetah-backward" => boxed::<Cheetah>(CheetahTask::Backward),
-        "dmc/walker-stand" => boxed::<Walker>(WalkerTask::Stand),
-        "dmc/walker-walk" => boxed::<Walker>(WalkerTask::Walk),
-        "dmc/walker-squat" => boxed::<Walker>(WalkerTask::Squat),
-        "dmc/walker-backward" => boxed::<Walker>(WalkerTask::Backward),
-        "dmc/fish-upright" => boxed::<Fish>(FishTask::Upright),
-        "dmc/fish-downleft" => boxed::<Fish>(FishTask::Downleft),
-        _ => return None,
-    })
+    Some(by_id!(id, boxed))
 }
