@@ -61,3 +61,38 @@ fn env_speed_all_measures_every_env_this_build_can_make_and_skips_the_rest() {
         assert_eq!(skipped, !cfg!(feature = "mujoco"), "{id}: {err}");
     }
 }
+
+/// `--physics` gives every MuJoCo-backed env (Gymnasium's and the DeepMind Control Suite's) its
+/// physics-only rate, over episodes that cross a time limit (so resets are in it), and no other.
+#[cfg(feature = "mujoco")]
+#[test]
+fn env_speed_physics_rates_every_mujoco_env_and_dmc_task() {
+    let ids = [
+        "Hopper-v5",
+        "dmc/cheetah-run",
+        "dmc/walker-squat",
+        "Pendulum-v1",
+    ];
+    let (out, _) = ok(&sa(&[
+        "env-speed",
+        "--env",
+        &ids.join(","),
+        "--steps",
+        "1100",
+        "--json",
+        "--physics",
+    ]));
+    let rows: Vec<serde_json::Value> = out
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert_eq!(rows.len(), ids.len(), "{out}");
+    for (id, row) in ids.iter().zip(&rows) {
+        assert_eq!(row["env"], *id);
+        let physics = row["physics_steps_per_s"].as_f64();
+        assert_eq!(physics.is_some(), *id != "Pendulum-v1", "{row}");
+        assert!(physics.is_none_or(|r| r.is_finite() && r > 0.0), "{row}");
+    }
+    // 1100 steps of a 1000-step task: one episode ended and the next began.
+    assert_eq!(rows[1]["episodes"], 1, "{out}");
+}
