@@ -177,7 +177,7 @@ pub fn analyze(
         .map_or(0, Vec::len);
 
     let analysis = SkillAnalysis {
-        env: cfg.env.clone(),
+        env: cfg.env_at(ck.state.global_step).to_owned(),
         checkpoint: path.display().to_string(),
         global_step: ck.state.global_step,
         num_skills: m,

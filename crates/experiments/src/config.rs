@@ -107,6 +107,22 @@ fn yes() -> bool {
 }
 
 impl TrainConfig {
+    /// Whether a run at `global_step` (a checkpoint's) has switched to its second task: the
+    /// switch comes at the end of the first iteration that reaches `switch_at`, before its
+    /// checkpoint.
+    pub fn switched_at(&self, global_step: u64) -> bool {
+        !self.then_env.is_empty() && global_step >= self.switch_at
+    }
+
+    /// The task a run trains on at `global_step`: `env`, or `then_env` once switched.
+    pub fn env_at(&self, global_step: u64) -> &str {
+        if self.switched_at(global_step) {
+            &self.then_env
+        } else {
+            &self.env
+        }
+    }
+
     /// The defaults for `algo`: docs/decisions.md §2.6. OC runs 4 workers x 5-step rollouts; the
     /// others 1 x 2048.
     pub fn defaults_for(algo: Algo) -> Self {

@@ -9,21 +9,25 @@ use std::path::Path;
 
 /// Mean and standard deviation of `episodes` returns, and the returns themselves.
 pub struct EvalResult {
+    /// The env the episodes ran on (a transfer run's second task after its switch).
+    pub env: String,
     pub returns: Vec<f64>,
     pub mean: f64,
     pub std: f64,
 }
 
-/// A checkpoint and a fresh env of its config, checked to match it.
+/// A checkpoint and a fresh env of the task it was training on (a transfer run's second task
+/// after the switch), checked to match it.
 pub fn open(path: &Path) -> Result<(Checkpoint, Box<dyn Env>)> {
     let ck = Checkpoint::load(path)?;
-    let env = sa_envs::make(&ck.config.env)?;
+    // A transfer run's checkpoint after the switch is one of its second task.
+    let id = ck.config.env_at(ck.state.global_step);
+    let env = sa_envs::make(id)?;
     if env.observation_space().dim() != ck.obs_dim || *env.action_space() != ck.action_space {
         bail!(
-            "checkpoint {} was written for observation size {}, but {} has {}",
+            "checkpoint {} was written for observation size {}, but {id} has {}",
             path.display(),
             ck.obs_dim,
-            ck.config.env,
             env.observation_space().dim()
         );
     }
@@ -67,5 +71,10 @@ pub fn evaluate(
     let mean = returns.iter().sum::<f64>() / returns.len() as f64;
     let std =
         (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / returns.len() as f64).sqrt();
-    Ok(EvalResult { returns, mean, std })
+    Ok(EvalResult {
+        env: env.id().to_owned(),
+        returns,
+        mean,
+        std,
+    })
 }

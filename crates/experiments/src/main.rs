@@ -271,8 +271,9 @@ fn run(cli: Cli) -> Result<()> {
         } => {
             let r = sa_experiments::eval::evaluate(&checkpoint, episodes, deterministic, seed)?;
             println!(
-                "{} episodes ({}): return mean {:.3} std {:.3}",
+                "{} episodes on {} ({}): return mean {:.3} std {:.3}",
                 r.returns.len(),
+                r.env,
                 if deterministic {
                     "deterministic"
                 } else {

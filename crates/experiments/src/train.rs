@@ -61,12 +61,6 @@ fn init_from(
     Ok(())
 }
 
-/// Whether a run at `global_step` (a checkpoint's) has switched to its second task: the switch
-/// comes at the end of the first iteration that reaches `switch_at`, before its checkpoint.
-fn switched_at(cfg: &TrainConfig, global_step: u64) -> bool {
-    !cfg.then_env.is_empty() && global_step >= cfg.switch_at
-}
-
 /// The switch to the second task (reference: the DAC code's transfer runs): the running
 /// episodes are abandoned (none is logged), the second task's envs reset with the seed
 /// `seed + switch_at` (env `i` with `+ i`), the agent's per-episode state starts afresh, and
@@ -204,7 +198,7 @@ fn start(cfg: &TrainConfig, dir: &Path, resumed: Option<Resumable>) -> Result<Ru
     let at = resumed
         .as_ref()
         .map_or(0, |r| r.checkpoint.state.global_step);
-    let task = if switched_at(cfg, at) {
+    let task = if cfg.switched_at(at) {
         &cfg.then_env
     } else {
         &cfg.env
@@ -234,7 +228,7 @@ fn start(cfg: &TrainConfig, dir: &Path, resumed: Option<Resumable>) -> Result<Ru
     agent
         .load_state(&ck.agent)
         .map_err(|e| anyhow!("checkpoint {}: {e}", path.display()))?;
-    if switched_at(cfg, at) || !cfg.init_from.is_empty() {
+    if cfg.switched_at(at) || !cfg.init_from.is_empty() {
         agent.switch_task();
     }
     let st = ck.state;
@@ -386,7 +380,7 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
     run.status(RunState::Running, t.global_step, cfg.total_steps, "")?;
     let mut progress = Progress::new(cfg.total_steps, t.global_step);
     let mut recent = Recent::default();
-    let mut switched = switched_at(&cfg, t.global_step);
+    let mut switched = cfg.switched_at(t.global_step);
     while t.global_step < cfg.total_steps {
         let mut episodes = Vec::new();
         let m = t.iteration(|step, eps| {

@@ -174,3 +174,56 @@ fn init_from_starts_from_another_runs_networks_with_w_s_frozen() {
     let o = train(&tmp.join("none"), &["--init-from", "/nonexistent.ckpt"]);
     assert!(stderr(&o).contains("init_from") && stderr(&o).contains("no such checkpoint"));
 }
+
+/// A checkpoint taken after the switch is one of the second task: `sa eval` and `sa analyze`
+/// run it there (the rapier cheetah, forward then backward: same sizes, different ids).
+#[test]
+fn eval_and_analyze_of_a_checkpoint_after_the_switch_run_on_the_second_task() {
+    let tmp = Tmp::new("transfer-eval");
+    let run = tmp.join("run");
+    let o = sa(&[
+        "train",
+        "--env",
+        "rapier/HalfCheetah-v0",
+        "--then-env",
+        "rapier/HalfCheetahBackward-v0",
+        "--switch-at",
+        "256",
+        "--steps",
+        "512",
+        "--set",
+        "ppo.rollout_length=256",
+        "--no-tensorboard",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let ckpt = run.join("checkpoints/latest.ckpt");
+    let o = sa(&[
+        "eval",
+        "--checkpoint",
+        ckpt.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        out.contains("1 episodes on rapier/HalfCheetahBackward-v0 "),
+        "{out}"
+    );
+    let dir = tmp.join("analysis");
+    let o = sa(&[
+        "analyze",
+        "--checkpoint",
+        ckpt.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let skills: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("skills.json")).unwrap()).unwrap();
+    assert_eq!(skills["env"], "rapier/HalfCheetahBackward-v0");
+}
