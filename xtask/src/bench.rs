@@ -73,6 +73,10 @@ pub struct BenchArgs {
     /// setup-mujoco` first.
     #[arg(long)]
     mujoco: bool,
+    /// Time each algorithm with skills or options at each of these counts M (e.g. 4,16,64),
+    /// PPO once, and add the table of cost against M.
+    #[arg(long, value_name = "M1,M2")]
+    skills: Option<String>,
 }
 
 /// What one run's `metrics.csv` says about its speed.
@@ -257,6 +261,8 @@ pub fn run(args: BenchArgs) -> Result<()> {
     if args.env.trim().is_empty() {
         bail!("--env must not be empty");
     }
+    let skill_counts = args.skills.as_deref().map(skills::parse).transpose()?;
+    let entries = skills::entries(&algos, skill_counts.as_deref().unwrap_or(&[]));
     if args.repeats == 0 {
         bail!("--repeats must be at least 1");
     }
@@ -314,7 +320,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         eprintln!("wrote {}", out.join("env-speed.md").display());
         return Ok(());
     }
-    let total = algos.len() * backends.len() * builds.len() * args.repeats as usize;
+    let total = entries.len() * backends.len() * builds.len() * args.repeats as usize;
     eprintln!(
         "bench: {total} runs of {} steps on {}, one at a time, RAYON_NUM_THREADS=1, output in {}",
         args.steps,
@@ -324,7 +330,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
 
     let mut results = Vec::new();
     for repeat in 1..=args.repeats {
-        for algo in &algos {
+        for entry in &entries {
             for (backend, (build, bin)) in backends
                 .iter()
                 .flat_map(|b| builds.iter().map(move |build| (b, build)))
@@ -333,11 +339,11 @@ pub fn run(args: BenchArgs) -> Result<()> {
                 let suffix = if *build == "current" { "" } else { "-baseline" };
                 let name = format!(
                     "{}-{}{suffix}-r{repeat}",
-                    runs::file_safe(algo),
+                    runs::file_safe(&entry.label),
                     runs::file_safe(backend)
                 );
                 eprintln!("[{}/{total}] {name} ...", done + 1);
-                let result = run_one(bin, &out, &name, (algo, backend, build), repeat, &args)?;
+                let result = run_one(bin, &out, &name, (entry, backend, build), repeat, &args)?;
                 let p = &result.perf;
                 eprintln!(
                     "[{}/{total}] {name}: {} env steps in {:.1} s wall ({:.0} env-steps/s), rollout {:.1} s, update {:.1} s",
@@ -353,18 +359,24 @@ pub fn run(args: BenchArgs) -> Result<()> {
         }
     }
 
-    let rows: Vec<Row> = algos
+    let rows: Vec<Row> = entries
         .iter()
+        .map(|e| &e.label)
         .flat_map(|a| backends.iter().map(move |b| (a, b)))
         .flat_map(|(a, b)| builds.iter().map(move |(build, _)| (a, b, *build)))
         .filter_map(|(a, b, build)| aggregate(a, b, build, &results))
         .collect();
-    let run_command = format!(
+    let mut run_command = format!(
         "RAYON_NUM_THREADS=1 sa train --algo A --env {} --steps {} --seed {SEED} --backend B --out {}/A-B-rK",
         shell_quote(&args.env),
         args.steps,
         shell_quote(&out.display().to_string())
     );
+    if skill_counts.is_some() {
+        run_command.push_str(
+            " --set sa.num_skills=M (SA) or --set options.num_options=M (the option baselines)",
+        );
+    }
     let mut sa_desc = match &args.sa_bin {
         Some(_) => format!("`{}` (given by --sa-bin)", sa.display()),
         None => format!(
@@ -383,6 +395,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
         ));
     }
     let mut markdown = render_markdown(&machine, &command, &run_command, &sa_desc, &rows, &results);
+    if let Some(counts) = &skill_counts {
+        markdown.push_str(&skills::render(&rows, &entries, counts));
+    }
     if !speed_md.is_empty() {
         markdown.push('\n');
         markdown.push_str(&speed_md);
@@ -418,7 +433,7 @@ fn run_one(
     sa: &Path,
     out: &Path,
     name: &str,
-    (algo, backend, build): (&str, &str, &str),
+    (entry, backend, build): (&skills::Entry, &str, &str),
     repeat: u32,
     args: &BenchArgs,
 ) -> Result<RunResult> {
@@ -429,10 +444,11 @@ fn run_one(
     }
     let mut cmd = Command::new(sa);
     cmd.arg("train")
-        .args(["--algo", algo, "--env", &args.env])
+        .args(["--algo", &entry.algo, "--env", &args.env])
         .args(["--steps", &args.steps.to_string()])
         .args(["--seed", &SEED.to_string()])
         .args(["--backend", backend])
+        .args(entry.sets().iter().flat_map(|set| ["--set", set.as_str()]))
         .arg("--out")
         .arg(&run_dir)
         .env("RAYON_NUM_THREADS", "1")
@@ -469,7 +485,7 @@ fn run_one(
     }
     let perf = read_perf(&sa_run::RunPaths::new(&run_dir).metrics_csv())?;
     Ok(RunResult {
-        algo: algo.to_owned(),
+        algo: entry.label.clone(),
         backend: backend.to_owned(),
         build: build.to_owned(),
         repeat,
@@ -578,6 +594,9 @@ fn command_line(args: &BenchArgs) -> String {
     if args.env_speed_only {
         parts.push("--env-speed-only".to_owned());
     }
+    if let Some(skills) = &args.skills {
+        parts.push(format!("--skills {}", shell_quote(skills)));
+    }
     if let Some(out) = &args.out {
         parts.push(format!("--out {}", shell_quote(&out.display().to_string())));
     }
@@ -593,6 +612,8 @@ fn command_line(args: &BenchArgs) -> String {
     }
     parts.join(" ")
 }
+
+mod skills;
 
 #[cfg(test)]
 mod tests;
