@@ -351,7 +351,32 @@ impl SkillPolicy {
     /// context table reuses it), every option applied: at an episode start the start FFN's
     /// logits replace the attention's (`EpisodeStart::Ffn`). `noise` as in
     /// [`SkillPolicy::forward_with`].
+    ///
+    /// A frozen skill policy (`TransferFreeze::SkillPolicy`) on an autodiff device computes its
+    /// logits on a plain copy (`valid()`) and returns them as a constant: no graph is recorded
+    /// against its parameters. (A detached output would leave each forward's graph registered
+    /// against the live parameters, which burn-autodiff 0.22.1 sweeps at every `backward`, at a
+    /// cost that grows without bound: an update then took minutes instead of a second.)
     pub fn logits_at(
+        &self,
+        obs: Tensor<2>,
+        prev: Tensor<1, Int>,
+        prev_context: Tensor<2>,
+        noise: Option<&mut Rng>,
+    ) -> Tensor<2> {
+        match self.frozen {
+            Some(TransferFreeze::SkillPolicy) if obs.is_autodiff() => {
+                let plain = self.valid();
+                let logits =
+                    plain.logits_of(obs.inner(), prev.inner(), prev_context.inner(), noise);
+                Tensor::from_inner(logits)
+            }
+            _ => self.logits_of(obs, prev, prev_context, noise),
+        }
+    }
+
+    /// [`SkillPolicy::logits_at`] as the networks compute it.
+    fn logits_of(
         &self,
         obs: Tensor<2>,
         prev: Tensor<1, Int>,
@@ -367,10 +392,7 @@ impl SkillPolicy {
                 logits.mask_where(start, ffn.forward(obs))
             }
         };
-        match self.frozen {
-            Some(TransferFreeze::SkillPolicy) => logits.detach(),
-            _ => logits,
-        }
+        logits
     }
 
     /// `P(o_t | s_t, o_hat_{t-1})`, `[B, M]`, from the attention (Eq. 10-12); with

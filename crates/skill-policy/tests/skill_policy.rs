@@ -2,6 +2,7 @@
 //! Eq. 10-12): shapes, the context table with the start vector, the initialisation convention,
 //! the attention of Eq. 11 written out by hand, and where gradients go.
 
+use burn::module::Module;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use sa_core::nn::to_vec;
 use sa_core::rng::{seeded, uniform};
@@ -303,5 +304,49 @@ fn w_s_gradient_through_the_attention_keys_and_values_matches_finite_differences
             i / E,
             i % E
         );
+    }
+}
+
+/// A skill policy frozen by a transfer (`TransferFreeze::SkillPolicy`) records no graph on an
+/// autodiff device: its logits are a constant (not tracked), the unfrozen logits up to rounding. A
+/// detached output instead left every forward's graph registered against the live parameters,
+/// which burn-autodiff swept at each `backward`: the released variant's first update after a
+/// switch then ran for minutes (found on the cheetah transfer pair).
+#[test]
+fn a_frozen_skill_policy_records_no_graph_and_gives_the_same_logits() {
+    use sa_skill_policy::TransferFreeze;
+    let d = dev().autodiff();
+    for config in [
+        SkillPolicyConfig::new(OBS),
+        SkillPolicyConfig::new(OBS).with_query(sa_skill_policy::SkillQuery::TwoTokens),
+    ] {
+        let mut p = config
+            .with_num_skills(M)
+            .with_embed_dim(E)
+            .with_hidden(vec![16, 16])
+            .with_seed(7)
+            .init(&d);
+        let x = obs(4, 2, &d);
+        let prev = skills(&[0, 1, M as i64, 3], &d);
+        let at =
+            |p: &SkillPolicy| p.logits_at(x.clone(), prev.clone(), p.contexts(prev.clone()), None);
+        let live = at(&p);
+        assert!(live.is_tracked());
+        p.frozen = Some(TransferFreeze::SkillPolicy);
+        let frozen = at(&p);
+        assert!(
+            !frozen.is_tracked(),
+            "a frozen skill policy's logits carry a graph"
+        );
+        // The plain copy's logits, exactly: those a rollout (on `valid()`) computes, so a frozen
+        // skill's probability ratio is exactly 1. The autodiff device's own differ in the last bits.
+        let plain = p.valid();
+        let xp = x.clone().inner();
+        let pp = prev.clone().inner();
+        let rollout = plain.logits_at(xp, pp.clone(), plain.contexts(pp), None);
+        assert_eq!(rows(frozen.clone()), rows(rollout));
+        for (a, b) in to_vec(frozen).iter().zip(to_vec(live)) {
+            assert!((a - b).abs() <= 1e-6 * b.abs().max(1e-3), "{a} vs {b}");
+        }
     }
 }
