@@ -146,6 +146,21 @@ pub fn tensor2(data: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Ten
     Tensor::from_data(TensorData::new(data, [rows, cols]), device)
 }
 
+/// `x`'s values as a constant: on an autodiff device, a tensor with no graph behind it.
+///
+/// Prefer it to `detach` for values that no loss differentiates: apply it to the *inputs* of a
+/// computation (a parameter's `val()`, a table built from them), so that the computation records
+/// nothing. Whatever burn-autodiff 0.22.1 records and no `backward` consumes stays registered
+/// against the live parameters, and every later `backward` sweeps it, at a cost that grows
+/// without bound (an update of SA's released variant after a transfer ran for minutes).
+pub fn constant<const D: usize, K: burn::tensor::kind::Autodiff>(x: Tensor<D, K>) -> Tensor<D, K> {
+    if x.is_autodiff() {
+        Tensor::from_inner(x.inner())
+    } else {
+        x
+    }
+}
+
 /// A tensor's values, as `f32`.
 pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
     t.into_data()

@@ -6,6 +6,7 @@ use crate::net::SaNet;
 use burn::tensor::{Int, Tensor};
 use sa_action_decoder::ActionDist;
 use sa_core::distributions::CategoricalTensor;
+use sa_core::nn::constant;
 use sa_core::rng::Rng;
 use sa_critic::v_arrival;
 use sa_ppo::{Loss, Minibatch, PpoConfig, Surrogate, clipped_surrogate, value_loss};
@@ -72,7 +73,7 @@ pub fn sa_loss(
 ) -> SaLoss {
     let table = net.skill_policy.context_table(); // [W_S; o_hat_start], [M + 1, E]
     let o_hat_prev = table.clone().select(0, mb.prev_skill.clone());
-    let o_hat = context(table.select(0, mb.skill.clone()), sa); // W_S^T o_t
+    let o_hat = context_rows(&table, mb.skill.clone(), sa); // W_S^T o_t
 
     let adv = (mb.old_logp_skill, mb.adv_skill);
     let prev = (mb.prev_skill, o_hat_prev);
@@ -140,9 +141,19 @@ fn action_term(
 /// gradients into `W_S` (the paper), or detached (`sa.detach_context`, the released code).
 fn context(o_hat: Tensor<2>, sa: &SaConfig) -> Tensor<2> {
     if sa.detach_context {
-        o_hat.detach()
+        constant(o_hat)
     } else {
         o_hat
+    }
+}
+
+/// The rows `skills` of the context `table` for the decoder and the critic: with
+/// `sa.detach_context`, taken from its values, so that no graph is recorded (`constant`).
+fn context_rows(table: &Tensor<2>, skills: Tensor<1, Int>, sa: &SaConfig) -> Tensor<2> {
+    if sa.detach_context {
+        constant(constant(table.clone()).select(0, constant(skills)))
+    } else {
+        table.clone().select(0, skills)
     }
 }
 
@@ -176,7 +187,7 @@ pub fn skill_phase_loss(
     let prev = (mb.prev_skill, o_hat_prev);
     let (p_skill, skill) = skill_term(net, mb.obs.clone(), prev, mb.skill.clone(), adv, ppo, noise);
     let w_s = context(net.skill_policy.w_s_val(), sa);
-    let o_hat = context(table.select(0, mb.skill), sa);
+    let o_hat = context_rows(&table, mb.skill, sa);
     let v = v_arrival(
         p_skill.log_probs.clone().exp(),
         net.q_all(mb.obs, w_s, o_hat),
@@ -194,10 +205,7 @@ pub fn skill_phase_loss(
 /// The released code's action phase: action PPO-clip with `A^A` at the stored skill,
 /// `1/2 (Q_O - R^A)^2`, minus the action entropy bonus.
 pub fn action_phase_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> Loss {
-    let o_hat = context(
-        net.skill_policy.context_table().select(0, mb.skill.clone()),
-        sa,
-    );
+    let o_hat = context_rows(&net.skill_policy.context_table(), mb.skill.clone(), sa);
     let adv = (mb.old_logp_action, mb.adv_action);
     let (p_action, action) = action_term(net, mb.obs.clone(), o_hat.clone(), mb.action, adv, ppo);
     let value = value_loss(net.q_taken(mb.obs, o_hat, mb.skill), mb.returns);

@@ -34,7 +34,7 @@ use burn::module::{Module, Param};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear};
 use burn::tensor::activation::{log_softmax, relu, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use sa_core::nn::{Activation, Init, Mlp, linear, orthogonal};
+use sa_core::nn::{Activation, Init, Mlp, constant, linear, orthogonal};
 use sa_core::rng::{Rng, seeded, standard_normal};
 use serde::{Deserialize, Serialize};
 
@@ -279,10 +279,17 @@ impl SkillPolicy {
         }
     }
 
-    /// `[M + 1, E]`: the rows of `W_S`, then the start vector (index `M`).
+    /// `[M + 1, E]`: the rows of `W_S`, then the start vector (index `M`); a constant once a
+    /// transfer has frozen the whole skill policy (nothing in it trains then).
     pub fn context_table(&self) -> Tensor<2> {
         let e = self.embed_dim();
-        Tensor::cat(vec![self.w_s_val(), self.start.val().reshape([1, e])], 0)
+        let (w_s, start) = (self.w_s_val(), self.start.val().reshape([1, e]));
+        match self.frozen {
+            Some(TransferFreeze::SkillPolicy) => {
+                constant(Tensor::cat(vec![constant(w_s), constant(start)], 0))
+            }
+            _ => Tensor::cat(vec![w_s, start], 0),
+        }
     }
 
     /// The context vectors `o_hat` of skill indices `[B]` (index `M` = the start vector): `[B, E]`.
