@@ -4,8 +4,8 @@ use crate::config::{SaConfig, SaUpdate};
 use crate::loss::{Batch, action_phase_loss, sa_loss, skill_phase_loss};
 use crate::net::SaNet;
 use crate::targets::sa_targets;
-use burn::tensor::Device;
 use burn::tensor::activation::{log_softmax, softmax};
+use burn::tensor::{Device, Tensor};
 use sa_action_decoder::ActionDist;
 use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
@@ -293,7 +293,7 @@ impl Agent for SaAgent {
         );
         let taken = table.clone().select(0, skill_all.clone());
         let w_s = actor.skill_policy.w_s.val();
-        let q_all = actor.q_all(obs_all.clone(), w_s, taken.clone());
+        let q_all = q_all_in_chunks(&actor, obs_all.clone(), w_s, taken.clone());
         let v_o = to_vec(v_arrival(log_p.clone().exp(), q_all.clone())); // V[s_t, o_hat_{t-1}]
         let skill_idx2 = skill_all.clone().reshape([len, 1]);
         let q_taken = to_vec(q_all.gather(1, skill_idx2.clone()).reshape([len])); // Q_O[s_t, o_hat_t]
@@ -476,4 +476,26 @@ impl Agent for SaAgent {
         self.track = track;
         Ok(())
     }
+}
+
+/// Rows of the rollout per `q_all` call in the targets.
+const Q_ALL_CHUNK: usize = 256;
+
+/// `Q_O[s, o]` for every skill `o` of every row, as `actor.q_all`, `Q_ALL_CHUNK` rows at a time
+/// (no row depends on another): over a whole rollout at M = 64, the critic's input of
+/// `[s, W_S[o]]` rows is tens of MB, allocated and zeroed afresh every iteration.
+fn q_all_in_chunks(actor: &SaNet, obs: Tensor<2>, w_s: Tensor<2>, taken: Tensor<2>) -> Tensor<2> {
+    let [len, _] = obs.dims();
+    let chunks: Vec<Tensor<2>> = (0..len)
+        .step_by(Q_ALL_CHUNK)
+        .map(|i| {
+            let n = Q_ALL_CHUNK.min(len - i);
+            actor.q_all(
+                obs.clone().narrow(0, i, n),
+                w_s.clone(),
+                taken.clone().narrow(0, i, n),
+            )
+        })
+        .collect();
+    Tensor::cat(chunks, 0)
 }
