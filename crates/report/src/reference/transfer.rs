@@ -9,7 +9,7 @@
 
 use anyhow::Result;
 
-use super::{PaperNumber, Reference, Shipped, lookup, paper_table};
+use super::{PaperNumber, Reference, Shipped, paper_label, paper_table};
 
 /// The embedded table of the authors' transfer numbers, relative to the workspace root.
 pub const TRANSFER_TABLE: &str = "crates/report/data/paper_transfer.csv";
@@ -80,9 +80,10 @@ pub fn lookup_at<'a>(
     algo: &str,
     step: f64,
 ) -> Option<&'a PaperNumber> {
-    let at: Vec<PaperNumber> = table.iter().filter(|p| p.step == step).cloned().collect();
-    let found = lookup(&at, pair, algo)?;
-    table.iter().find(|p| *p == found)
+    let label = paper_label(algo)?;
+    table
+        .iter()
+        .find(|p| p.step == step && p.env == pair && p.algorithm == label)
 }
 
 #[cfg(test)]
