@@ -26,6 +26,7 @@ use burn::tensor::activation::softplus;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use sa_core::distributions::{CategoricalTensor, DiagGaussianTensor};
 use sa_core::nn::{Activation, Init, Mlp, linear};
+use sa_core::plain::PlainGaussian;
 use sa_core::rng::{Rng, seeded};
 
 /// The output distribution of the decoder.
@@ -160,9 +161,65 @@ impl ActionDecoder {
         ActionDist::Gaussian(DiagGaussianTensor::new(sa_core::nn::tanh(out), std))
     }
 
+    /// The rollout's plain copy of a Gaussian decoder with a state-independent std
+    /// (`sa_core::plain`, bit for bit this decoder's mean and std on burn-flex): `None` for
+    /// the other heads or another backend, which act through burn.
+    pub fn plain(&self) -> Option<PlainGaussian> {
+        match (&self.std_param, &self.std_out) {
+            (Some(p), None) => PlainGaussian::new(&self.body, &self.out, softplus(p.val(), 1.0)),
+            _ => None,
+        }
+    }
+
     /// Class indices `[B]` as an int tensor, for discrete heads.
     pub fn classes(actions: Tensor<2>) -> Tensor<1, Int> {
         let [b, _] = actions.dims();
         actions.reshape([b]).int()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use sa_core::nn::{tensor2, to_vec};
+    use sa_core::plain::cat_cols;
+    use sa_core::rng::uniform;
+
+    /// Guards the rollout's bit-for-bit claim for the decoder: the plain mean and std are
+    /// `forward`'s exactly; the heads it does not cover have no plain copy.
+    #[test]
+    fn plain_decoder_equals_burn_bit_for_bit() {
+        let dev = Device::flex();
+        let (s, e, a) = (17, 40, 6);
+        let decoder = ActionDecoderConfig::new(s, e, ActionHead::Gaussian { dim: a })
+            .with_std_init(-0.3)
+            .init(&dev);
+        let plain = decoder
+            .plain()
+            .expect("a Gaussian head with a std parameter");
+        let mut rng = seeded(9, 1);
+        for rows in [1, 4] {
+            let mut draw = |n: usize| -> Vec<f32> {
+                (0..n)
+                    .map(|_| uniform(&mut rng, -2.0, 2.0) as f32)
+                    .collect()
+            };
+            let (obs, ctx) = (draw(rows * s), draw(rows * e));
+            let ActionDist::Gaussian(g) = decoder.forward(
+                tensor2(obs.clone(), rows, s, &dev),
+                tensor2(ctx.clone(), rows, e, &dev),
+            ) else {
+                unreachable!("Gaussian head")
+            };
+            assert_eq!(plain.mean(cat_cols(&obs, s, &ctx, e), rows), to_vec(g.mean));
+            assert_eq!(plain.std, to_vec(g.std));
+        }
+        let categorical =
+            ActionDecoderConfig::new(s, e, ActionHead::Categorical { n: 3 }).init(&dev);
+        assert!(categorical.plain().is_none());
+        let state_std = ActionDecoderConfig::new(s, e, ActionHead::Gaussian { dim: a })
+            .with_state_dependent_std(true)
+            .init(&dev);
+        assert!(state_std.plain().is_none());
     }
 }

@@ -9,7 +9,7 @@ use crate::options::{
 };
 use burn::tensor::{Device, Tensor};
 use sa_core::Space;
-use sa_core::nn::{tensor2, to_vec};
+use sa_core::nn::to_vec;
 use sa_core::rng::{Rng, uniform};
 use sa_ppo::util::{float1, float2, int1};
 use sa_ppo::{
@@ -107,9 +107,8 @@ impl AhpAgent {
         self.core.track.ensure(m, n);
         let prev = self.core.track.prev_i64();
         let compat = self.core.opt.dac_compat;
-        let actor = self.core.actor();
-        let dev = actor.q_out.weight.val().device();
-        let out = actor.forward(tensor2(obs.to_vec(), n, s, &dev));
+        let out = self.core.acting_forward(obs);
+        let dev = out.q.device();
         let (beta, master) = (
             to_vec(out.beta.clone()),
             to_vec(out.log_master.clone().exp()),

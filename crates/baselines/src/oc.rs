@@ -11,7 +11,7 @@ use crate::options::{
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use sa_core::Space;
-use sa_core::nn::{tensor2, to_vec};
+use sa_core::nn::to_vec;
 use sa_core::rng::Rng;
 use sa_ppo::util::{float1, float2, int1};
 use sa_ppo::{
@@ -102,9 +102,8 @@ impl OcAgent {
         self.core.track.ensure(m, n);
         let prev = self.core.track.prev_i64();
         let (eps, compat) = (self.core.opt.oc_epsilon, self.core.opt.dac_compat);
-        let actor = self.core.actor();
-        let dev = actor.q_out.weight.val().device();
-        let out = actor.forward(tensor2(obs.to_vec(), n, s, &dev));
+        let out = self.core.acting_forward(obs);
+        let dev = out.q.device();
         let pi_eps = epsilon_greedy(&to_vec(out.q.clone()), m, eps);
         let pi_eps: Tensor<2> = Tensor::from_data(TensorData::new(pi_eps, [n, m]), &dev);
         let pi_hat = continuation(pi_eps, out.beta.clone(), &prev, compat, &dev);

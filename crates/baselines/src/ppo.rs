@@ -10,11 +10,12 @@ use burn::tensor::{Device, Tensor, TensorData};
 use sa_core::Space;
 use sa_core::distributions::{CategoricalTensor, DiagGaussianTensor};
 use sa_core::nn::{Activation, Init, Mlp, linear, tensor2, to_vec};
+use sa_core::plain::PlainGaussian;
 use sa_core::rng::Rng;
 use sa_ppo::util::{float1, float2, sample_classes, sample_gaussian};
 use sa_ppo::{
-    Agent, AgentState, Epochs, Learner, Loss, Metrics, Outcome, PPO_NAMES, PpoConfig, Rollout,
-    UpdateError, advantages_and_returns, clipped_surrogate, env_actions, mean_grad_norm,
+    Agent, AgentState, Derived, Epochs, Learner, Loss, Metrics, Outcome, PPO_NAMES, PpoConfig,
+    Rollout, UpdateError, advantages_and_returns, clipped_surrogate, env_actions, mean_grad_norm,
     next_values, value_loss,
 };
 use serde::{Deserialize, Serialize};
@@ -133,6 +134,8 @@ pub struct PpoAgent {
     action_space: Space,
     updates: u64,
     buf: Rollout,
+    /// The rollout's plain copy of the Gaussian actor (`sa_core::plain`, bit for bit).
+    plain: Derived<PlainGaussian>,
 }
 
 impl PpoAgent {
@@ -154,6 +157,7 @@ impl PpoAgent {
             action_space,
             updates: 0,
             buf: Rollout::default(),
+            plain: Derived::default(),
         }
     }
 
@@ -164,6 +168,14 @@ impl PpoAgent {
     fn sample(&mut self, obs: &[f32], rng: &mut Rng, deterministic: bool) -> Vec<f32> {
         let s = self.obs_dim;
         let n = obs.len() / s;
+        let plain = self.plain.get(&mut self.learner, |actor| {
+            let std = softplus(actor.std_param.as_ref()?.val(), 1.0);
+            PlainGaussian::new(&actor.actor_body, &actor.actor_out, std)
+        });
+        if let Some(p) = plain {
+            let mean = p.mean(obs.to_vec(), n);
+            return sample_gaussian(&mean, &p.std, p.std.len(), rng, deterministic);
+        }
         let actor = self.learner.actor();
         let dev = actor.actor_out.weight.val().device();
         match actor.dist(tensor2(obs.to_vec(), n, s, &dev)) {

@@ -10,7 +10,7 @@ use crate::options::{
 };
 use burn::tensor::Device;
 use sa_core::Space;
-use sa_core::nn::{tensor2, to_vec};
+use sa_core::nn::to_vec;
 use sa_core::rng::Rng;
 use sa_ppo::util::{float1, float2, int1};
 use sa_ppo::{
@@ -64,9 +64,8 @@ impl PpocAgent {
         self.core.track.ensure(m, n);
         let prev = self.core.track.prev_i64();
         let compat = self.core.opt.dac_compat;
-        let actor = self.core.actor();
-        let dev = actor.q_out.weight.val().device();
-        let out = actor.forward(tensor2(obs.to_vec(), n, s, &dev));
+        let out = self.core.acting_forward(obs);
+        let dev = out.q.device();
         let pi_hat = continuation(
             out.log_master.clone().exp(),
             out.beta.clone(),

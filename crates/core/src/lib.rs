@@ -54,3 +54,5 @@ pub use vec_env::{EpisodeInfo, EpisodeTracker, VecEnv, VecStep};
 pub use vec_normalize::{NormalizedStep, VecNormalize};
 #[cfg(feature = "tensor")]
 pub mod nn;
+#[cfg(feature = "tensor")]
+pub mod plain;

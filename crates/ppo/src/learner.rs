@@ -141,6 +141,33 @@ pub fn mean_grad_norm(grad_norms: &[f64]) -> f64 {
     grad_norms.iter().sum::<f64>() / grad_norms.len().max(1) as f64
 }
 
+/// What an agent derives from the learner's inference copy (the rollout's plain-Rust actor,
+/// `sa_core::plain`), rebuilt at the first use after the network changed; `None` where the
+/// builder does not cover the network.
+pub struct Derived<T> {
+    at: Option<(u64, Option<T>)>,
+}
+
+impl<T> Default for Derived<T> {
+    fn default() -> Self {
+        Self { at: None }
+    }
+}
+
+impl<T> Derived<T> {
+    pub fn get<M: Module>(
+        &mut self,
+        learner: &mut Learner<M>,
+        build: impl FnOnce(&M) -> Option<T>,
+    ) -> Option<&T> {
+        let generation = learner.generation();
+        if self.at.as_ref().map(|(g, _)| *g) != Some(generation) {
+            self.at = Some((generation, build(learner.actor())));
+        }
+        self.at.as_ref().and_then(|(_, v)| v.as_ref())
+    }
+}
+
 /// The network being trained, its `valid()` copy for rollouts, and its optimiser.
 pub struct Learner<M: Module> {
     net: Option<M>,
@@ -148,6 +175,9 @@ pub struct Learner<M: Module> {
     adam: Adam,
     /// The autodiff training device.
     device: Device,
+    /// Counts the changes of the network's values (an update, a load, `map_net`): a copy an
+    /// agent derives from [`Learner::actor`] is current while this is unchanged.
+    generation: u64,
 }
 
 impl<M: Module> Learner<M> {
@@ -158,6 +188,7 @@ impl<M: Module> Learner<M> {
             actor: None,
             adam: Adam::new(adam),
             device,
+            generation: 0,
         }
     }
 
@@ -178,6 +209,17 @@ impl<M: Module> Learner<M> {
 
     pub fn device(&self) -> &Device {
         &self.device
+    }
+
+    /// Changes whenever the network's values may have changed (see the field).
+    pub fn generation(&self) -> u64 {
+        self.generation
+    }
+
+    /// The network changed: the inference copy is stale.
+    fn changed(&mut self) {
+        self.actor = None;
+        self.generation += 1;
     }
 
     /// `epochs` passes over fresh seeded minibatches of the rollout, one Adam step each on
@@ -206,7 +248,7 @@ impl<M: Module> Learner<M> {
             }
             stats.check(plan.update, epoch)?;
         }
-        self.actor = None;
+        self.changed();
         Ok(Phase {
             metrics: stats.into_metrics(plan.update, plan.epochs)?,
             grad_norms,
@@ -228,7 +270,7 @@ impl<M: Module> Learner<M> {
                 value: grad_norm,
             });
         }
-        self.actor = None;
+        self.changed();
         Ok(Phase {
             metrics: stats.into_metrics(update, 0)?,
             grad_norms: vec![grad_norm],
@@ -262,7 +304,7 @@ impl<M: Module> Learner<M> {
     pub fn map_net(&mut self, f: impl FnOnce(M) -> M) {
         let net = self.net.take().expect("Learner: network present");
         self.net = Some(f(net));
-        self.actor = None;
+        self.changed();
     }
 
     /// From now on no optimiser step moves the parameters of `net` that `pick` returns (a
@@ -281,7 +323,7 @@ impl<M: Module> Learner<M> {
         let frozen = self.adam.frozen().to_vec();
         self.adam = Adam::from_state(self.adam.config, state.adam.clone());
         self.adam.freeze(frozen);
-        self.actor = None;
+        self.changed();
         Ok(())
     }
 }

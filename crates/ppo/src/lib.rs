@@ -38,7 +38,7 @@ pub use adam::{Adam, AdamConfig, AdamState};
 pub use agent::{Agent, AgentState, Metrics, Outcome, UpdateError, env_actions};
 pub use config::{ActionScaling, ConfigError, PpoConfig, ValueTarget};
 pub use gae::{GaeInput, GaeOutput, advantages_and_returns, gae, next_values, normalize};
-pub use learner::{Epochs, Learner, Loss, Minibatch, PPO_NAMES, Phase, mean_grad_norm};
+pub use learner::{Derived, Epochs, Learner, Loss, Minibatch, PPO_NAMES, Phase, mean_grad_norm};
 pub use loss::{Surrogate, clipped_surrogate, value_loss};
 pub use minibatch::minibatches;
 pub use params::{NamedTensor, SnapshotError, check_snapshot, load_snapshot, param_ids, snapshot};

@@ -9,14 +9,16 @@ use burn::tensor::{Device, Tensor};
 use sa_action_decoder::ActionDist;
 use sa_core::Space;
 use sa_core::nn::{tensor2, to_vec};
+use sa_core::plain::{PlainGaussian, cat_cols};
 use sa_core::rng::{Rng, seeded, uniform};
 use sa_critic::v_arrival;
 use sa_ppo::util::{float1, float2, int1, sample_classes, sample_gaussian};
 use sa_ppo::{
-    Agent, AgentState, Epochs, Learner, Loss, Metrics, Minibatch, Outcome, PpoConfig, Rollout,
-    UpdateError, env_actions, mean_grad_norm, next_values, param_ids,
+    Agent, AgentState, Derived, Epochs, Learner, Loss, Metrics, Minibatch, Outcome, PpoConfig,
+    Rollout, UpdateError, env_actions, mean_grad_norm, next_values, param_ids,
 };
 use sa_run::metrics::{skill_duration, skill_usage};
+use sa_skill_policy::plain::PlainSkillPolicy;
 use sa_skill_policy::{AttentionBlock, TransferFreeze};
 use serde::{Deserialize, Serialize};
 
@@ -53,6 +55,16 @@ pub struct SaAgent {
     action_space: Space,
     track: EnvTrack,
     buf: SaRollout,
+    /// The rollout's plain copy of the actor.
+    plain: Derived<PlainActor>,
+}
+
+/// The skill policy and the action decoder without burn (`sa_core::plain`), bit for bit the
+/// `valid()` networks' values: the paper's form with a Gaussian head on burn-flex. The rollout's
+/// batch-of-one steps are bound by burn's per-op overhead, not by their arithmetic.
+struct PlainActor {
+    policy: PlainSkillPolicy,
+    decoder: PlainGaussian,
 }
 
 impl SaAgent {
@@ -83,6 +95,7 @@ impl SaAgent {
             obs_dim,
             action_space,
             buf: SaRollout::default(),
+            plain: Derived::default(),
         }
     }
 
@@ -110,9 +123,23 @@ impl SaAgent {
         rng: &mut Rng,
         deterministic: bool,
     ) -> (Vec<usize>, Vec<f32>) {
-        let s = self.obs_dim;
+        let (s, e, m) = (self.obs_dim, self.sa.embed_dim, self.sa.num_skills);
         let n = obs.len() / s;
         self.ensure_envs(n);
+        let plain = self.plain.get(&mut self.learner, |actor| {
+            let policy = PlainSkillPolicy::new(&actor.skill_policy)?;
+            let decoder = actor.decoder.plain()?;
+            Some(PlainActor { policy, decoder })
+        });
+        if let Some(p) = plain {
+            let logits = p.policy.logits(obs, &self.track.prev);
+            let skills = sample_classes(&logits, m, rng, deterministic);
+            let input = cat_cols(obs, s, &p.policy.contexts(&skills), e);
+            let mean = p.decoder.mean(input, n);
+            let a = p.decoder.std.len();
+            let raw = sample_gaussian(&mean, &p.decoder.std, a, rng, deterministic);
+            return (skills, raw);
+        }
         let prev: Vec<i64> = self.track.prev.iter().map(|p| *p as i64).collect();
         let actor = self.actor();
         let dev = actor.skill_policy.w_s.val().device();

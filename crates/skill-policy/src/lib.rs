@@ -39,6 +39,7 @@ use sa_core::rng::{Rng, seeded, standard_normal};
 use serde::{Deserialize, Serialize};
 
 pub mod block;
+pub mod plain;
 use block::{TransformerFfn, dropout};
 
 /// What queries the skill context matrix.

@@ -2,11 +2,17 @@
 //! settings, the per-env previous option and the rollout buffer, with the `Agent` methods that
 //! do not depend on the algorithm.
 
-use super::{OptionNet, OptionRollout, OptionsConfig, Track, box_space, option_metrics};
+use super::{
+    OptionNet, OptionOut, OptionRollout, OptionsConfig, PlainOptionNet, Track, box_space,
+    option_metrics,
+};
 use burn::tensor::Device;
 use sa_core::Space;
+use sa_core::nn::tensor2;
 use sa_core::rng::Rng;
-use sa_ppo::{AgentState, Learner, Metrics, Outcome, PpoConfig, env_actions, mean_grad_norm};
+use sa_ppo::{
+    AgentState, Derived, Learner, Metrics, Outcome, PpoConfig, env_actions, mean_grad_norm,
+};
 
 pub struct Core {
     pub learner: Learner<OptionNet>,
@@ -16,6 +22,8 @@ pub struct Core {
     pub action_space: Space,
     pub track: Track,
     pub buf: OptionRollout,
+    /// The rollout's plain copy of the network (`sa_core::plain`, bit for bit).
+    plain: Derived<PlainOptionNet>,
 }
 
 impl Core {
@@ -39,6 +47,7 @@ impl Core {
             obs_dim,
             action_space,
             buf: OptionRollout::default(),
+            plain: Derived::default(),
         }
     }
 
@@ -53,6 +62,18 @@ impl Core {
     /// The inference (`valid()`) copy the rollout acts with, made once per update.
     pub fn actor(&mut self) -> OptionNet {
         self.learner.actor().clone()
+    }
+
+    /// The acting step's forward pass over `obs [n, S]`: on the plain copy where it covers the
+    /// network (burn-flex), else on the inference copy; the same values either way.
+    pub fn acting_forward(&mut self, obs: &[f32]) -> OptionOut {
+        let n = obs.len() / self.obs_dim.max(1);
+        if let Some(p) = self.plain.get(&mut self.learner, PlainOptionNet::new) {
+            return p.forward(obs, n);
+        }
+        let actor = self.learner.actor();
+        let dev = actor.q_out.weight.val().device();
+        actor.forward(tensor2(obs.to_vec(), n, self.obs_dim, &dev))
     }
 
     /// The autodiff training device.

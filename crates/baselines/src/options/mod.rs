@@ -5,11 +5,13 @@
 mod continuation;
 mod core;
 mod net;
+mod plain;
 
 pub use continuation::continuation;
 pub use core::Core;
 pub(crate) use core::delegate_to_core;
 pub use net::{OptionNet, OptionOut, StackedMlp, log_pi_all, pick};
+pub use plain::PlainOptionNet;
 
 use sa_core::distributions::DiagGaussian;
 use sa_core::nn::Activation;
