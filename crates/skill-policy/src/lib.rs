@@ -284,12 +284,15 @@ impl SkillPolicy {
     /// transfer has frozen the whole skill policy (nothing in it trains then).
     pub fn context_table(&self) -> Tensor<2> {
         let e = self.embed_dim();
-        let (w_s, start) = (self.w_s_val(), self.start.val().reshape([1, e]));
         match self.frozen {
+            // The values taken before any op: an op recorded on a live parameter and never
+            // differentiated (the start vector's reshape) stays registered, and every later
+            // backward sweeps it (the updates after a switch grew from 7 s to minutes).
             Some(TransferFreeze::SkillPolicy) => {
-                constant(Tensor::cat(vec![constant(w_s), constant(start)], 0))
+                let start = constant(self.start.val()).reshape([1, e]);
+                Tensor::cat(vec![constant(self.w_s.val()), start], 0)
             }
-            _ => Tensor::cat(vec![w_s, start], 0),
+            _ => Tensor::cat(vec![self.w_s_val(), self.start.val().reshape([1, e])], 0),
         }
     }
 
