@@ -2,20 +2,19 @@
 //! and keeping `manifest.json` up to date.
 
 use std::collections::VecDeque;
-use std::fs::{self, OpenOptions};
-use std::io::Write;
+use std::fs;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::sync::{Mutex, mpsc};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, anyhow, bail};
+use anyhow::{Context, Result, bail};
 use serde::{Deserialize, Serialize};
 
 use crate::estimate;
 use crate::fsutil::tail;
 pub use crate::progress::Progress;
 use crate::runs::{self, RunSpec};
+use crate::supervise::{RunEnd, Stop, run_one};
 use sa_run::write_atomic;
 
 /// Lines of a failed run's log shown on the terminal.
@@ -125,7 +124,7 @@ pub fn runs_dir(out_dir: &Path) -> PathBuf {
 
 enum Event {
     Started(usize),
-    Done(usize, Result<u64>, Duration),
+    Done(usize, Result<RunEnd>, Duration),
 }
 
 /// An exclusive claim on an output directory: `DIR/.reproduce.lock` holding our pid, removed
@@ -316,6 +315,8 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
     let mut manifest_error: Option<anyhow::Error> = None;
     let mut last_line = Instant::now();
 
+    let stop = Stop::install()?;
+    let mut stopping = false;
     let queue = Mutex::new(todo);
     let (tx, rx) = mpsc::channel::<Event>();
     std::thread::scope(|scope| {
@@ -323,15 +324,19 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
             let tx = tx.clone();
             let queue = &queue;
             let runs_dir = &runs_dir;
+            let (stop, progress) = (&stop, &progress);
             scope.spawn(move || {
                 loop {
+                    if stop.requested() {
+                        break;
+                    }
                     let next = queue.lock().unwrap_or_else(|e| e.into_inner()).pop_front();
                     let Some(i) = next else { break };
                     if tx.send(Event::Started(i)).is_err() {
                         break;
                     }
                     let t0 = Instant::now();
-                    let result = run_one(cfg, runs_dir, &specs[i]);
+                    let result = run_one(cfg, runs_dir, &specs[i], stop, progress);
                     if tx.send(Event::Done(i, result, t0.elapsed())).is_err() {
                         break;
                     }
@@ -347,6 +352,13 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                 Err(mpsc::RecvTimeoutError::Timeout) => None,
                 Err(mpsc::RecvTimeoutError::Disconnected) => break,
             };
+            if stop.requested() && !stopping {
+                stopping = true;
+                progress.line(
+                    "stopping: the signal goes on to the running runs, which checkpoint and exit; \
+                     no new run starts (a second signal stops the grid at once)",
+                );
+            }
             match event {
                 None => {}
                 Some(Event::Started(i)) => {
@@ -359,7 +371,16 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                     done += 1;
                     let name = entries[i].name.clone();
                     match result {
-                        Ok(steps) => {
+                        Ok(RunEnd::Stopped) => {
+                            entries[i].state = RunState::Pending;
+                            let at = sa_run::Status::of_run(&runs_dir.join(&name))
+                                .map_or(0, |s| s.global_step);
+                            entries[i].global_step = at;
+                            progress.line(&format!(
+                                "[{done}/{total}] stopped {name} at its checkpoint of step {at}"
+                            ));
+                        }
+                        Ok(RunEnd::Finished(steps)) => {
                             entries[i].state = RunState::Finished;
                             entries[i].global_step = cfg.steps.max(entries[i].global_step);
                             env_steps += steps;
@@ -432,6 +453,18 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
     if let Some(e) = manifest_error {
         return Err(e);
     }
+    if stopping {
+        write_manifest(&manifest_path, cfg, &entries)?;
+        write_timing(cfg.out_dir, &timing_now(env_steps))?;
+        let left = entries
+            .iter()
+            .filter(|e| e.state != RunState::Finished)
+            .count();
+        bail!(
+            "stopped by a signal: {left} run(s) not finished, each at its last checkpoint; run the \
+             same command again to resume"
+        );
+    }
 
     let total_timing = if total > 0 {
         let t = timing_now(env_steps);
@@ -493,53 +526,10 @@ pub fn progress_text(done: u64, todo: u64, elapsed: Duration, running: &[&str]) 
     )
 }
 
-/// Runs one training run to completion; returns the environment steps it ran.
-fn run_one(cfg: &GridConfig, runs_dir: &Path, spec: &RunSpec) -> Result<u64> {
-    let name = spec.name();
-    let run_dir = runs_dir.join(&name);
-    // The step it resumes from: the last checkpoint's, which status.json records.
-    let already = sa_run::Status::of_run(&run_dir)
-        .map(|s| s.global_step)
-        .unwrap_or(0);
-
-    let mut cmd = Command::new(cfg.sa_bin);
-    cmd.args(train_args(cfg, runs_dir, spec));
-    cmd.env("RAYON_NUM_THREADS", "1").stdin(Stdio::null());
-
-    let log = log_path(runs_dir, &name);
-    let mut out = OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&log)
-        .with_context(|| format!("cannot open the log {}", log.display()))?;
-    let now = SystemTime::now()
-        .duration_since(UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    writeln!(out, "=== xtask: starting at unix time {now}: {cmd:?}")
-        .with_context(|| format!("cannot write the log {}", log.display()))?;
-    let err = out
-        .try_clone()
-        .with_context(|| format!("cannot reopen the log {}", log.display()))?;
-    let status = cmd
-        .stdout(out)
-        .stderr(err)
-        .status()
-        .with_context(|| format!("cannot start {}", cfg.sa_bin.display()))?;
-    if !status.success() {
-        bail!("`sa train` exited with {status}");
-    }
-    if !sa_run::is_finished(&run_dir) {
-        return Err(anyhow!(
-            "`sa train` exited successfully but {} does not say \"state\": \"finished\"",
-            sa_run::RunPaths::new(&run_dir).status().display()
-        ));
-    }
-    Ok(cfg.steps.saturating_sub(already))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::process::Command;
 
     #[cfg(target_os = "linux")]
     #[test]

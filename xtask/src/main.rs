@@ -31,6 +31,7 @@ mod runs;
 mod sa_bin;
 mod slurm;
 mod slurm_local;
+mod supervise;
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs;

@@ -3,92 +3,9 @@
 //! The training binary is the `sa` that `cargo test --workspace` builds next to this test
 //! (sa-experiments' integration tests need it).
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+mod common;
 
-fn xtask() -> Command {
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_xtask"));
-    cmd.env("RAYON_NUM_THREADS", "1");
-    // No rates from the user's own results/: the grids' order must not depend on them.
-    cmd.env("XTASK_RATES_FROM", "/nonexistent/xtask-test-rates");
-    cmd
-}
-
-/// `target/<profile>/sa`, built by the same `cargo test --workspace`.
-fn sa_bin() -> PathBuf {
-    let exe = std::env::current_exe().expect("test executable path");
-    let profile_dir = exe
-        .parent()
-        .and_then(Path::parent)
-        .expect("target/<profile>/deps/<test>");
-    let sa = profile_dir.join(format!("sa{}", std::env::consts::EXE_SUFFIX));
-    assert!(
-        sa.is_file(),
-        "{} is missing: run these tests with `cargo test --workspace` (it builds `sa`)",
-        sa.display()
-    );
-    sa
-}
-
-/// A grid's output directory, removed when the test ends (a full disk once broke CI).
-struct Tmp(PathBuf);
-
-impl std::ops::Deref for Tmp {
-    type Target = Path;
-    fn deref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl AsRef<Path> for Tmp {
-    fn as_ref(&self) -> &Path {
-        &self.0
-    }
-}
-
-impl AsRef<std::ffi::OsStr> for Tmp {
-    fn as_ref(&self) -> &std::ffi::OsStr {
-        self.0.as_os_str()
-    }
-}
-
-impl Drop for Tmp {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
-fn tmp(name: &str) -> Tmp {
-    let d = std::env::temp_dir().join(format!("xtask-reproduce-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    Tmp(d)
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn read(path: &Path) -> String {
-    std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
-
-fn json(path: &Path) -> serde_json::Value {
-    serde_json::from_str(&read(path)).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
-}
-
-/// metrics.csv without the timing rows (charts/SPS, perf/*), which differ run to run.
-fn deterministic_metrics(run_dir: &Path) -> String {
-    read(&run_dir.join("metrics.csv"))
-        .lines()
-        .filter(|l| !l.contains(",charts/SPS,") && !l.contains(",perf/"))
-        .collect::<Vec<_>>()
-        .join("\n")
-}
+use common::{json, read, sa_bin, text, tmp, xtask};
 
 #[test]
 fn smoke_grid_writes_a_report_with_every_algorithm() {
@@ -353,7 +270,9 @@ fn transfer_smoke_switches_task_in_every_run_on_rapier_and_on_dmc() {
             .args([
                 "--algos", algos, "--seeds", "1", "--steps", steps, "--jobs", "2",
             ])
-            .args(["--no-skill-analysis", "--reference", "paper", "--out"])
+            // The rapier pair's SA run gets its skill analysis, on the task it ended on.
+            .args((suite == "dmc").then_some("--no-skill-analysis"))
+            .args(["--reference", "paper", "--out"])
             .arg(&out)
             .arg("--sa-bin")
             .arg(sa_bin())
@@ -407,131 +326,12 @@ fn transfer_smoke_switches_task_in_every_run_on_rapier_and_on_dmc() {
             }
         }
         assert!(out.join("report.md").is_file());
-    }
-}
-
-/// The grid of the resume test: two runs on Pendulum, one after the other.
-fn resume_grid(out: &Path, steps: &str) -> Command {
-    let mut cmd = xtask();
-    cmd.args([
-        "reproduce-paper",
-        "--scale",
-        "pendulum",
-        "--algos",
-        "sa,ppo",
-        "--seeds",
-        "1",
-        "--steps",
-        steps,
-        "--jobs",
-        "1",
-        "--no-skill-analysis",
-        "--out",
-    ])
-    .arg(out)
-    .arg("--sa-bin")
-    .arg(sa_bin());
-    cmd
-}
-
-fn status(run_dir: &Path) -> Option<(String, u64)> {
-    let v: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(run_dir.join("status.json")).ok()?).ok()?;
-    Some((v["state"].as_str()?.to_owned(), v["global_step"].as_u64()?))
-}
-
-#[cfg(unix)]
-#[test]
-fn killed_grid_resumes_to_identical_results() {
-    use std::os::unix::process::CommandExt;
-
-    let full = tmp("resume-full");
-    let o = resume_grid(&full, "30720").output().unwrap();
-    assert!(o.status.success(), "{}", text(&o));
-
-    // Same grid, killed (the whole process group, as Ctrl-C does) while the second run is
-    // between checkpoints; the first run is finished by then.
-    let part = tmp("resume-part");
-    let mut child = resume_grid(&part, "30720")
-        .process_group(0)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let second = part.join("runs/ppo__Pendulum-v1__s1");
-    let deadline = Instant::now() + Duration::from_secs(300);
-    loop {
-        assert!(
-            Instant::now() < deadline,
-            "the grid never reached the second run's first checkpoint"
-        );
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the grid finished before it could be killed"
-        );
-        if let Some((state, step)) = status(&second)
-            && state == "running"
-            && step > 0
-        {
-            break;
+        if suite == "rapier" {
+            let skills = out.join("skills/rapier-HalfCheetahBackward-v0/skills.json");
+            assert!(skills.is_file(), "{}", skills.display());
+            assert!(!out.join("skills/rapier-HalfCheetah-v0").exists());
         }
-        std::thread::sleep(Duration::from_millis(20));
     }
-    let pgid = child.id().to_string();
-    let killed = Command::new("kill")
-        .args(["-KILL", "--", &format!("-{pgid}")])
-        .status()
-        .unwrap();
-    assert!(killed.success());
-    let _ = child.wait();
-    let manifest = json(&part.join("manifest.json"));
-    assert_eq!(manifest["runs"][0]["state"], "finished");
-    assert_ne!(manifest["runs"][1]["state"], "finished");
-
-    // Re-running the same command skips the finished run and resumes the other.
-    let o = resume_grid(&part, "30720").output().unwrap();
-    let out = text(&o);
-    assert!(o.status.success(), "{out}");
-    assert!(out.contains("1 of 2 runs already finished"), "{out}");
-    let log = read(&part.join("runs/ppo__Pendulum-v1__s1.log"));
-    assert_eq!(log.matches("=== xtask: starting").count(), 2, "{log}");
-    assert!(log.contains("--resume"), "{log}");
-
-    for run in ["sa__Pendulum-v1__s1", "ppo__Pendulum-v1__s1"] {
-        assert_eq!(
-            deterministic_metrics(&full.join("runs").join(run)),
-            deterministic_metrics(&part.join("runs").join(run)),
-            "{run}: the resumed grid's metrics differ from the uninterrupted grid's"
-        );
-    }
-    let (a, b) = (
-        json(&full.join("summary.json")),
-        json(&part.join("summary.json")),
-    );
-    assert_eq!(a["envs"], b["envs"], "the reports' results differ");
-    // The wall time adds up both invocations.
-    let timing = json(&part.join("timing.json"));
-    assert_eq!(timing["invocations"], 2, "{timing}");
-    assert!(read(&part.join("report.md")).contains("summed over the 2 invocations"));
-
-    // A smaller budget than the runs already have is refused; a larger one continues them.
-    let o = resume_grid(&part, "10240").output().unwrap();
-    assert!(!o.status.success());
-    assert!(
-        text(&o).contains("was trained for 30720 steps"),
-        "{}",
-        text(&o)
-    );
-    let o = resume_grid(&part, "40960").output().unwrap();
-    assert!(o.status.success(), "{}", text(&o));
-    for run in ["sa__Pendulum-v1__s1", "ppo__Pendulum-v1__s1"] {
-        assert_eq!(
-            status(&part.join("runs").join(run)),
-            Some(("finished".into(), 40960))
-        );
-    }
-    let _ = std::fs::remove_dir_all(&full);
-    let _ = std::fs::remove_dir_all(&part);
 }
 
 #[test]
