@@ -398,7 +398,9 @@ fn reference_file(arg: &Path, kind: Shipped) -> Result<Reference> {
 }
 
 /// The skill analysis of one SA run per env (the lowest seed that finished), into
-/// `OUT/skills/<env>/`. A failure is reported and leaves that env out; it never stops the grid.
+/// `OUT/skills/<env>/`, where `<env>` is the task the run ended on (a transfer's second: its
+/// last checkpoint, which `sa analyze` runs, is on that task). A failure is reported and leaves
+/// that env out; it never stops the grid.
 fn analyse_sa_runs(
     sa: &Path,
     runs_dir: &Path,
@@ -409,13 +411,14 @@ fn analyse_sa_runs(
     let mut sections = Vec::new();
     for run in chosen {
         let run_dir = RunPaths::new(runs_dir.join(run.name()));
-        let rel = skills::analysis_dir(&run.env);
+        let env = skills::analysed_env(runs_dir, run);
+        let rel = skills::analysis_dir(&env);
         let dir = out.join(&rel);
         eprintln!("skill analysis of {} into {}", run.name(), dir.display());
         let result = sa_bin::run_sa_analyze(sa, &run_dir.latest(), &dir, 4)
             .and_then(|()| skills::draw_analysis(&dir, Some(&run_dir.metrics_csv())));
         match result {
-            Ok(drawn) => sections.push(skills::section(run, &rel, drawn)),
+            Ok(drawn) => sections.push(skills::section(run, &env, &rel, drawn)),
             Err(e) => eprintln!(
                 "warning: the skill analysis of {} failed: {e:#}",
                 run.name()

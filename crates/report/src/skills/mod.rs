@@ -176,6 +176,14 @@ pub fn analysis_dir(env: &str) -> String {
     format!("skills/{}", file_safe(env))
 }
 
+/// The task `run` ended on, whose name its skill analysis is filed under: a transfer's second
+/// task (its last checkpoint, which `sa analyze` runs, is on it), else its env.
+pub fn analysed_env(runs_dir: &Path, run: &RunSpec) -> String {
+    let config = RunPaths::new(runs_dir.join(run.name())).config();
+    let text = std::fs::read_to_string(config).unwrap_or_default();
+    sa_run::config::task_switch(&text).map_or_else(|| run.env.clone(), |(then, _)| then)
+}
+
 /// The SA runs to analyse: per env, the finished SA run with the lowest seed.
 pub fn runs_to_analyse(finished: &[RunSpec]) -> Vec<&RunSpec> {
     let mut chosen: Vec<&RunSpec> = Vec::new();
@@ -194,14 +202,15 @@ pub fn existing_skills(runs_dir: &Path, specs: &[RunSpec], out: &Path) -> Vec<Sk
     let mut sections = Vec::new();
     let mut seen = BTreeSet::new();
     for run in specs.iter().filter(|r| r.algo == Algo::Sa.name()) {
-        let rel = analysis_dir(&run.env);
+        let env = analysed_env(runs_dir, run);
+        let rel = analysis_dir(&env);
         let dir = out.join(&rel);
         if !seen.insert(rel.clone()) || !dir.join(sa_run::paths::SKILLS_JSON).is_file() {
             continue;
         }
         let metrics = RunPaths::new(runs_dir.join(run.name())).metrics_csv();
         match draw_analysis(&dir, metrics.is_file().then_some(metrics.as_path())) {
-            Ok(drawn) => sections.push(section(run, &rel, drawn)),
+            Ok(drawn) => sections.push(section(run, &env, &rel, drawn)),
             Err(e) => eprintln!("warning: cannot redraw {}: {e:#}", dir.display()),
         }
     }
@@ -210,13 +219,13 @@ pub fn existing_skills(runs_dir: &Path, specs: &[RunSpec], out: &Path) -> Vec<Sk
 
 /// The report shows the durations, timelines, W_S and the perturbation figure of the most
 /// used skill; `analysis.md` beside them has every figure.
-pub fn section(run: &RunSpec, rel: &str, drawn: Drawn) -> SkillSection {
+pub fn section(run: &RunSpec, env: &str, rel: &str, drawn: Drawn) -> SkillSection {
     let mut notes = drawn.notes;
     notes.push(format!(
         "every figure, the perturbation of each skill included: [`{rel}/analysis.md`]({rel}/analysis.md)"
     ));
     SkillSection {
-        env: run.env.clone(),
+        env: env.to_owned(),
         run: run.name(),
         figures: drawn
             .figures
