@@ -142,10 +142,12 @@ pub fn wall_seconds(secs: &[f64], jobs: usize) -> f64 {
 /// `3 h 25 min`, `12 min`, `40 s`.
 pub fn human(seconds: f64) -> String {
     let s = seconds.round() as u64;
-    match s {
-        0..60 => format!("{s} s"),
-        60..3600 => format!("{} min", s / 60),
-        _ => format!("{} h {:02} min", s / 3600, (s % 3600) / 60),
+    // Minutes to the nearest (105 s is "2 min", not "1 min").
+    let min = (s + 30) / 60;
+    match (s, min) {
+        (0..60, _) => format!("{s} s"),
+        (_, 0..60) => format!("{min} min"),
+        _ => format!("{} h {:02} min", min / 60, min % 60),
     }
 }
 
@@ -215,6 +217,8 @@ mod tests {
         assert_eq!(wall_seconds(&[10.0, 20.0, 30.0], 2), 40.0);
         assert_eq!(human(45.0), "45 s");
         assert_eq!(human(125.0), "2 min");
+        assert_eq!(human(105.0), "2 min");
+        assert_eq!(human(3599.0), "1 h 00 min");
         assert_eq!(human(3.5 * 3600.0), "3 h 30 min");
     }
 
