@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 use crate::presets::Suite;
-use crate::{bench, mujoco_setup, slurm, slurm_local};
+use crate::{bench, mujoco_setup, pack, slurm, slurm_local};
 use sa_report::reference;
 
 #[derive(Parser)]
@@ -27,6 +27,9 @@ pub(crate) enum Cmd {
     /// Rewrite a grid's report from its run directories (`plot --runs DIR/runs --out DIR`),
     /// wherever they were trained (a cluster's shared file system, a copy).
     Report(ReportArgs),
+    /// A grid's finished runs as one small .tar.gz (config, status, the metrics kept), which
+    /// unpacks into run directories a grid re-run counts finished and the report reads.
+    PackRuns(pack::PackArgs),
     /// A single-node Slurm on this machine (for the Slurm executor's tests and trials).
     SlurmLocal(slurm_local::SlurmLocalArgs),
     /// Build `sa` and measure env-steps/s of whole training runs per algorithm and backend.

@@ -25,6 +25,7 @@ mod grid;
 mod machine;
 mod mujoco_setup;
 mod mujoco_speed;
+mod pack;
 mod presets;
 mod progress;
 mod runs;
@@ -58,6 +59,7 @@ fn main() {
             steps: None,
             reference: args.reference,
         }),
+        Cmd::PackRuns(args) => pack::run(args),
         Cmd::SlurmLocal(args) => slurm_local::run(args),
         Cmd::Bench(args) => bench::run(args),
         Cmd::SetupMujoco(args) => mujoco_setup::run(args),

@@ -5,34 +5,10 @@
 
 mod common;
 
-use common::{deterministic_metrics, json, read, sa_bin, text, tmp, xtask};
+use common::{deterministic_metrics, json, pendulum_grid, read, text, tmp};
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
-
-/// The grid of the resume test: two runs on Pendulum, one after the other.
-fn resume_grid(out: &Path, steps: &str) -> Command {
-    let mut cmd = xtask();
-    cmd.args([
-        "reproduce-paper",
-        "--scale",
-        "pendulum",
-        "--algos",
-        "sa,ppo",
-        "--seeds",
-        "1",
-        "--steps",
-        steps,
-        "--jobs",
-        "1",
-        "--no-skill-analysis",
-        "--out",
-    ])
-    .arg(out)
-    .arg("--sa-bin")
-    .arg(sa_bin());
-    cmd
-}
 
 fn status(run_dir: &Path) -> Option<(String, u64)> {
     let v: serde_json::Value =
@@ -78,13 +54,13 @@ fn killed_grid_resumes_to_identical_results() {
     use std::os::unix::process::CommandExt;
 
     let full = tmp("resume-full");
-    let o = resume_grid(&full, "30720").output().unwrap();
+    let o = pendulum_grid(&full, "30720").output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
 
     // Same grid, killed (the whole process group, as Ctrl-C does) while the second run is
     // between checkpoints; the first run is finished by then.
     let part = tmp("resume-part");
-    let mut child = resume_grid(&part, "30720")
+    let mut child = pendulum_grid(&part, "30720")
         .process_group(0)
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -103,7 +79,7 @@ fn killed_grid_resumes_to_identical_results() {
     assert_ne!(manifest["runs"][1]["state"], "finished");
 
     // Re-running the same command skips the finished run and resumes the other.
-    let o = resume_grid(&part, "30720").output().unwrap();
+    let o = pendulum_grid(&part, "30720").output().unwrap();
     let out = text(&o);
     assert!(o.status.success(), "{out}");
     assert!(out.contains("1 of 2 runs already finished"), "{out}");
@@ -129,14 +105,14 @@ fn killed_grid_resumes_to_identical_results() {
     assert!(read(&part.join("report.md")).contains("summed over the 2 invocations"));
 
     // A smaller budget than the runs already have is refused; a larger one continues them.
-    let o = resume_grid(&part, "10240").output().unwrap();
+    let o = pendulum_grid(&part, "10240").output().unwrap();
     assert!(!o.status.success());
     assert!(
         text(&o).contains("was trained for 30720 steps"),
         "{}",
         text(&o)
     );
-    let o = resume_grid(&part, "40960").output().unwrap();
+    let o = pendulum_grid(&part, "40960").output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     assert_both_finished(&part, 40960);
     let _ = std::fs::remove_dir_all(&full);
@@ -150,7 +126,7 @@ fn killed_grid_resumes_to_identical_results() {
 #[test]
 fn sigterm_to_the_grid_alone_stops_its_run_at_a_checkpoint_and_the_grid_resumes() {
     let out = tmp("sigterm-grid");
-    let mut grid = resume_grid(&out, "20480")
+    let mut grid = pendulum_grid(&out, "20480")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
         .spawn()
@@ -187,7 +163,7 @@ fn sigterm_to_the_grid_alone_stops_its_run_at_a_checkpoint_and_the_grid_resumes(
         "pending"
     );
 
-    let o = resume_grid(&out, "20480").output().unwrap();
+    let o = pendulum_grid(&out, "20480").output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     assert_both_finished(&out, 20480);
 }

@@ -87,3 +87,27 @@ pub fn deterministic_metrics(run_dir: &Path) -> String {
         .collect::<Vec<_>>()
         .join("\n")
 }
+
+/// A grid of two runs on Pendulum (SA and PPO, seed 1), one after the other.
+pub fn pendulum_grid(out: &Path, steps: &str) -> Command {
+    let mut cmd = xtask();
+    cmd.args([
+        "reproduce-paper",
+        "--scale",
+        "pendulum",
+        "--algos",
+        "sa,ppo",
+        "--seeds",
+        "1",
+        "--steps",
+        steps,
+        "--jobs",
+        "1",
+        "--no-skill-analysis",
+        "--out",
+    ])
+    .arg(out)
+    .arg("--sa-bin")
+    .arg(sa_bin());
+    cmd
+}
