@@ -53,6 +53,8 @@ pub use time_limit::TimeLimit;
 pub use vec_env::{EpisodeInfo, EpisodeTracker, VecEnv, VecStep};
 pub use vec_normalize::{NormalizedStep, VecNormalize};
 #[cfg(feature = "tensor")]
+pub mod fused;
+#[cfg(feature = "tensor")]
 pub mod nn;
 #[cfg(feature = "tensor")]
 pub mod plain;

@@ -134,11 +134,10 @@ impl Mlp {
 /// `tanh(x) = 2 sigmoid(2x) - 1`. On flex, `Tensor::tanh` calls libm's scalar `tanhf` (through
 /// `expm1f`) per element: in a profile of an AHP+PPO run it took 55 % of the time. The fused
 /// sigmoid uses `expf` and is several times faster; the result differs from `tanhf` by about
-/// 1e-7 (absolute).
+/// 1e-7 (absolute). On the autodiff flex device it is recorded as one op (`fused::tanh`, the same
+/// values and gradients bit for bit).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
-    burn::tensor::activation::sigmoid(x.mul_scalar(2.0))
-        .mul_scalar(2.0)
-        .sub_scalar(1.0)
+    crate::fused::tanh(x)
 }
 
 /// A `[rows, cols]` float tensor from row-major `f32` data.

@@ -1,0 +1,132 @@
+//! Ops recorded for autodiff as one node instead of several, with burn-flex's values and
+//! gradients bit for bit, through burn 0.22's public extension API (`Tensor::try_into_primitive`
+//! to `Autodiff<Flex>`, burn-autodiff's `Backward`).
+//!
+//! [`tanh`] is `2 sigmoid(2x) - 1` (`nn::tanh`'s formula): unfused, autodiff records four ops
+//! and, in the backward, computes the sigmoid a second time from its input (burn-autodiff's
+//! sigmoid is "memory bound": it keeps the input, not the output). Here the forward runs the
+//! same four burn-flex kernels, the node keeps the sigmoid's output, and the backward runs the
+//! unfused chain's backward kernels in the same order on the same values (`x 2`, then
+//! `sigmoid_backward`, then `x 2`), so every gradient is the unfused one bit for bit, with one
+//! graph node and one `expf` pass fewer per call.
+//!
+//! Tensors on another backend, not on an autodiff device, or under another checkpointing
+//! strategy than burn's default take the unfused formula.
+
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
+use burn::backend::ops::{ActivationOps, FloatTensorOps};
+use burn::backend::tensor::FloatTensor;
+use burn::backend::{Autodiff, Flex, Scalar};
+use burn::tensor::Tensor;
+
+/// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).
+pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    match x.clone().try_into_primitive::<Autodiff<Flex>>() {
+        Ok(t) => Tensor::from_primitive::<Autodiff<Flex>>(tanh_recorded(t)),
+        Err(_) => unfused_tanh(x),
+    }
+}
+
+/// The formula as separate ops (the reference the fused op is tested against).
+pub fn unfused_tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    burn::tensor::activation::sigmoid(x.mul_scalar(2.0))
+        .mul_scalar(2.0)
+        .sub_scalar(1.0)
+}
+
+#[derive(Debug)]
+struct TanhViaSigmoid;
+
+impl Backward<Flex, 1> for TanhViaSigmoid {
+    /// `sigmoid(2x)`, the forward's value.
+    type State = FloatTensor<Flex>;
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let s = ops.state;
+        unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
+            // The unfused chain's backward, last op first: `- 1` passes the gradient on, `x 2`,
+            // the sigmoid's `g s (1 - s)`, `x 2`.
+            let two = Scalar::new(2.0, &grad.dtype());
+            let g = Flex::float_mul_scalar(grad, two);
+            let g = Flex::sigmoid_backward(s, g);
+            Flex::float_mul_scalar(g, two)
+        });
+    }
+}
+
+type AdFloat = FloatTensor<Autodiff<Flex>>;
+
+fn tanh_recorded(x: AdFloat) -> AdFloat {
+    let (x, node) = x.into_parts();
+    let dtype = x.dtype();
+    let (two, one) = (Scalar::new(2.0, &dtype), Scalar::new(1.0, &dtype));
+    let s = Flex::sigmoid(Flex::float_mul_scalar(x, two));
+    let out = |s: FloatTensor<Flex>| Flex::float_sub_scalar(Flex::float_mul_scalar(s, two), one);
+    match TanhViaSigmoid
+        .prepare::<NoCheckpointing>([node])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => prep.finish(s.clone(), out(s)),
+        OpsKind::UnTracked(prep) => prep.finish(out(s)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{seeded, standard_normal};
+    use burn::tensor::{Device, TensorData};
+
+    fn values(t: &Tensor<2>) -> Vec<f32> {
+        crate::nn::to_vec(t.clone())
+    }
+
+    /// Guards `nn::tanh`'s speed-up: the fused op must be the four-op formula bit for bit, in
+    /// its values and in every gradient that flows through it (here into a weight and an input
+    /// used twice, so that gradients accumulate).
+    #[test]
+    fn fused_tanh_equals_the_unfused_formula_bit_for_bit() {
+        let device = Device::flex().autodiff();
+        let mut rng = seeded(7, 0);
+        let mut normal = |n: usize, scale: f32| -> Vec<f32> {
+            (0..n)
+                .map(|_| standard_normal(&mut rng) as f32 * scale)
+                .collect()
+        };
+        let (x_data, w_data) = (normal(64 * 17, 3.0), normal(17 * 64, 0.5));
+        let run = |f: fn(Tensor<2>) -> Tensor<2>| {
+            let x = Tensor::<2>::from_data(TensorData::new(x_data.clone(), [64, 17]), &device)
+                .require_grad();
+            let w = Tensor::<2>::from_data(TensorData::new(w_data.clone(), [17, 64]), &device)
+                .require_grad();
+            assert!(x.clone().try_into_primitive::<Autodiff<Flex>>().is_ok());
+            let h = f(x.clone().matmul(w.clone()));
+            let y = f(h.clone() * 1.5) + h.clone();
+            let loss = (y.clone() * y.clone()).sum() + f(x.clone()).sum();
+            let grads = loss.backward();
+            let gx = x.grad(&grads).unwrap();
+            let gw = w.grad(&grads).unwrap();
+            (values(&y.inner()), values(&gx), values(&gw))
+        };
+        let (fused, unfused) = (run(tanh), run(unfused_tanh));
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&fused.0), bits(&unfused.0), "values");
+        assert_eq!(bits(&fused.1), bits(&unfused.1), "input gradient");
+        assert_eq!(bits(&fused.2), bits(&unfused.2), "weight gradient");
+        assert!(fused.1.iter().any(|g| *g != 0.0));
+    }
+
+    #[test]
+    fn fused_tanh_falls_back_off_the_autodiff_device() {
+        let device = Device::flex();
+        let x = Tensor::<2>::from_data(
+            TensorData::new(vec![-2.0f32, 0.0, 0.5, 9.0], [2, 2]),
+            &device,
+        );
+        assert_eq!(values(&tanh(x.clone())), values(&unfused_tanh(x)));
+    }
+}
