@@ -19,15 +19,27 @@ use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
 use burn::backend::ops::{ActivationOps, FloatTensorOps};
 use burn::backend::tensor::FloatTensor;
-use burn::backend::{Autodiff, Flex, Scalar};
+use burn::backend::{
+    Autodiff, DispatchAutodiffContext, Flex, GradientCheckpointingStrategy, Scalar,
+};
 use burn::tensor::Tensor;
 
 /// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    if !default_autodiff(&x) {
+        return unfused_tanh(x);
+    }
     match x.clone().try_into_primitive::<Autodiff<Flex>>() {
         Ok(t) => Tensor::from_primitive::<Autodiff<Flex>>(tanh_recorded(t)),
         Err(_) => unfused_tanh(x),
     }
+}
+
+/// On an autodiff device with burn's default strategy (no gradient checkpointing), the one the
+/// ops here are recorded under.
+fn default_autodiff<const D: usize>(x: &Tensor<D>) -> bool {
+    x.clone().into_dispatch().autodiff
+        == DispatchAutodiffContext::Enabled(GradientCheckpointingStrategy::Disabled)
 }
 
 /// The formula as separate ops (the reference the fused op is tested against).
@@ -103,7 +115,9 @@ mod tests {
                 .require_grad();
             let w = Tensor::<2>::from_data(TensorData::new(w_data.clone(), [17, 64]), &device)
                 .require_grad();
-            assert!(x.clone().try_into_primitive::<Autodiff<Flex>>().is_ok());
+            assert!(
+                default_autodiff(&x) && x.clone().try_into_primitive::<Autodiff<Flex>>().is_ok()
+            );
             let h = f(x.clone().matmul(w.clone()));
             let y = f(h.clone() * 1.5) + h.clone();
             let loss = (y.clone() * y.clone()).sum() + f(x.clone()).sum();
