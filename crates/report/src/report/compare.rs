@@ -131,12 +131,16 @@ pub(super) fn compare(env: &str, mut algos: Vec<AlgoSummary>) -> EnvSummary {
         }
     }
     // The paper's claim: SA reaches DAC+PPO's final return in about 40% of DAC+PPO's steps.
-    // The algorithm itself, or its first variant (`sa-paper`, `dac-exact` in `ablation`).
-    let find = |name: &str| {
-        let exact = algos.iter().find(|a| a.algo == name);
-        exact.or_else(|| algos.iter().find(|a| algo_of(&a.algo) == name))
+    // The algorithm itself, else its default form's variant (`sa-paper`, `dac-exact` in
+    // `ablation`: not `dac-compat`, which sorts first), else its first variant.
+    let find = |name: &str, default_label: &str| {
+        let default = format!("{name}-{default_label}");
+        let by_name = |want: &str| algos.iter().find(|a| a.algo == want);
+        by_name(name)
+            .or_else(|| by_name(&default))
+            .or_else(|| algos.iter().find(|a| algo_of(&a.algo) == name))
     };
-    let sa_steps_fraction_of_dac = match (find("sa"), find("dac")) {
+    let sa_steps_fraction_of_dac = match (find("sa", "paper"), find("dac", "exact")) {
         (Some(sa), Some(dac)) if dac.final_mean.is_finite() && dac.final_step > 0.0 => {
             stats::steps_to_reach(&sa.curve, dac.final_mean).map(|s| s / dac.final_step)
         }

@@ -96,6 +96,57 @@ fn report_from_synthetic_runs() {
     let _ = fs::remove_dir_all(&root);
 }
 
+/// Guards the paper's steps-to-DAC claim in a grid of variants (the `ablation` preset): it is
+/// measured against `dac-exact`, DAC+PPO's default form, not `dac-compat`, which sorts first.
+#[test]
+fn sa_steps_to_dac_use_the_default_forms_of_both_variants() {
+    let root = std::env::temp_dir().join(format!("sa-report-variants-{}", std::process::id()));
+    let runs_dir = root.join("runs");
+    let labelled = |algo: &str, label: &str, seed| RunSpec {
+        label: label.into(),
+        ..RunSpec::new(algo, "Toy-v0", seed)
+    };
+    let specs = vec![
+        labelled("sa", "paper", 1),
+        labelled("dac", "compat", 1),
+        labelled("dac", "exact", 1),
+    ];
+    for (spec, offset) in specs.iter().zip([100.0, -200.0, 50.0]) {
+        write_run(&runs_dir, spec, offset);
+    }
+    let settings = Settings {
+        scale: "ablation".into(),
+        suite: None,
+        algos: vec!["sa".into(), "dac".into()],
+        envs: vec!["Toy-v0".into()],
+        seeds: vec![1],
+        steps: 6000,
+        jobs: None,
+        runs_dir: runs_dir.display().to_string(),
+        sets: vec![],
+    };
+    let summary = write_report(&Request {
+        settings: &settings,
+        runs_dir: &runs_dir,
+        runs: &specs,
+        failed: &[],
+        timing: None,
+        out_dir: &root,
+        reference: None,
+        paper: &[],
+        paper_source: "none".into(),
+        skills: &[],
+    })
+    .unwrap();
+    let env = &summary.envs[0];
+    let of = |name: &str| env.algos.iter().find(|a| a.algo == name).unwrap();
+    let (sa, exact) = (of("sa-paper"), of("dac-exact"));
+    let expected = stats::steps_to_reach(&sa.curve, exact.final_mean).map(|s| s / exact.final_step);
+    assert!(expected.is_some());
+    assert_eq!(env.sa_steps_fraction_of_dac, expected);
+    let _ = fs::remove_dir_all(&root);
+}
+
 /// A transfer run: episodes every 200 steps, returns `before` on task 1 and `after + ep` on task 2.
 fn write_transfer_run(runs_dir: &Path, spec: &RunSpec, switch_at: u64, before: f64, after: f64) {
     let dir = runs_dir.join(spec.name());
