@@ -19,6 +19,23 @@ fn write_run(runs_dir: &Path, spec: &RunSpec, offset: f64) {
     fs::write(dir.join("status.json"), r#"{"state":"finished"}"#).unwrap();
 }
 
+/// The report of `specs` with no timing, reference curves or paper numbers.
+fn untimed_report(settings: &Settings, runs_dir: &Path, specs: &[RunSpec], out: &Path) -> Summary {
+    write_report(&Request {
+        settings,
+        runs_dir,
+        runs: specs,
+        failed: &[],
+        timing: None,
+        out_dir: out,
+        reference: None,
+        paper: &[],
+        paper_source: "none".into(),
+        skills: &[],
+    })
+    .unwrap()
+}
+
 #[test]
 fn report_from_synthetic_runs() {
     let root = std::env::temp_dir().join(format!(
@@ -125,19 +142,7 @@ fn sa_steps_to_dac_use_the_default_forms_of_both_variants() {
         runs_dir: runs_dir.display().to_string(),
         sets: vec![],
     };
-    let summary = write_report(&Request {
-        settings: &settings,
-        runs_dir: &runs_dir,
-        runs: &specs,
-        failed: &[],
-        timing: None,
-        out_dir: &root,
-        reference: None,
-        paper: &[],
-        paper_source: "none".into(),
-        skills: &[],
-    })
-    .unwrap();
+    let summary = untimed_report(&settings, &runs_dir, &specs, &root);
     let env = &summary.envs[0];
     let of = |name: &str| env.algos.iter().find(|a| a.algo == name).unwrap();
     let (sa, exact) = (of("sa-paper"), of("dac-exact"));
@@ -204,19 +209,7 @@ fn transfer_runs_get_both_tasks_finals_ranks_and_the_authors_numbers() {
         runs_dir: runs_dir.display().to_string(),
         sets: Vec::new(),
     };
-    let summary = write_report(&Request {
-        settings: &settings,
-        runs_dir: &runs_dir,
-        runs: &specs,
-        failed: &[],
-        timing: None,
-        out_dir: &root,
-        reference: None,
-        paper: &[],
-        paper_source: "none".into(),
-        skills: &[],
-    })
-    .unwrap();
+    let summary = untimed_report(&settings, &runs_dir, &specs, &root);
     assert!(
         summary.envs.is_empty(),
         "transfer runs are not reported per env"
