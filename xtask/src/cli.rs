@@ -81,7 +81,8 @@ pub(crate) struct PaperTableArgs {
 
 #[derive(Args)]
 pub(crate) struct ReproduceArgs {
-    /// Preset from xtask/presets.toml (smoke, quick, pendulum, paper, paper-released, ablation).
+    /// Preset from xtask/presets.toml (smoke, quick, pendulum, paper, paper-released, ablation,
+    /// paper-infinite, transfer-smoke, transfer).
     #[arg(long, default_value = "smoke")]
     pub(crate) scale: String,
     /// Environment suite: rapier (embedded, no system libraries) or mujoco (Gymnasium v5;

@@ -293,6 +293,38 @@ mod tests {
     }
 
     #[test]
+    fn paper_infinite_shares_the_ablation_runs_names_and_settings_where_they_overlap() {
+        let p = get("paper-infinite").unwrap();
+        let paper = get("paper").unwrap();
+        assert_eq!((p.steps, p.sets.clone()), (paper.steps, paper.sets.clone()));
+        for suite in [Suite::Mujoco, Suite::Rapier] {
+            let envs = p.envs(suite).to_vec();
+            assert_eq!(envs.len(), 4);
+            assert!(
+                envs.iter().all(|e| paper.envs(suite).contains(e)),
+                "{suite:?}"
+            );
+            assert!(
+                envs[0].contains("HumanoidStandup"),
+                "the longest runs first"
+            );
+            let runs = grid_runs(&p.algos, &envs, p.seeds, None, &p.variants);
+            assert_eq!(runs.len(), 4 * 3 * 3);
+            let a = get("ablation").unwrap();
+            let ablation = grid_runs(&a.algos, a.envs(suite), a.seeds, None, &a.variants);
+            let mut shared = 0;
+            for r in &runs {
+                if let Some(same) = ablation.iter().find(|x| x.spec.name() == r.spec.name()) {
+                    assert_eq!(same, r, "{}", r.spec.name());
+                    shared += 1;
+                }
+            }
+            // HalfCheetah and Swimmer: 3 x 3 each; HumanoidStandup: SA and DAC+PPO, 2 seeds.
+            assert_eq!(shared, 9 + 9 + 4, "{suite:?}");
+        }
+    }
+
+    #[test]
     fn paper_released_gives_sa_the_authors_env_count_per_task() {
         let p = get("paper-released").unwrap();
         for suite in [Suite::Mujoco, Suite::Rapier] {
