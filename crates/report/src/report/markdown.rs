@@ -47,8 +47,24 @@ fn fmt_interval(i: &Interval) -> String {
 
 fn fmt_paper(p: &Option<PaperNumber>) -> String {
     match p {
-        Some(p) => format!("{} ± {} (n={})", fmt_num(p.mean), fmt_num(p.stderr), p.n),
+        Some(p) => format!(
+            "{} ± {} (s.d. {}, n={})",
+            fmt_num(p.mean),
+            fmt_num(p.stderr),
+            fmt_sd(p.stderr, p.n),
+            p.n
+        ),
         None => "–".into(),
+    }
+}
+
+/// The standard deviation over `n` runs from the standard error of their mean (sample std with
+/// n-1, / sqrt(n)): what the paper's "variance" claims are about. "–" for fewer than two runs.
+fn fmt_sd(stderr: f64, n: usize) -> String {
+    if n < 2 {
+        "–".into()
+    } else {
+        fmt_num(stderr * (n as f64).sqrt())
     }
 }
 
@@ -84,7 +100,9 @@ pub(super) fn markdown(s: &Summary) -> String {
     let _ = writeln!(
         md,
         "Curves: {}. Band and ± : {}. The final return is the last point of the curve; a run's \
-         final return is its own smoothed curve there.\n",
+         final return is its own smoothed curve there. *s.d. over runs*: the sample standard \
+         deviation of the runs' final returns (the spread the paper's claims of low variance \
+         are about; the paper's column gives it for the authors' runs too).\n",
         s.statistic.description, s.statistic.band
     );
     let _ = writeln!(
@@ -117,9 +135,9 @@ pub(super) fn markdown(s: &Summary) -> String {
         };
         let _ = writeln!(
             md,
-            "| algorithm | n | final step | final return (mean ± s.e.) | IQM [95% CI] | {target} | paper, 1M (gym v2) |"
+            "| algorithm | n | final step | final return (mean ± s.e.) | s.d. over runs | IQM [95% CI] | {target} | paper, 1M (gym v2) |"
         );
-        let _ = writeln!(md, "|---|---|---|---|---|---|---|");
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
         for a in &env.algos {
             let win = env.best_algo.as_deref() == Some(a.algo.as_str());
             let name = if win {
@@ -129,11 +147,12 @@ pub(super) fn markdown(s: &Summary) -> String {
             };
             let _ = writeln!(
                 md,
-                "| {name} | {} | {} | {} ± {} | {} | {} | {} |",
+                "| {name} | {} | {} | {} ± {} | {} | {} | {} | {} |",
                 a.n_runs,
                 fmt_step(a.final_step),
                 fmt_num(a.final_mean),
                 fmt_num(a.final_stderr),
+                fmt_sd(a.final_stderr, a.n_runs),
                 fmt_interval(&a.final_iqm),
                 match (&env.best_baseline, a.steps_to_best_baseline) {
                     (None, _) => "–".into(),

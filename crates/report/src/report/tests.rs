@@ -95,6 +95,21 @@ fn report_from_synthetic_runs() {
     let md = fs::read_to_string(root.join("report.md")).unwrap();
     assert!(md.contains("Winner: **sa**"));
     assert!(md.contains("IQM [95% CI]"));
+    // The spread over runs (the paper's variance claims): sa's two runs' sample s.d., none for
+    // ppo's single run.
+    let sa = &env.algos[0].final_per_run;
+    let sd = (sa[0] - sa[1]).abs() / 2f64.sqrt();
+    assert!(sd > 0.0);
+    let row = |algo: &str| {
+        md.lines()
+            .find(|l| {
+                l.starts_with(&format!("| {algo} |")) || l.starts_with(&format!("| **{algo}** |"))
+            })
+            .unwrap()
+            .to_owned()
+    };
+    assert!(row("sa").contains(&format!("| {sd:.2} |")), "{}", row("sa"));
+    assert!(row("ppo").contains(" ± 0.00 | – |"), "{}", row("ppo"));
     // sa's best baseline is ppo (final about -1000 + 30*10 + 1 = -699): sa starts above it.
     assert!(env.algos[0].steps_to_best_baseline.is_some());
     assert_eq!(
