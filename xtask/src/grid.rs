@@ -566,7 +566,4 @@ mod tests {
         assert!(!lock.exists());
         let _ = fs::remove_dir_all(&dir);
     }
-
-    #[test]
-    fn durations_are_readable() {}
 }
