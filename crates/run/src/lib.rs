@@ -5,7 +5,7 @@
 //! - [`Status`] and [`RunState`]: `status.json`;
 //! - [`metrics`]: the metric names of `metrics.csv` that more than one crate knows;
 //! - [`config`]: the `config.toml` header and a run's `(algo, env, seed)`;
-//! - [`SkillAnalysis`]: `skills.json`;
+//! - `skills.json`: [`SkillAnalysis`];
 //! - [`Algo`]: every algorithm with its name and the paper's label;
 //! - [`envs`]: every registered env id and its [`EnvFamily`] (MuJoCo or not);
 //! - [`write_atomic`] and [`parse_steps`].

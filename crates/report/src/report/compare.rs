@@ -266,7 +266,8 @@ pub(super) fn aggregate_iqm(envs: &[EnvSummary], order: &[String]) -> Vec<Aggreg
         let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
             (l.min(v), h.max(v))
         });
-        if !(hi > lo) {
+        // Also when the finals are NaN (no order at all).
+        if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
             continue;
         }
         for a in &env.algos {
