@@ -81,8 +81,8 @@ pub(crate) struct PaperTableArgs {
 
 #[derive(Args)]
 pub(crate) struct ReproduceArgs {
-    /// Preset from xtask/presets.toml (smoke, quick, pendulum, paper, paper-released, ablation,
-    /// paper-infinite, transfer-smoke, transfer).
+    /// Preset from xtask/presets.toml (smoke, quick, paper, ablation, ...; an unknown name
+    /// lists them all).
     #[arg(long, default_value = "smoke")]
     pub(crate) scale: String,
     /// Environment suite: rapier (embedded, no system libraries) or mujoco (Gymnasium v5;
