@@ -309,7 +309,8 @@ mod tests {
                 "the longest runs first"
             );
             let runs = grid_runs(&p.algos, &envs, p.seeds, None, &p.variants);
-            assert_eq!(runs.len(), 4 * 3 * 3);
+            // SA in two forms (paper, start_ffn), PPO, DAC+PPO.
+            assert_eq!(runs.len(), 4 * 4 * 3);
             let a = get("ablation").unwrap();
             let ablation = grid_runs(&a.algos, a.envs(suite), a.seeds, None, &a.variants);
             let mut shared = 0;
@@ -319,8 +320,8 @@ mod tests {
                     shared += 1;
                 }
             }
-            // HalfCheetah and Swimmer: 3 x 3 each; HumanoidStandup: SA and DAC+PPO, 2 seeds.
-            assert_eq!(shared, 9 + 9 + 4, "{suite:?}");
+            // HalfCheetah and Swimmer: 4 x 3 each; HumanoidStandup: SA (paper) and DAC+PPO, 2 seeds.
+            assert_eq!(shared, 12 + 12 + 4, "{suite:?}");
         }
     }
 
