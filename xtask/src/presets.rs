@@ -253,7 +253,7 @@ mod tests {
         let p = get("ablation").unwrap();
         let envs = p.envs(Suite::Mujoco).to_vec();
         let runs = grid_runs(&p.algos, &envs, p.seeds, None, &p.variants);
-        assert_eq!(runs.len(), 84);
+        assert_eq!(runs.len(), 90);
         // The longest runs first.
         assert_eq!(runs[0].spec.env, "HumanoidStandup-v5");
         let on = |env: &str| -> Vec<String> {
@@ -265,8 +265,9 @@ mod tests {
             ["sa-paper", "dac-exact", "dac-compat"]
         );
         let hc = on("HalfCheetah-v5");
-        assert_eq!(hc.len(), 13);
+        assert_eq!(hc.len(), 14);
         assert_eq!(hc, on("Swimmer-v5"));
+        assert!(hc.contains(&"dac-compat_row0_bug".to_string()));
         // Each variant's label is its run's `label`, on top of its own settings; the paper's
         // form has no settings of its own.
         let two_phase = runs.iter().find(|r| r.spec.label == "two_phase").unwrap();
@@ -289,7 +290,7 @@ mod tests {
         }
         // --seeds overrides the variants' own counts.
         let one = grid_runs(&p.algos, &envs, 1, Some(1), &p.variants);
-        assert_eq!(one.len(), 3 + 13 * 2);
+        assert_eq!(one.len(), 3 + 14 * 2);
     }
 
     #[test]

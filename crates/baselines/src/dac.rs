@@ -11,8 +11,8 @@
 //! bootstrapped from `v_bar` (before it, the two were swapped; [`dac_targets`] guards this).
 
 use crate::options::{
-    Core, OptionNet, OptionRollout, OptionsConfig, continuation, delegate_to_core, log_pi_all,
-    pick, sample_actions, sample_options, stored_log,
+    Core, OptionNet, OptionRollout, OptionsConfig, continuation, continuation_dac_code_update,
+    delegate_to_core, log_pi_all, pick, sample_actions, sample_options, stored_log,
 };
 use burn::tensor::{Device, Tensor};
 use sa_core::Space;
@@ -273,13 +273,12 @@ impl Agent for DacAgent {
             let prev_mb: Vec<i64> = mb.indices.iter().map(|i| prev[*i]).collect();
             let obs = mb.take(&obs_t);
             let q = net.q(obs.clone());
-            let pi_hat = continuation(
-                net.log_master(obs.clone()).exp(),
-                net.betas(obs),
-                &prev_mb,
-                compat,
-                d,
-            );
+            let (master, betas) = (net.log_master(obs.clone()).exp(), net.betas(obs));
+            let pi_hat = if opt.dac_pi_hat_row0_bug {
+                continuation_dac_code_update(master, betas, &prev_mb, d)
+            } else {
+                continuation(master, betas, &prev_mb, compat, d)
+            };
             let pg = clipped_surrogate(
                 log_of(pick(pi_hat.clone(), mb.take(&opt_t)), compat),
                 mb.take(&log_hat_old),

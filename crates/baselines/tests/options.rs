@@ -2,7 +2,7 @@
 //! gradients into every option, determinism. Real burn modules, real Pendulum rollouts.
 
 use burn::tensor::{Device, Tensor, TensorData};
-use sa_baselines::options::continuation;
+use sa_baselines::options::{continuation, continuation_dac_code_update};
 use sa_baselines::{
     AhpAgent, DacAgent, OcAgent, OptionsConfig, PpocAgent, ahp_log_joint, copies_target,
     dac_targets, epsilon_greedy,
@@ -115,6 +115,81 @@ fn continuation_sums_to_one_is_the_master_at_beta_one_and_keeps_the_option_at_be
         &dev(),
     ));
     assert!((0..b).any(|r| (compat[r * m..(r + 1) * m].iter().sum::<f32>() - 1.0).abs() > 1e-3));
+}
+
+#[test]
+fn dac_code_update_bug_puts_every_previous_option_into_row_zero_and_none_elsewhere() {
+    // `mask[worker_index, prev_option] = 1` with worker_index = [0] and a minibatch of o_prev:
+    // row 0 gets a one at each o_prev of the minibatch, the other rows none; starts use master.
+    let (b, m) = (5, 4);
+    let (master, beta) = random_rows(b, m, 2);
+    let prev = [1, 2, 4, 2, 0]; // 4 = M: an episode start
+    let p = to_vec(continuation_dac_code_update(
+        t2(master.clone(), b, m),
+        t2(beta.clone(), b, m),
+        &prev,
+        &dev(),
+    ));
+    for r in 0..b {
+        for o in 0..m {
+            let (bo, mo) = (beta[r * m + o], master[r * m + o]);
+            let want = if prev[r] == 4 {
+                mo
+            } else if r == 0 && [1, 2, 0].contains(&o) {
+                (1.0 - bo) + bo * mo
+            } else {
+                bo * mo
+            };
+            assert!((p[r * m + o] - want).abs() < 1e-6, "row {r} option {o}");
+        }
+    }
+    // With one row it is the DAC code's element-wise form, as in the rollout.
+    let one = |f: &dyn Fn(Tensor<2>, Tensor<2>) -> Tensor<2>| {
+        to_vec(f(
+            t2(master[..m].to_vec(), 1, m),
+            t2(beta[..m].to_vec(), 1, m),
+        ))
+    };
+    assert_eq!(
+        one(&|a, b| continuation_dac_code_update(a, b, &[3], &dev())),
+        one(&|a, b| continuation(a, b, &[3], true, &dev()))
+    );
+}
+
+#[test]
+fn dac_pi_hat_row0_bug_needs_dac_compat_and_changes_dac_updates() {
+    let bug_alone = OptionsConfig {
+        dac_pi_hat_row0_bug: true,
+        ..OptionsConfig::default()
+    };
+    let err = bug_alone.validate("options.").unwrap_err();
+    assert!(
+        err.contains("options.dac_pi_hat_row0_bug") && err.contains("dac_compat = true"),
+        "{err}"
+    );
+    let compat = OptionsConfig {
+        dac_compat: true,
+        ..OptionsConfig::default()
+    };
+    let bug = OptionsConfig {
+        dac_pi_hat_row0_bug: true,
+        ..compat.clone()
+    };
+    assert_eq!(bug.validate("options."), Ok(()));
+    assert!(
+        !OptionsConfig::default().dac_pi_hat_row0_bug,
+        "off by default"
+    );
+    let ppo = small_ppo(256, 1);
+    let mut a = make("dac", compat, ppo.clone(), 3);
+    let mut b = make("dac", bug, ppo, 3);
+    let (ma, mb) = (one_update(&mut *a, 1, 1), one_update(&mut *b, 1, 1));
+    assert_ne!(
+        params(&a.state().params),
+        params(&b.state().params),
+        "the bug changed nothing"
+    );
+    assert_ne!(ma, mb);
 }
 
 #[test]

@@ -18,6 +18,34 @@ pub fn continuation(
     dac_compat: bool,
     device: &Device,
 ) -> Tensor<2> {
+    build(master, beta, prev, dac_compat, false, device)
+}
+
+/// `pi_hat` as the DAC code's update recomputes it on a minibatch (`ASquaredC_PPO_agent.py`,
+/// `compute_pi_hat` called from `learn`): the element-wise form of `dac_compat`, but its
+/// one-hot `mask[worker_index, prev_option] = 1` is indexed with the rollout's worker index,
+/// `[0]` with one worker, which broadcasts against the minibatch's `o_{t-1}`: row 0 gets a one
+/// at every `o_{t-1}` of the minibatch, every other row none (`pi_hat = beta * master` there).
+/// Episode starts still use the master policy. `options.dac_pi_hat_row0_bug`; the starts' own
+/// `o_{t-1}` (the DAC code keeps the last episode's option there, we keep `M`) add nothing to
+/// row 0 here.
+pub fn continuation_dac_code_update(
+    master: Tensor<2>,
+    beta: Tensor<2>,
+    prev: &[i64],
+    device: &Device,
+) -> Tensor<2> {
+    build(master, beta, prev, true, true, device)
+}
+
+fn build(
+    master: Tensor<2>,
+    beta: Tensor<2>,
+    prev: &[i64],
+    dac_compat: bool,
+    row0_bug: bool,
+    device: &Device,
+) -> Tensor<2> {
     let [b, m] = master.dims();
     let mut onehot = vec![0f32; b * m];
     let mut start = vec![0f32; b];
@@ -26,7 +54,8 @@ pub fn continuation(
         if p as usize >= m {
             start[i] = 1.0;
         } else {
-            onehot[i * m + p as usize] = 1.0;
+            let row = if row0_bug { 0 } else { i };
+            onehot[row * m + p as usize] = 1.0;
             prev_idx[i] = p;
         }
     }

@@ -7,7 +7,7 @@ mod core;
 mod net;
 mod plain;
 
-pub use continuation::continuation;
+pub use continuation::{continuation, continuation_dac_code_update};
 pub use core::Core;
 pub(crate) use core::delegate_to_core;
 pub use net::{OptionNet, OptionOut, StackedMlp, log_pi_all, pick};
@@ -37,6 +37,12 @@ pub struct OptionsConfig {
     /// `log(p + 1e-5)` instead of exact log-densities, AHP's beta at the current option and at
     /// forced starts (docs/decisions.md §2.0, §2.3). Off: the maths as written.
     pub dac_compat: bool,
+    /// DAC+PPO, a bug of the DAC code kept only for the ablation (needs `dac_compat`): its
+    /// update recomputes `pi_hat` with the one-hot of `o_{t-1}` indexed by the rollout's worker
+    /// index (`[0]` with one worker), so in a minibatch every row's `o_{t-1}` lands in row 0 and
+    /// the other rows keep no continuation term ([`continuation_dac_code_update`]). The rollout's
+    /// `pi_hat` is right; only the high MDP's loss and entropy see the bug.
+    pub dac_pi_hat_row0_bug: bool,
     /// DAC+PPO: epochs per augmented MDP (5).
     pub dac_epochs: usize,
     /// DAC+PPO: entropy weight on `pi_hat` in the high MDP (0.01).
@@ -60,6 +66,7 @@ impl Default for OptionsConfig {
             hidden: vec![64, 64],
             activation: Activation::Tanh,
             dac_compat: false,
+            dac_pi_hat_row0_bug: false,
             dac_epochs: 5,
             dac_entropy_coef: 0.01,
             xi: 0.01,
@@ -80,6 +87,12 @@ impl OptionsConfig {
         }
         if self.hidden.contains(&0) {
             return bad("hidden", "sizes must be positive");
+        }
+        if self.dac_pi_hat_row0_bug && !self.dac_compat {
+            return bad(
+                "dac_pi_hat_row0_bug",
+                "reproduces a bug of the DAC code's form; set options.dac_compat = true as well",
+            );
         }
         if self.dac_epochs < 1 {
             return bad("dac_epochs", "must be at least 1");
