@@ -437,6 +437,14 @@ impl TrainConfig {
         if let Err(e) = self.options.validate("options.") {
             return Err(ConfigError::new("options", "", &e).into());
         }
+        if self.options.dac_pi_hat_row0_bug && self.algo != Algo::Dac {
+            return Err(ConfigError::new(
+                "options.dac_pi_hat_row0_bug",
+                true,
+                &format!("is a bug of DAC+PPO's update, which {} does not have; use --algo dac or leave it out", self.algo),
+            )
+            .into());
+        }
         if let Err(why) = sa_run::config::check_label(&self.label) {
             return Err(ConfigError::new("label", &self.label, why).into());
         }

@@ -125,6 +125,28 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
             &["`sa.variant`", "`paper` or `released`"],
         ),
         (
+            vec![
+                "train",
+                "--algo",
+                "dac",
+                "--set",
+                "options.dac_pi_hat_row0_bug=true",
+            ],
+            &["dac_pi_hat_row0_bug", "options.dac_compat = true"],
+        ),
+        (
+            vec![
+                "train",
+                "--algo",
+                "ppoc",
+                "--set",
+                "options.dac_compat=true",
+                "--set",
+                "options.dac_pi_hat_row0_bug=true",
+            ],
+            &["options.dac_pi_hat_row0_bug", "--algo dac"],
+        ),
+        (
             vec!["train", "--set", "sa.attention_block=bogus"],
             &["`sa.attention_block`", "`paper` or `transformer`"],
         ),
