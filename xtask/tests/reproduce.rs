@@ -137,6 +137,7 @@ fn ablation_variants_train_with_their_own_settings_report_as_groups_and_resume()
         "sa-num_envs4",
         "dac-exact",
         "dac-compat",
+        "dac-compat_row0_bug",
     ];
     let summary = json(&out.join("summary.json"));
     let names: Vec<&str> = summary["envs"][0]["algos"]
@@ -176,13 +177,21 @@ fn ablation_variants_train_with_their_own_settings_report_as_groups_and_resume()
         config("dac-exact")["options"]["dac_compat"].as_bool(),
         Some(false)
     );
+    let bug = &config("dac-compat_row0_bug")["options"];
+    assert_eq!(
+        (
+            bug["dac_compat"].as_bool(),
+            bug["dac_pi_hat_row0_bug"].as_bool()
+        ),
+        (Some(true), Some(true))
+    );
     let md = read(&out.join("report.md"));
     assert!(md.contains("| sa-released |") || md.contains("| **sa-released** |"));
     // Run again: every run is finished with the settings it was started with.
     let o = grid().output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     assert!(
-        text(&o).contains("12 finished (12 already before)"),
+        text(&o).contains("13 finished (13 already before)"),
         "{}",
         text(&o)
     );
