@@ -8,11 +8,12 @@
 //! For each size it times an element-wise add and a linear layer (`x W + b`, `W` of 64 x 64):
 //! on burn-flex's plain device, in plain Rust (`sa_core::plain`, the same gemm call for the
 //! layer), and on the autodiff device, where a chain of 50 such ops is recorded and then
-//! differentiated: the forward's cost per op (recording included) and the backward's.
+//! differentiated: the forward's cost per op (recording included) and the backward's. Then
+//! the tanh gate, with its sigmoid's `expf` per element and on `sa_core::expf`'s lanes.
 
 use burn::nn::Linear;
 use burn::tensor::{Device, Tensor, TensorData};
-use sa_core::nn::{Init, linear};
+use sa_core::nn::{Activation, Init, linear};
 use sa_core::plain::PlainLinear;
 use sa_core::rng::seeded;
 use std::hint::black_box;
@@ -88,6 +89,45 @@ fn main() {
             fwd,
             bwd,
         );
+
+        // tanh as `2 sigmoid(2x) - 1`: burn-flex's four kernels (its sigmoid calls the C
+        // library's `expf` per element); in plain Rust per element with that `expf`, and on
+        // `sa_core::expf`'s vector lanes (the same bits); recorded as `sa_core::fused::tanh`.
+        let flex_tanh = per_op(|| {
+            let mut y = x(&flex);
+            for _ in 0..OPS {
+                y = sa_core::fused::unfused_tanh(y);
+            }
+            black_box(y.into_data());
+        });
+        let scalar_tanh = per_op(|| {
+            let mut y = data.clone();
+            for _ in 0..OPS {
+                for v in y.iter_mut() {
+                    let z = *v * 2.0;
+                    let s = if z >= 0.0 {
+                        1.0 / (1.0 + (-z).exp())
+                    } else {
+                        let e = z.exp();
+                        e / (1.0 + e)
+                    };
+                    *v = s * 2.0 - 1.0;
+                }
+            }
+            black_box(y);
+        });
+        let vector_tanh = per_op(|| {
+            let mut y = data.clone();
+            for _ in 0..OPS {
+                sa_core::plain::activate(&mut y, Activation::Tanh);
+            }
+            black_box(y);
+        });
+        let (fwd, bwd) = chain(x(&autodiff), |y, _| sa_core::nn::tanh(y));
+        let name = "tanh, plain: per element with libm's expf";
+        row(name, rows, cols, flex_tanh, scalar_tanh, fwd, bwd);
+        let name = "tanh, plain: sa_core::expf lanes";
+        row(name, rows, cols, flex_tanh, vector_tanh, fwd, bwd);
     }
 }
 

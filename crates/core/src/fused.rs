@@ -8,7 +8,8 @@
 //! same four burn-flex kernels, the node keeps the sigmoid's output, and the backward runs the
 //! unfused chain's backward kernels in the same order on the same values (`x 2`, then
 //! `sigmoid_backward`, then `x 2`), so every gradient is the unfused one bit for bit, with one
-//! graph node and one `expf` pass fewer per call.
+//! graph node and one `expf` pass fewer per call. On `f32` data each direction is one pass over
+//! the elements, the sigmoid's `expf` on vector lanes ([`crate::expf`], the same bits).
 //!
 //! Tensors on another backend, not on an autodiff device, or under another checkpointing
 //! strategy than burn's default take the unfused formula.
@@ -22,7 +23,7 @@ use burn::backend::tensor::FloatTensor;
 use burn::backend::{
     Autodiff, DispatchAutodiffContext, Flex, GradientCheckpointingStrategy, Scalar,
 };
-use burn::tensor::Tensor;
+use burn::tensor::{Shape, Tensor, TensorData};
 
 /// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
@@ -60,11 +61,20 @@ impl Backward<Flex, 1> for TanhViaSigmoid {
         let s = ops.state;
         unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
             // The unfused chain's backward, last op first: `- 1` passes the gradient on, `x 2`,
-            // the sigmoid's `g s (1 - s)`, `x 2`.
-            let two = Scalar::new(2.0, &grad.dtype());
-            let g = Flex::float_mul_scalar(grad, two);
-            let g = Flex::sigmoid_backward(s, g);
-            Flex::float_mul_scalar(g, two)
+            // the sigmoid's `g s (1 - s)` (burn-flex's `sigmoid_backward`), `x 2`: one pass.
+            let same_shape = grad.layout().shape() == s.layout().shape();
+            match (same_shape, grad.as_slice::<f32>(), s.as_slice::<f32>()) {
+                (true, Some(g), Some(sv)) => {
+                    let out = g.iter().zip(sv).map(|(g, s)| g * 2.0 * s * (1.0 - s) * 2.0);
+                    f32_tensor(out.collect(), grad.layout().shape().clone())
+                }
+                _ => {
+                    let two = Scalar::new(2.0, &grad.dtype());
+                    let g = Flex::float_mul_scalar(grad, two);
+                    let g = Flex::sigmoid_backward(s, g);
+                    Flex::float_mul_scalar(g, two)
+                }
+            }
         });
     }
 }
@@ -73,18 +83,38 @@ type AdFloat = FloatTensor<Autodiff<Flex>>;
 
 fn tanh_recorded(x: AdFloat) -> AdFloat {
     let (x, node) = x.into_parts();
-    let dtype = x.dtype();
-    let (two, one) = (Scalar::new(2.0, &dtype), Scalar::new(1.0, &dtype));
-    let s = Flex::sigmoid(Flex::float_mul_scalar(x, two));
-    let out = |s: FloatTensor<Flex>| Flex::float_sub_scalar(Flex::float_mul_scalar(s, two), one);
+    let (s, out) = tanh_kernels(x);
     match TanhViaSigmoid
         .prepare::<NoCheckpointing>([node])
         .compute_bound()
         .stateful()
     {
-        OpsKind::Tracked(prep) => prep.finish(s.clone(), out(s)),
-        OpsKind::UnTracked(prep) => prep.finish(out(s)),
+        OpsKind::Tracked(prep) => prep.finish(s, out),
+        OpsKind::UnTracked(prep) => prep.finish(out),
     }
+}
+
+/// `(sigmoid(2x), 2 sigmoid(2x) - 1)`: on `f32` data one pass each, the sigmoid by
+/// [`crate::expf`] (glibc's `expf` bit for bit, on vector lanes); burn-flex's four kernels
+/// otherwise. Doubling is exact, and the rest are the same IEEE operations in the same order.
+fn tanh_kernels(x: FloatTensor<Flex>) -> (FloatTensor<Flex>, FloatTensor<Flex>) {
+    if let Some(v) = x.as_slice::<f32>() {
+        let mut s: Vec<f32> = v.iter().map(|v| v * 2.0).collect();
+        crate::expf::sigmoid_in_place(&mut s);
+        let out = s.iter().map(|s| s * 2.0 - 1.0).collect();
+        let shape = x.layout().shape().clone();
+        return (f32_tensor(s, shape.clone()), f32_tensor(out, shape));
+    }
+    let dtype = x.dtype();
+    let (two, one) = (Scalar::new(2.0, &dtype), Scalar::new(1.0, &dtype));
+    let s = Flex::sigmoid(Flex::float_mul_scalar(x, two));
+    let out = Flex::float_sub_scalar(Flex::float_mul_scalar(s.clone(), two), one);
+    (s, out)
+}
+
+/// A contiguous burn-flex tensor of `values`.
+fn f32_tensor(values: Vec<f32>, shape: Shape) -> FloatTensor<Flex> {
+    FloatTensor::<Flex>::from_data(TensorData::new(values, shape))
 }
 
 #[cfg(test)]

@@ -39,6 +39,7 @@
 
 pub mod distributions;
 mod env;
+pub mod expf;
 mod normalizer;
 pub mod rng;
 mod space;

@@ -163,14 +163,9 @@ pub fn relu(x: f32) -> f32 {
     if x.is_nan() || x > 0.0 { x } else { 0.0 }
 }
 
-/// burn-flex's `sigmoid`.
+/// burn-flex's `sigmoid` (its `expf` from [`crate::expf`], the same bits).
 pub fn sigmoid(x: f32) -> f32 {
-    if x >= 0.0 {
-        1.0 / (1.0 + (-x).exp())
-    } else {
-        let e = x.exp();
-        e / (1.0 + e)
-    }
+    crate::expf::sigmoid(x)
 }
 
 /// [`crate::nn::tanh`]'s formula, `2 sigmoid(2x) - 1`.
@@ -179,12 +174,13 @@ pub fn tanh(x: f32) -> f32 {
 }
 
 pub fn activate(x: &mut [f32], activation: Activation) {
-    let f = match activation {
-        Activation::Relu => relu,
-        Activation::Tanh => tanh,
-    };
-    for v in x.iter_mut() {
-        *v = f(*v);
+    match activation {
+        Activation::Relu => x.iter_mut().for_each(|v| *v = relu(*v)),
+        Activation::Tanh => {
+            x.iter_mut().for_each(|v| *v *= 2.0);
+            crate::expf::sigmoid_in_place(x);
+            x.iter_mut().for_each(|v| *v = *v * 2.0 - 1.0);
+        }
     }
 }
 

@@ -9,7 +9,7 @@ use super::net::{OptionNet, OptionOut, StackedMlp};
 use burn::tensor::activation::log_softmax;
 use burn::tensor::{Device, Tensor, TensorData};
 use sa_core::nn::{Activation, to_vec};
-use sa_core::plain::{PlainLinear, PlainMlp, activate, is_flex, matmul, sigmoid, tanh};
+use sa_core::plain::{PlainLinear, PlainMlp, activate, is_flex, matmul, sigmoid};
 
 /// M MLPs of one shape, stacked as burn's `[M, in, out]` weights and `[M, 1, out]` biases.
 struct PlainStacked {
@@ -109,7 +109,7 @@ impl PlainOptionNet {
         // Option means: tanh of each option's MLP, [M, B, A] as burn computes them, seen as
         // [B, M, A].
         let mut mean = self.pi.forward(obs, b);
-        mean.iter_mut().for_each(|v| *v = tanh(*v));
+        activate(&mut mean, Activation::Tanh);
         let a = mean.len() / (m * b).max(1);
         let mean = Tensor::<3>::from_data(TensorData::new(mean, [m, b, a]), dev).swap_dims(0, 1);
         // beta_o(s): [M, B, 1] before the sigmoid, read as [B, M].
