@@ -9,7 +9,8 @@
 //! on burn-flex's plain device, in plain Rust (`sa_core::plain`, the same gemm call for the
 //! layer), and on the autodiff device, where a chain of 50 such ops is recorded and then
 //! differentiated: the forward's cost per op (recording included) and the backward's. Then
-//! the tanh gate, with its sigmoid's `expf` per element and on `sa_core::expf`'s lanes.
+//! the tanh gate, with its sigmoid's `expf` per element and on `sa_core::expf`'s lanes; and
+//! the layer recorded as one node (`sa_core::fused::linear`).
 
 use burn::nn::Linear;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -89,6 +90,11 @@ fn main() {
             fwd,
             bwd,
         );
+        // The same layer recorded as burn-autodiff's one linear node (`sa_core::fused::linear`)
+        // instead of burn-dispatch's matrix product, bias reshape and add.
+        let (fwd, bwd) = chain(x(&autodiff), |y, _| sa_core::fused::linear(&layer_ad, y));
+        let name = "linear 64 -> 64, one node";
+        row(name, rows, cols, flex_linear, plain_linear, fwd, bwd);
 
         // tanh as `2 sigmoid(2x) - 1`: burn-flex's four kernels (its sigmoid calls the C
         // library's `expf` per element); in plain Rust per element with that `expf`, and on

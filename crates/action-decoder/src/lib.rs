@@ -149,13 +149,13 @@ impl ActionDecoder {
     /// Eq. 13-14: the action distribution for `obs [B, S]` and skill contexts `[B, E]`.
     pub fn forward(&self, obs: Tensor<2>, context: Tensor<2>) -> ActionDist {
         let h = self.body.forward(Tensor::cat(vec![obs, context], 1));
-        let out = self.out.forward(h.clone());
+        let out = sa_core::fused::linear(&self.out, h.clone());
         let std = match (&self.std_param, &self.std_out) {
             (Some(p), _) => {
                 let a = p.shape()[0];
                 softplus(p.val(), 1.0).reshape([1, a])
             }
-            (None, Some(l)) => softplus(l.forward(h), 1.0),
+            (None, Some(l)) => softplus(sa_core::fused::linear(l, h), 1.0),
             (None, None) => return ActionDist::Categorical(CategoricalTensor::from_logits(out)),
         };
         ActionDist::Gaussian(DiagGaussianTensor::new(sa_core::nn::tanh(out), std))

@@ -11,6 +11,9 @@
 //! graph node and one `expf` pass fewer per call. On `f32` data each direction is one pass over
 //! the elements, the sigmoid's `expf` on vector lanes ([`crate::expf`], the same bits).
 //!
+//! [`linear`] is burn-autodiff's own linear op (one node) instead of burn-dispatch's
+//! decomposition into three recorded ops.
+//!
 //! Tensors on another backend, not on an autodiff device, or under another checkpointing
 //! strategy than burn's default take the unfused formula.
 
@@ -18,11 +21,12 @@ use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
-use burn::backend::ops::{ActivationOps, FloatTensorOps};
+use burn::backend::ops::{ActivationOps, FloatTensorOps, ModuleOps};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{
     Autodiff, DispatchAutodiffContext, Flex, GradientCheckpointingStrategy, Scalar,
 };
+use burn::nn::Linear;
 use burn::tensor::{Shape, Tensor, TensorData};
 
 /// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).
@@ -33,6 +37,42 @@ pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
     match x.clone().try_into_primitive::<Autodiff<Flex>>() {
         Ok(t) => Tensor::from_primitive::<Autodiff<Flex>>(tanh_recorded(t)),
         Err(_) => unfused_tanh(x),
+    }
+}
+
+/// `x W + b` (burn's `Linear::forward`), recorded as one autodiff node on the autodiff flex
+/// device.
+///
+/// `Linear::forward` reaches the backend through burn-dispatch, whose `linear` is the backend
+/// trait's default decomposition: on the autodiff device a matrix product, a reshape of the bias
+/// and a broadcast add, each a recorded op (and each a backward step). burn-autodiff's own
+/// `linear` records one node whose backward runs the same burn-flex kernels (`grad W^T`,
+/// `x^T grad`, the bias gradient summed over the rows), so values and gradients are the same bit
+/// for bit (`fused_linear_equals_burn_linear_bit_for_bit`). Anywhere else it is
+/// `Linear::forward`.
+///
+/// Only 2-D inputs `[rows, d_in]`: with more dimensions burn-dispatch may run a batched product
+/// whose weight gradient sums the batches in another order than burn-autodiff's one product
+/// over all rows (a few ULPs apart), so those take `Linear::forward`.
+pub fn linear(layer: &Linear, x: Tensor<2>) -> Tensor<2> {
+    if !default_autodiff(&x) {
+        return layer.forward(x);
+    }
+    let weight = layer.weight.val().try_into_primitive::<Autodiff<Flex>>();
+    let bias = layer
+        .bias
+        .as_ref()
+        .map(|b| b.val().try_into_primitive::<Autodiff<Flex>>())
+        .transpose();
+    match (
+        x.clone().try_into_primitive::<Autodiff<Flex>>(),
+        weight,
+        bias,
+    ) {
+        (Ok(x), Ok(w), Ok(b)) => Tensor::from_primitive::<Autodiff<Flex>>(
+            <Autodiff<Flex> as ModuleOps<_>>::linear(x, w, b),
+        ),
+        _ => layer.forward(x),
     }
 }
 
@@ -162,6 +202,54 @@ mod tests {
         assert_eq!(bits(&fused.1), bits(&unfused.1), "input gradient");
         assert_eq!(bits(&fused.2), bits(&unfused.2), "weight gradient");
         assert!(fused.1.iter().any(|g| *g != 0.0));
+    }
+
+    /// Guards every network's layers: one recorded node instead of burn-dispatch's three, with
+    /// the same output and the same gradients into the input, the weight and the bias, bit for
+    /// bit (the input used twice, so that its gradients accumulate; one row and many).
+    #[test]
+    fn fused_linear_equals_burn_linear_bit_for_bit() {
+        let device = Device::flex().autodiff();
+        let mut rng = seeded(11, 0);
+        let layer = crate::nn::linear(17, 64, crate::nn::Init::TorchDefault, &mut rng, &device);
+        let x_data: Vec<f32> = (0..192 * 17)
+            .map(|_| standard_normal(&mut rng) as f32)
+            .collect();
+        let run = |fused: bool, rows: usize| {
+            let data = x_data[..rows * 17].to_vec();
+            let x =
+                Tensor::<2>::from_data(TensorData::new(data, [rows, 17]), &device).require_grad();
+            let f = |x: Tensor<2>| {
+                if fused {
+                    linear(&layer, x)
+                } else {
+                    layer.forward(x)
+                }
+            };
+            let y = f(x.clone()) * f(x.clone() * 0.5);
+            let grads = (y.clone() * y.clone()).sum().backward();
+            let gx = x.grad(&grads).unwrap();
+            let gw = layer.weight.grad(&grads).unwrap();
+            let gb = layer.bias.as_ref().unwrap().grad(&grads).unwrap();
+            let v = |t: Tensor<2>| crate::nn::to_vec(t.inner());
+            let (gx, gw, gb) = (
+                crate::nn::to_vec(gx),
+                crate::nn::to_vec(gw),
+                crate::nn::to_vec(gb),
+            );
+            [v(y), gx, gw, gb]
+        };
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        for rows in [1, 64, 192] {
+            let (fused, burn) = (run(true, rows), run(false, rows));
+            for (i, name) in ["values", "input", "weight", "bias"].iter().enumerate() {
+                assert_eq!(bits(&fused[i]), bits(&burn[i]), "{name} with {rows} rows");
+                assert!(
+                    fused[i].iter().any(|v| *v != 0.0),
+                    "{name} with {rows} rows"
+                );
+            }
+        }
     }
 
     #[test]

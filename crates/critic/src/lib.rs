@@ -115,7 +115,7 @@ impl SkillCritic {
             Some(norm) => norm.forward(x),
             None => x,
         };
-        self.head.forward(self.body.forward(x))
+        sa_core::fused::linear(&self.head, self.body.forward(x))
     }
 
     /// `Q_O(s_b, W_S[o])` for every sample and every skill: `[B, M]`.

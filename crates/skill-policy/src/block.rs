@@ -42,11 +42,11 @@ impl TransformerFfn {
     pub fn forward(&self, x: Tensor<2>, mut noise: Option<&mut Rng>) -> Tensor<2> {
         let p = self.dropout;
         let h = dropout(
-            relu(self.linear1.forward(x.clone())),
+            relu(sa_core::fused::linear(&self.linear1, x.clone())),
             p,
             noise.as_deref_mut(),
         );
-        let f = dropout(self.linear2.forward(h), p, noise);
+        let f = dropout(sa_core::fused::linear(&self.linear2, h), p, noise);
         self.norm_final.forward(self.norm_ffn.forward(x + f))
     }
 }

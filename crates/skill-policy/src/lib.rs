@@ -172,7 +172,10 @@ pub struct StartFfn {
 impl StartFfn {
     /// The first skill's logits for `obs [B, S]`: `[B, M]`, never negative.
     pub fn forward(&self, obs: Tensor<2>) -> Tensor<2> {
-        relu(self.logits.forward(self.hidden.forward(obs)))
+        relu(sa_core::fused::linear(
+            &self.logits,
+            self.hidden.forward(obs),
+        ))
     }
 }
 
@@ -317,9 +320,11 @@ impl SkillPolicy {
         let [b, _] = obs.dims();
         // The query tokens, stacked as rows: [B, E] (one token) or [2B, E] (two tokens).
         let q_in = match (&self.query, &self.state_token) {
-            (Some(query), _) => query.forward(Tensor::cat(vec![obs, prev_context], 1)), // Eq. 10
+            (Some(query), _) => {
+                sa_core::fused::linear(query, Tensor::cat(vec![obs, prev_context], 1))
+            } // Eq. 10
             (None, Some(t)) => {
-                let state = t.norm.forward(relu(t.linear.forward(obs)));
+                let state = t.norm.forward(relu(sa_core::fused::linear(&t.linear, obs)));
                 Tensor::cat(vec![state, prev_context.detach()], 0)
             }
             (None, None) => unreachable!("SkillPolicy: a query is always built"),
@@ -329,13 +334,13 @@ impl SkillPolicy {
         // They depend only on parameters: computed once per call ([M, E]), not per sample.
         let e = self.embed_dim() as f64;
         let w_s = self.w_s_val();
-        let k = self.attn_k.forward(w_s.clone());
-        let v = self.attn_v.forward(w_s);
-        let q = self.attn_q.forward(q_in.clone());
+        let k = sa_core::fused::linear(&self.attn_k, w_s.clone());
+        let v = sa_core::fused::linear(&self.attn_v, w_s);
+        let q = sa_core::fused::linear(&self.attn_q, q_in.clone());
         let attention = softmax(q.matmul(k.transpose()).div_scalar(e.sqrt()), 1);
         let weights = dropout(attention.clone(), p, noise.as_deref_mut());
         let d = dropout(
-            self.attn_out.forward(weights.matmul(v)),
+            sa_core::fused::linear(&self.attn_out, weights.matmul(v)),
             p,
             noise.as_deref_mut(),
         );
@@ -350,7 +355,7 @@ impl SkillPolicy {
             // The two tokens' outputs side by side: [B, 2W].
             Some(_) => Tensor::cat(vec![h.clone().narrow(0, 0, b), h.narrow(0, b, b)], 1),
         };
-        let logits = self.logits.forward(h); // Eq. 12: skill logits
+        let logits = sa_core::fused::linear(&self.logits, h); // Eq. 12: skill logits
         SkillPolicyOutput {
             logits,
             attention: attention.narrow(0, 0, b),

@@ -172,12 +172,15 @@ impl OptionNet {
 
     /// `log pi_Omega(. | s)`, `[B, M]`.
     pub fn log_master(&self, obs: Tensor<2>) -> Tensor<2> {
-        log_softmax(self.master_out.forward(self.master_body.forward(obs)), 1)
+        log_softmax(
+            sa_core::fused::linear(&self.master_out, self.master_body.forward(obs)),
+            1,
+        )
     }
 
     /// `Q_Omega(s, .)`, `[B, M]`.
     pub fn q(&self, obs: Tensor<2>) -> Tensor<2> {
-        self.q_out.forward(self.critic_body.forward(obs))
+        sa_core::fused::linear(&self.q_out, self.critic_body.forward(obs))
     }
 
     /// Option means `[B, M, A]`.
@@ -202,8 +205,8 @@ impl OptionNet {
     pub fn forward(&self, obs: Tensor<2>) -> OptionOut {
         let log_master = self.log_master(obs.clone());
         let c = self.critic_body.forward(obs.clone());
-        let q = self.q_out.forward(c.clone());
-        let u = self.u_out.forward(c);
+        let q = sa_core::fused::linear(&self.q_out, c.clone());
+        let u = sa_core::fused::linear(&self.u_out, c);
         let mean = self.means(obs.clone());
         let std = self.std();
         let beta = self.betas(obs);
