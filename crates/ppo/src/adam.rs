@@ -4,10 +4,12 @@
 //! burn's own `GradientClippingConfig::Norm` clips each parameter tensor separately, which is a
 //! different (weaker) operation. This optimiser works on one flat buffer: the gradients of all
 //! parameters are concatenated (in the module's visit order), the norm is one reduction and one
-//! scalar read back, the moments and the update are a handful of tensor ops for the whole
-//! network, and each parameter takes its slice of the update. Small networks are bound by the
-//! per-op overhead, so this is several times fewer ops than a per-tensor optimiser. A parameter
-//! without a gradient in a step is treated as having a zero gradient.
+//! scalar read back, and the moments and the update are one loop over plain numbers for the
+//! whole network (the same IEEE operations on the same `f32` values as burn-flex's element-wise
+//! kernels, so bit for bit the tensor form it replaced); each parameter takes its slice of the
+//! update. Small networks are bound by the per-op overhead, so this is far fewer ops than a
+//! per-tensor optimiser. A parameter without a gradient in a step is treated as having a zero
+//! gradient.
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
 use burn::optim::GradientsParams;
@@ -43,10 +45,10 @@ pub struct Adam {
     pub config: AdamConfig,
     step: u64,
     /// `(m, v)` over all parameters, concatenated in visit order.
-    moments: Option<(Tensor<1>, Tensor<1>)>,
+    moments: Option<(Vec<f32>, Vec<f32>)>,
     /// Number of elements of each parameter, in visit order (set at the first step).
     sizes: Vec<usize>,
-    /// Moments loaded from a checkpoint, moved onto the device at the next step.
+    /// Moments loaded from a checkpoint, taken up at the next step.
     pending: Vec<Option<(Vec<f32>, Vec<f32>)>>,
     /// Parameters that no step moves (a transfer's frozen parts); their moments still update.
     frozen: Vec<ParamId>,
@@ -81,7 +83,7 @@ impl ModuleVisitor for Gather<'_> {
 
 /// Subtracts each parameter's slice of the flat update (none from a frozen one).
 struct Apply<'a> {
-    update: Tensor<1>,
+    update: &'a [f32],
     offset: usize,
     frozen: &'a [ParamId],
 }
@@ -96,13 +98,14 @@ impl ModuleMapper for Apply<'_> {
         let (id, tensor, mapper) = param.consume();
         let shape = tensor.shape();
         let require_grad = tensor.is_require_grad();
-        let u = self
-            .update
-            .clone()
-            .slice([self.offset..self.offset + n])
-            .reshape(shape);
+        let inner = tensor.inner();
+        let device = inner.device();
+        let mut values = sa_core::nn::to_vec(inner);
+        let u = &self.update[self.offset..self.offset + n];
+        values.iter_mut().zip(u).for_each(|(p, u)| *p -= u);
         self.offset += n;
-        let mut p: Tensor<D> = Tensor::from_inner(tensor.inner() - u);
+        let mut p: Tensor<D> =
+            Tensor::from_inner(Tensor::from_data(TensorData::new(values, shape), &device));
         if require_grad {
             p = p.require_grad();
         }
@@ -149,7 +152,6 @@ impl Adam {
             return (module, 0.0);
         }
         let g = Tensor::cat(gather.flat, 0);
-        let device = g.device();
         let g2 = g.clone().square();
         let norm = (g2.clone().sum().into_scalar::<f32>() as f64).sqrt();
         if !norm.is_finite() {
@@ -162,6 +164,7 @@ impl Adam {
             Some(max) => (max / (norm + 1e-6)).min(1.0),
             None => 1.0,
         };
+        let (g, g2) = (sa_core::nn::to_vec(g), sa_core::nn::to_vec(g2));
         if self.moments.is_none() && !self.pending.is_empty() {
             let (m, v): (Vec<f32>, Vec<f32>) = self
                 .pending
@@ -172,38 +175,50 @@ impl Adam {
                     m.into_iter().zip(v)
                 })
                 .unzip();
-            if m.len() == g.dims()[0] {
-                let n = m.len();
-                self.moments = Some((
-                    Tensor::from_data(TensorData::new(m, [n]), &device),
-                    Tensor::from_data(TensorData::new(v, [n]), &device),
-                ));
+            if m.len() == g.len() {
+                self.moments = Some((m, v));
             }
         }
         let c = self.config;
         self.step += 1;
         let t = self.step as i32;
+        // Each scalar rounded to f32 once, as burn's `mul_scalar` and `add_scalar` take it.
+        let f = |x: f64| x as f32;
         // m = b1 m + (1 - b1) s g ; v = b2 v + (1 - b2) s^2 g^2   (s: the clip scale)
+        let (g_coef, g2_coef) = (
+            f((1.0 - c.beta1) * scale),
+            f((1.0 - c.beta2) * scale * scale),
+        );
         let (m, v) = match self.moments.take() {
-            Some((m, v)) => (
-                m.mul_scalar(c.beta1) + g.mul_scalar((1.0 - c.beta1) * scale),
-                v.mul_scalar(c.beta2) + g2.mul_scalar((1.0 - c.beta2) * scale * scale),
-            ),
+            Some((mut m, mut v)) => {
+                let (b1, b2) = (f(c.beta1), f(c.beta2));
+                m.iter_mut()
+                    .zip(&g)
+                    .for_each(|(m, g)| *m = *m * b1 + g * g_coef);
+                v.iter_mut()
+                    .zip(&g2)
+                    .for_each(|(v, g2)| *v = *v * b2 + g2 * g2_coef);
+                (m, v)
+            }
             None => (
-                g.mul_scalar((1.0 - c.beta1) * scale),
-                g2.mul_scalar((1.0 - c.beta2) * scale * scale),
+                g.iter().map(|g| g * g_coef).collect(),
+                g2.iter().map(|g2| g2 * g2_coef).collect(),
             ),
         };
         // p -= lr / (1 - b1^t) * m / (sqrt(v) / sqrt(1 - b2^t) + eps)
         //    = (lr sqrt(1 - b2^t) / (1 - b1^t)) * m / (sqrt(v) + eps sqrt(1 - b2^t))
         let bias1 = 1.0 - c.beta1.powi(t);
         let bias2_sqrt = (1.0 - c.beta2.powi(t)).sqrt();
-        let update = m.clone().mul_scalar(c.lr * bias2_sqrt / bias1)
-            / v.clone().sqrt().add_scalar(c.eps * bias2_sqrt);
+        let (lr_t, eps_t) = (f(c.lr * bias2_sqrt / bias1), f(c.eps * bias2_sqrt));
+        let update: Vec<f32> = m
+            .iter()
+            .zip(&v)
+            .map(|(m, v)| m * lr_t / (v.sqrt() + eps_t))
+            .collect();
         self.moments = Some((m, v));
         self.sizes = gather.sizes;
         let module = module.map(&mut Apply {
-            update,
+            update: &update,
             offset: 0,
             frozen: &self.frozen,
         });
@@ -213,10 +228,6 @@ impl Adam {
     pub fn state(&self) -> AdamState {
         let moments = match &self.moments {
             Some((m, v)) => {
-                let (m, v) = (
-                    sa_core::nn::to_vec(m.clone()),
-                    sa_core::nn::to_vec(v.clone()),
-                );
                 let mut off = 0;
                 self.sizes
                     .iter()
@@ -235,7 +246,7 @@ impl Adam {
         }
     }
 
-    /// Restore a saved state (the moments move to the device at the next step).
+    /// Restore a saved state (the moments are taken up at the next step).
     pub fn from_state(config: AdamConfig, state: AdamState) -> Self {
         Self {
             config,
