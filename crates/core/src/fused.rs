@@ -12,7 +12,8 @@
 //! the elements, the sigmoid's `expf` on vector lanes ([`crate::expf`], the same bits).
 //!
 //! [`linear`] is burn-autodiff's own linear op (one node) instead of burn-dispatch's
-//! decomposition into three recorded ops.
+//! decomposition into three recorded ops. [`clipped_surrogate`] is PPO's policy loss as one node
+//! instead of nine.
 //!
 //! Tensors on another backend, not on an autodiff device, or under another checkpointing
 //! strategy than burn's default take the unfused formula.
@@ -73,6 +74,141 @@ pub fn linear(layer: &Linear, x: Tensor<2>) -> Tensor<2> {
             <Autodiff<Flex> as ModuleOps<_>>::linear(x, w, b),
         ),
         _ => layer.forward(x),
+    }
+}
+
+/// PPO's clipped surrogate loss `-mean(min(rho A, clip(rho, 1 - eps, 1 + eps) A))` with
+/// `rho = exp(new_logp - old_logp)`, recorded as one autodiff node on the autodiff flex device;
+/// returns the loss `[1]` and `rho` and `ln rho` as constants (for the diagnostics).
+///
+/// burn records nine ops here (the difference, `exp`, two products, the clamp's two mask fills,
+/// the `min` as a mask-where, the mean and the negation). This node computes the same values
+/// element by element (`exp` by [`crate::expf`], the mean by burn-flex's kernel) and its backward
+/// the same chain of gradients, zeros of the masks and their signs included, so both are the
+/// unfused formula's bit for bit (`fused_surrogate_equals_the_unfused_formula_bit_for_bit`).
+/// `None` where it does not apply: another device or backend, `f32` missing, or `old_logp` or
+/// `adv` carrying a gradient.
+pub fn clipped_surrogate(
+    new_logp: &Tensor<1>,
+    old_logp: &Tensor<1>,
+    adv: &Tensor<1>,
+    clip: f64,
+) -> Option<(Tensor<1>, Tensor<1>, Tensor<1>)> {
+    if !default_autodiff(new_logp) {
+        return None;
+    }
+    let prim = |t: &Tensor<1>| t.clone().try_into_primitive::<Autodiff<Flex>>().ok();
+    let (new, old, adv) = (prim(new_logp)?, prim(old_logp)?, prim(adv)?);
+    if old.is_tracked() || adv.is_tracked() {
+        return None;
+    }
+    let (new, node) = new.into_parts();
+    let values = |t: &FloatTensor<Flex>| t.as_slice::<f32>().map(<[f32]>::to_vec);
+    let (new_v, old_v, adv_v) = (
+        values(&new)?,
+        values(old.primitive())?,
+        values(adv.primitive())?,
+    );
+    let n = new_v.len();
+    if old_v.len() != n || adv_v.len() != n || n == 0 {
+        return None;
+    }
+    let (lo, hi) = ((1.0 - clip) as f32, (1.0 + clip) as f32);
+    let log_ratio: Vec<f32> = new_v.iter().zip(&old_v).map(|(a, b)| a - b).collect();
+    let mut ratio = log_ratio.clone();
+    crate::expf::exp_in_place(&mut ratio);
+    let mut masks = Vec::with_capacity(n);
+    let objective: Vec<f32> = (0..n)
+        .map(|i| {
+            let unclipped = ratio[i] * adv_v[i];
+            // burn's clamp: clamp_max (mask `> hi`, fill), then clamp_min (mask `< lo`, fill).
+            let above = ratio[i] > hi;
+            let r = if above { hi } else { ratio[i] };
+            let below = r < lo;
+            let clipped = (if below { lo } else { r }) * adv_v[i];
+            // burn's min_pair: `clipped` where `clipped < unclipped`.
+            let take_clipped = clipped < unclipped;
+            masks.push(Masks {
+                above,
+                below,
+                take_clipped,
+            });
+            if take_clipped { clipped } else { unclipped }
+        })
+        .collect();
+    let mean = Flex::float_mean(f32_tensor(objective, Shape::new([n])));
+    let loss = Flex::float_neg(mean);
+    let state = SurrogateState {
+        ratio: ratio.clone(),
+        adv: adv_v,
+        masks,
+    };
+    let loss = match ClippedSurrogate
+        .prepare::<NoCheckpointing>([node])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => prep.finish(state, loss),
+        OpsKind::UnTracked(prep) => prep.finish(loss),
+    };
+    let device = new_logp.device();
+    let constant = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [n]), &device);
+    Some((
+        Tensor::from_primitive::<Autodiff<Flex>>(loss),
+        crate::nn::constant(constant(ratio)),
+        crate::nn::constant(constant(log_ratio)),
+    ))
+}
+
+/// Which way each sample went through the clamp and the `min`.
+#[derive(Debug, Clone, Copy)]
+struct Masks {
+    above: bool,
+    below: bool,
+    take_clipped: bool,
+}
+
+#[derive(Debug, Clone)]
+struct SurrogateState {
+    ratio: Vec<f32>,
+    adv: Vec<f32>,
+    masks: Vec<Masks>,
+}
+
+#[derive(Debug)]
+struct ClippedSurrogate;
+
+impl Backward<Flex, 1> for ClippedSurrogate {
+    type State = SurrogateState;
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let SurrogateState { ratio, adv, masks } = ops.state;
+        unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
+            // The unfused chain's backward, last op first. `neg`, then the mean's
+            // `ones * (1 / n)` times the gradient.
+            let g = -grad.as_slice::<f32>().map_or(f32::NAN, |g| g[0]);
+            let share = 1.0f32 * (1.0 / ratio.len() as f64) as f32;
+            let out: Vec<f32> = (0..ratio.len())
+                .map(|i| {
+                    let m = masks[i];
+                    let g_min = share * g;
+                    // The mask-where: the taken side gets the gradient, the other a zero.
+                    let (g_unclipped, g_clipped) = if m.take_clipped {
+                        (0.0, g_min)
+                    } else {
+                        (g_min, 0.0)
+                    };
+                    // The clipped product, then the two mask fills (zero where filled).
+                    let g = g_clipped * adv[i];
+                    let g = if m.below { 0.0 } else { g };
+                    let g_from_clip = if m.above { 0.0 } else { g };
+                    // rho's two gradients summed, then `exp`'s (times rho), then the difference's
+                    // (the gradient itself, into `new_logp`).
+                    (g_from_clip + g_unclipped * adv[i]) * ratio[i]
+                })
+                .collect();
+            f32_tensor(out, Shape::new([ratio.len()]))
+        });
     }
 }
 
@@ -250,6 +386,56 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// Guards every algorithm's policy loss: the fused surrogate's loss and its gradient into
+    /// the new log-probabilities are the nine-op formula's bit for bit, on samples on both sides
+    /// of the clip range, at its edges, with both signs of the advantage and zero advantages
+    /// (the masks' zeros and their signs), and with `new_logp` used again elsewhere.
+    #[test]
+    fn fused_surrogate_equals_the_unfused_formula_bit_for_bit() {
+        let device = Device::flex().autodiff();
+        let mut rng = seeded(5, 0);
+        let n = 203;
+        let mut draw = |scale: f32| -> Vec<f32> {
+            (0..n)
+                .map(|_| standard_normal(&mut rng) as f32 * scale)
+                .collect()
+        };
+        let (x, old) = (draw(0.3), draw(0.5));
+        let mut adv = draw(1.0);
+        adv[3] = 0.0;
+        adv[4] = -0.0;
+        let clip = 0.2;
+        let run = |fused: bool| {
+            let x = Tensor::<1>::from_data(TensorData::new(x.clone(), [n]), &device).require_grad();
+            let mut old_v = old.clone();
+            // Samples exactly at 1 - eps and 1 + eps, and one exactly at 1.
+            let new_v = crate::nn::to_vec(x.clone().inner().mul_scalar(1.5));
+            old_v[0] = new_v[0] - ((1.0f64 - clip) as f32).ln();
+            old_v[1] = new_v[1] - ((1.0f64 + clip) as f32).ln();
+            old_v[2] = new_v[2];
+            let old_t = Tensor::<1>::from_data(TensorData::new(old_v, [n]), &device);
+            let adv_t = Tensor::<1>::from_data(TensorData::new(adv.clone(), [n]), &device);
+            let new_logp = x.clone() * 1.5;
+            let loss = if fused {
+                clipped_surrogate(&new_logp, &old_t, &adv_t, clip)
+                    .expect("applies on the autodiff flex device")
+                    .0
+            } else {
+                let ratio = (new_logp.clone() - old_t).exp();
+                let clipped = ratio.clone().clamp(1.0 - clip, 1.0 + clip) * adv_t.clone();
+                (ratio * adv_t).min_pair(clipped).mean().neg()
+            };
+            let total = loss.clone() * 3.0 + (new_logp.clone() * new_logp).sum() * 0.25;
+            let grads = total.backward();
+            let gx = crate::nn::to_vec(x.grad(&grads).unwrap());
+            (crate::nn::to_vec(loss.inner()), gx)
+        };
+        let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        let (fused, unfused) = (run(true), run(false));
+        assert_eq!(bits(&fused.0), bits(&unfused.0), "loss");
+        assert_eq!(bits(&fused.1), bits(&unfused.1), "gradient");
     }
 
     #[test]
