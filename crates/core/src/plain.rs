@@ -168,11 +168,7 @@ pub fn sigmoid(x: f32) -> f32 {
     crate::expf::sigmoid(x)
 }
 
-/// [`crate::nn::tanh`]'s formula, `2 sigmoid(2x) - 1`.
-pub fn tanh(x: f32) -> f32 {
-    sigmoid(x * 2.0) * 2.0 - 1.0
-}
-
+/// The activation in place; `Tanh` is [`crate::nn::tanh`]'s formula, `2 sigmoid(2x) - 1`.
 pub fn activate(x: &mut [f32], activation: Activation) {
     match activation {
         Activation::Relu => x.iter_mut().for_each(|v| *v = relu(*v)),
