@@ -13,7 +13,9 @@
 //!
 //! [`linear`] is burn-autodiff's own linear op (one node) instead of burn-dispatch's
 //! decomposition into three recorded ops. [`clipped_surrogate`] is PPO's policy loss as one node
-//! instead of nine.
+//! instead of nine. [`gaussian_log_prob`], [`gaussian_log_prob_per_group`] and
+//! [`gaussian_entropy`] are the diagonal Gaussian's log-density (ten or twelve ops) and entropy
+//! (five) as one node each.
 //!
 //! Tensors on another backend, not on an autodiff device, or under another checkpointing
 //! strategy than burn's default take the unfused formula.
@@ -29,6 +31,9 @@ use burn::backend::{
 };
 use burn::nn::Linear;
 use burn::tensor::{Shape, Tensor, TensorData};
+
+mod gaussian;
+pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
 
 /// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {

@@ -258,12 +258,7 @@ impl OptionOut {
 /// `log pi_o(a | s)` of `actions [B, A]` under every option, from the option means `[B, M, A]`
 /// and stds `[M, A]`: `[B, M]`.
 pub fn log_pi_all(mean: Tensor<3>, std: Tensor<2>, actions: Tensor<2>) -> Tensor<2> {
-    let [b, m, a] = mean.dims();
-    let std = std.unsqueeze_dim::<3>(0).expand([b, m, a]);
-    let z = (actions.unsqueeze_dim::<3>(1).expand([b, m, a]) - mean) / std.clone();
-    (z.square().mul_scalar(-0.5) - std.log() - LN_SQRT_2PI)
-        .sum_dim(2)
-        .reshape([b, m])
+    sa_core::distributions::log_prob_per_group(mean, std, actions)
 }
 
 /// Rows of a `[B, K]` tensor at per-row column indices: `[B]`.

@@ -66,17 +66,66 @@ impl DiagGaussianTensor {
 
     /// Log-density of `actions [B, A]`, summed over action dimensions: `[B]`.
     pub fn log_prob(&self, actions: burn::Tensor<2>) -> burn::Tensor<1> {
-        let [b, a] = self.mean.dims();
-        let std = self.std.clone().expand([b, a]);
-        let z = (actions - self.mean.clone()) / std.clone();
-        let lp = z.square().mul_scalar(-0.5) - std.log() - LN_SQRT_2PI;
-        lp.sum_dim(1).reshape([b])
+        // One recorded op on the autodiff flex device (`crate::fused`, the same bits).
+        crate::fused::gaussian_log_prob(&self.mean, &self.std, &actions)
+            .unwrap_or_else(|| log_prob_formula(self.mean.clone(), self.std.clone(), actions))
     }
 
     /// Entropy per row: `[B]`.
     pub fn entropy(&self) -> burn::Tensor<1> {
-        let [b, a] = self.mean.dims();
-        let h = self.std.clone().expand([b, a]).log() + (0.5 + LN_SQRT_2PI);
-        h.sum_dim(1).reshape([b])
+        let [b, _] = self.mean.dims();
+        crate::fused::gaussian_entropy(&self.std, b)
+            .unwrap_or_else(|| entropy_formula(self.std.clone(), b))
     }
+}
+
+/// [`DiagGaussianTensor::log_prob`] as separate tensor ops: `mean [B, A]`, `std [1, A]` or
+/// `[B, A]`, `actions [B, A]`: `[B]`.
+#[cfg(feature = "tensor")]
+pub fn log_prob_formula(
+    mean: burn::Tensor<2>,
+    std: burn::Tensor<2>,
+    actions: burn::Tensor<2>,
+) -> burn::Tensor<1> {
+    let [b, a] = mean.dims();
+    let std = std.expand([b, a]);
+    let z = (actions - mean) / std.clone();
+    let lp = z.square().mul_scalar(-0.5) - std.log() - LN_SQRT_2PI;
+    lp.sum_dim(1).reshape([b])
+}
+
+/// [`DiagGaussianTensor::entropy`] as separate tensor ops, for `std [1, A]` or `[rows, A]`.
+#[cfg(feature = "tensor")]
+pub fn entropy_formula(std: burn::Tensor<2>, rows: usize) -> burn::Tensor<1> {
+    let [_, a] = std.dims();
+    let h = std.expand([rows, a]).log() + (0.5 + LN_SQRT_2PI);
+    h.sum_dim(1).reshape([rows])
+}
+
+/// The log-density of `actions [B, A]` under each of M diagonal Gaussians, from the means
+/// `[B, M, A]` and stds `[M, A]` (the same for every row): `[B, M]`.
+#[cfg(feature = "tensor")]
+pub fn log_prob_per_group(
+    mean: burn::Tensor<3>,
+    std: burn::Tensor<2>,
+    actions: burn::Tensor<2>,
+) -> burn::Tensor<2> {
+    // One recorded op on the autodiff flex device (`crate::fused`, the same bits).
+    crate::fused::gaussian_log_prob_per_group(&mean, &std, &actions)
+        .unwrap_or_else(|| log_prob_per_group_formula(mean, std, actions))
+}
+
+/// [`log_prob_per_group`] as separate tensor ops.
+#[cfg(feature = "tensor")]
+pub fn log_prob_per_group_formula(
+    mean: burn::Tensor<3>,
+    std: burn::Tensor<2>,
+    actions: burn::Tensor<2>,
+) -> burn::Tensor<2> {
+    let [b, m, a] = mean.dims();
+    let std = std.unsqueeze_dim::<3>(0).expand([b, m, a]);
+    let z = (actions.unsqueeze_dim::<3>(1).expand([b, m, a]) - mean) / std.clone();
+    (z.square().mul_scalar(-0.5) - std.log() - LN_SQRT_2PI)
+        .sum_dim(2)
+        .reshape([b, m])
 }

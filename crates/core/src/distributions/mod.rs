@@ -13,7 +13,10 @@ pub use gaussian::DiagGaussian;
 #[cfg(feature = "tensor")]
 pub use categorical::CategoricalTensor;
 #[cfg(feature = "tensor")]
-pub use gaussian::DiagGaussianTensor;
+pub use gaussian::{
+    DiagGaussianTensor, entropy_formula, log_prob_formula, log_prob_per_group,
+    log_prob_per_group_formula,
+};
 
 /// `ln(1 + e^x)`, stable for large |x| (PyTorch's `softplus`, threshold 20).
 pub fn softplus(x: f64) -> f64 {
