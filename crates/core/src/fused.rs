@@ -15,7 +15,7 @@
 //! decomposition into three recorded ops. [`clipped_surrogate`] is PPO's policy loss as one node
 //! instead of nine. [`gaussian_log_prob`], [`gaussian_log_prob_per_group`] and
 //! [`gaussian_entropy`] are the diagonal Gaussian's log-density (ten or twelve ops) and entropy
-//! (five) as one node each.
+//! (five) as one node each; [`layer_norm`] is burn's LayerNorm (eleven ops) as one.
 //!
 //! Tensors on another backend, not on an autodiff device, or under another checkpointing
 //! strategy than burn's default take the unfused formula.
@@ -33,7 +33,9 @@ use burn::nn::Linear;
 use burn::tensor::{Shape, Tensor, TensorData};
 
 mod gaussian;
+mod layer_norm;
 pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
+pub use layer_norm::layer_norm;
 
 /// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {
@@ -291,6 +293,18 @@ fn tanh_kernels(x: FloatTensor<Flex>) -> (FloatTensor<Flex>, FloatTensor<Flex>) 
     let s = Flex::sigmoid(Flex::float_mul_scalar(x, two));
     let out = Flex::float_sub_scalar(Flex::float_mul_scalar(s.clone(), two), one);
     (s, out)
+}
+
+/// A burn-flex tensor's `f32` values (copied out in its logical order).
+fn values(t: FloatTensor<Flex>) -> Vec<f32> {
+    match t.as_slice::<f32>() {
+        Some(v) => v.to_vec(),
+        None => t
+            .into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap_or_default(),
+    }
 }
 
 /// A contiguous burn-flex tensor of `values`.

@@ -47,8 +47,17 @@ impl TransformerFfn {
             noise.as_deref_mut(),
         );
         let f = dropout(sa_core::fused::linear(&self.linear2, h), p, noise);
-        self.norm_final.forward(self.norm_ffn.forward(x + f))
+        layer_norm(&self.norm_final, layer_norm(&self.norm_ffn, x + f))
     }
+}
+
+/// `norm.forward(x)`, recorded as one autodiff op on the autodiff flex device
+/// (`sa_core::fused::layer_norm`, the same bits). Every LayerNorm here is built by
+/// `LayerNormConfig::new(E)`, so its epsilon is that config's default (burn keeps a module's
+/// own epsilon private).
+pub fn layer_norm(norm: &LayerNorm, x: Tensor<2>) -> Tensor<2> {
+    let [e] = norm.gamma.dims();
+    sa_core::fused::layer_norm(norm, x, LayerNormConfig::new(e).epsilon)
 }
 
 /// Inverted dropout with rate `p` on `x`, the mask drawn from `noise` (no-op when `None` or

@@ -324,7 +324,8 @@ impl SkillPolicy {
                 sa_core::fused::linear(query, Tensor::cat(vec![obs, prev_context], 1))
             } // Eq. 10
             (None, Some(t)) => {
-                let state = t.norm.forward(relu(sa_core::fused::linear(&t.linear, obs)));
+                let state =
+                    block::layer_norm(&t.norm, relu(sa_core::fused::linear(&t.linear, obs)));
                 Tensor::cat(vec![state, prev_context.detach()], 0)
             }
             (None, None) => unreachable!("SkillPolicy: a query is always built"),
@@ -344,7 +345,7 @@ impl SkillPolicy {
             p,
             noise.as_deref_mut(),
         );
-        let h = self.norm.forward(q_in + d);
+        let h = block::layer_norm(&self.norm, q_in + d);
         let h = match (&self.ffn, &self.transformer) {
             (Some(ffn), _) => ffn.forward(h),
             (None, Some(t)) => t.forward(h, noise),

@@ -350,3 +350,41 @@ fn a_frozen_skill_policy_records_no_graph_and_gives_the_same_logits() {
         }
     }
 }
+
+/// Guards `block::layer_norm`: the one-node LayerNorm is given each module's epsilon (burn keeps
+/// it private, so the policy passes `LayerNormConfig`'s default), checked on every LayerNorm of
+/// the paper's form and of the released code's transformer block and state token: on the
+/// autodiff device its values are the module's own `forward`, bit for bit.
+#[test]
+fn the_one_node_layer_norm_uses_each_modules_own_epsilon() {
+    use sa_skill_policy::{AttentionBlock, SkillQuery, block::layer_norm};
+    let d = dev().autodiff();
+    let released = SkillPolicyConfig::new(OBS)
+        .with_query(SkillQuery::TwoTokens)
+        .with_attention_block(AttentionBlock::Transformer);
+    for config in [SkillPolicyConfig::new(OBS), released] {
+        let p = config
+            .with_num_skills(M)
+            .with_embed_dim(E)
+            .with_hidden(vec![16, 16])
+            .with_seed(7)
+            .init(&d);
+        let mut norms = vec![&p.norm];
+        norms.extend(p.state_token.as_ref().map(|t| &t.norm));
+        if let Some(t) = &p.transformer {
+            norms.extend([&t.norm_ffn, &t.norm_final]);
+        }
+        // Small rows, where epsilon moves the result most.
+        let x = obs(4, 3, &d)
+            .matmul(Tensor::ones([OBS, E], &d))
+            .mul_scalar(1e-3)
+            + 0.5;
+        let x = x.require_grad();
+        for norm in norms {
+            let fused = layer_norm(norm, x.clone());
+            assert!(fused.is_tracked());
+            let bits = |t: Tensor<2>| to_vec(t).iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(fused), bits(norm.forward(x.clone())));
+        }
+    }
+}

@@ -17,7 +17,7 @@
 //!
 //! [`DiagGaussianTensor::log_prob`]: crate::distributions::DiagGaussianTensor::log_prob
 
-use super::{AdFloat, default_autodiff, f32_tensor};
+use super::{AdFloat, default_autodiff, f32_tensor, values};
 use crate::distributions::LN_SQRT_2PI;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
@@ -95,8 +95,15 @@ pub fn gaussian_entropy(std: &Tensor<2>, rows: usize) -> Option<Tensor<1>> {
     let per_row = sb == rows && rows != 1;
     let c = (0.5 + LN_SQRT_2PI) as f32;
     let ln_sigma: Vec<f32> = sigma.iter().map(|s| s.ln()).collect();
-    let h: Vec<f32> = (0..rows * a)
-        .map(|k| ln_sigma[if per_row { k } else { k % a }] + c)
+    let h: Vec<f32> = (0..rows)
+        .flat_map(|i| {
+            let row = if per_row {
+                &ln_sigma[i * a..(i + 1) * a]
+            } else {
+                &ln_sigma[..]
+            };
+            row.iter().map(|l| l + c)
+        })
         .collect();
     let shape = Shape::new([rows, a]);
     let sums = Flex::float_sum_dim(f32_tensor(h, shape.clone()), 1);
@@ -147,18 +154,13 @@ impl Dims {
             Shape::new([self.lead])
         }
     }
-    /// The std's element for element `k` of the `[B, M, A]` (or `[B, A]`) grid.
-    fn std_at(&self, k: usize) -> usize {
-        if self.std_per_row {
-            k
-        } else {
-            k % (self.groups * self.a)
-        }
-    }
-    /// The action's element for element `k` (the actions are broadcast over the groups).
-    fn action_at(&self, k: usize) -> usize {
-        let row = k / (self.groups * self.a);
-        row * self.a + k % self.a
+    /// For each row of the `[B, M, A]` (or `[B, A]`) grid (one Gaussian): where its std row
+    /// and its action row start (the actions are broadcast over the groups).
+    fn rows(&self) -> impl Iterator<Item = (usize, usize)> + '_ {
+        (0..self.lead * self.groups).map(|r| {
+            let std = if self.std_per_row { r } else { r % self.groups };
+            (std * self.a, (r / self.groups) * self.a)
+        })
     }
 }
 
@@ -197,15 +199,18 @@ fn log_prob_recorded<const D: usize>(
     let c = LN_SQRT_2PI as f32;
     let mut diff = Vec::with_capacity(n);
     let mut z = Vec::with_capacity(n);
-    let lp: Vec<f32> = (0..n)
-        .map(|k| {
-            let d = act[dims.action_at(k)] - mu[k];
-            let q = d / sigma[dims.std_at(k)];
+    let a = dims.a;
+    let mut lp = Vec::with_capacity(n);
+    for ((si, ai), mu) in dims.rows().zip(mu.chunks_exact(a)) {
+        let (sigma, ln_sigma, act) = (&sigma[si..si + a], &ln_sigma[si..si + a], &act[ai..ai + a]);
+        for j in 0..a {
+            let d = act[j] - mu[j];
+            let q = d / sigma[j];
             diff.push(d);
             z.push(q);
-            (q * q) * -0.5 - ln_sigma[dims.std_at(k)] - c
-        })
-        .collect();
+            lp.push((q * q) * -0.5 - ln_sigma[j] - c);
+        }
+    }
     let last = if dims.three_d { 2 } else { 1 };
     let sums = Flex::float_sum_dim(f32_tensor(lp, dims.full()), last);
     let out = Flex::float_reshape(sums, dims.out());
@@ -256,23 +261,29 @@ impl Backward<Flex, 2> for LogProb {
         let recip: Vec<f32> = sigma.iter().map(|s| 1.0 / s).collect();
         let mut g_mean = Vec::with_capacity(z.len());
         let mut g_sigma = Vec::with_capacity(z.len());
-        for k in 0..z.len() {
-            let (s, r) = (sigma[dims.std_at(k)], recip[dims.std_at(k)]);
-            let gx = g[k / dims.a];
-            // `M - ln sigma - c`: `- c` passes it on, the subtraction negates it for `ln sigma`.
-            let g_log = -gx;
-            // `(z z) x -1/2`, then the product's two halves, each `g z`, registered in turn.
-            let g_sq = gx * -0.5;
-            let half = g_sq * z[k];
-            let g_z = half + half;
-            // The quotient `diff / sigma`: `g (1 / sigma)` and `g (-diff / (sigma sigma))`.
-            let g_diff = g_z * r;
-            let g_sigma_div = g_z * (-diff[k] / (s * s));
-            // `ln sigma`: `g (1 / sigma)`; the two gradients of the expanded std summed.
-            let g_sigma_log = g_log * r;
-            g_sigma.push(g_sigma_div + g_sigma_log);
-            // `a - mu`: the negation, into the mean.
-            g_mean.push(-g_diff);
+        let a = dims.a;
+        for (row, (si, _)) in dims.rows().enumerate() {
+            let gx = g[row];
+            let (sigma, recip) = (&sigma[si..si + a], &recip[si..si + a]);
+            let (z, diff) = (&z[row * a..(row + 1) * a], &diff[row * a..(row + 1) * a]);
+            for j in 0..a {
+                let (s, r) = (sigma[j], recip[j]);
+                // `M - ln sigma - c`: `- c` passes it on, the subtraction negates it for
+                // `ln sigma`.
+                let g_log = -gx;
+                // `(z z) x -1/2`, then the product's two halves, each `g z`, registered in turn.
+                let g_sq = gx * -0.5;
+                let half = g_sq * z[j];
+                let g_z = half + half;
+                // The quotient `diff / sigma`: `g (1 / sigma)` and `g (-diff / (sigma sigma))`.
+                let g_diff = g_z * r;
+                let g_sigma_div = g_z * (-diff[j] / (s * s));
+                // `ln sigma`: `g (1 / sigma)`; the two gradients of the expanded std summed.
+                let g_sigma_log = g_log * r;
+                g_sigma.push(g_sigma_div + g_sigma_log);
+                // `a - mu`: the negation, into the mean.
+                g_mean.push(-g_diff);
+            }
         }
         let [mean_parent, std_parent] = ops.parents;
         if let Some(node) = mean_parent {
@@ -310,8 +321,17 @@ impl Backward<Flex, 1> for Entropy {
         let a = shape[1];
         let g = row_gradient(grad, &shape);
         // `+ c` passes it on; `ln sigma`: `g (1 / sigma)`.
-        let g_sigma: Vec<f32> = (0..shape.num_elements())
-            .map(|k| g[k / a] * (1.0 / sigma[if per_row { k } else { k % a }]))
+        let g_sigma: Vec<f32> = g
+            .iter()
+            .enumerate()
+            .flat_map(|(i, g)| {
+                let row = if per_row {
+                    &sigma[i * a..(i + 1) * a]
+                } else {
+                    &sigma[..]
+                };
+                row.iter().map(move |s| g * (1.0 / s))
+            })
             .collect();
         let [parent] = ops.parents;
         if let Some(node) = parent {
@@ -328,15 +348,10 @@ fn row_gradient(grad: FloatTensor<Flex>, full: &Shape) -> Vec<f32> {
     let last = full.num_dims() - 1;
     let mut kept: Vec<usize> = full.iter().copied().collect();
     kept[last] = 1;
-    let g = Flex::float_sum_dim(Flex::float_reshape(grad, Shape::from(kept)), last);
-    match g.as_slice::<f32>() {
-        Some(v) => v.to_vec(),
-        None => g
-            .into_data()
-            .convert::<f32>()
-            .try_into_vec::<f32>()
-            .unwrap_or_default(),
-    }
+    values(Flex::float_sum_dim(
+        Flex::float_reshape(grad, Shape::from(kept)),
+        last,
+    ))
 }
 
 /// The `expand`'s backward: the sum over the broadcast rows (burn-flex's kernel over dimension
