@@ -192,12 +192,8 @@ impl Adam {
         let (m, v) = match self.moments.take() {
             Some((mut m, mut v)) => {
                 let (b1, b2) = (f(c.beta1), f(c.beta2));
-                m.iter_mut()
-                    .zip(&g)
-                    .for_each(|(m, g)| *m = *m * b1 + g * g_coef);
-                v.iter_mut()
-                    .zip(&g2)
-                    .for_each(|(v, g2)| *v = *v * b2 + g2 * g2_coef);
+                lanes::moments(&mut m, &g, b1, g_coef);
+                lanes::moments(&mut v, &g2, b2, g2_coef);
                 (m, v)
             }
             None => (
@@ -210,11 +206,7 @@ impl Adam {
         let bias1 = 1.0 - c.beta1.powi(t);
         let bias2_sqrt = (1.0 - c.beta2.powi(t)).sqrt();
         let (lr_t, eps_t) = (f(c.lr * bias2_sqrt / bias1), f(c.eps * bias2_sqrt));
-        let update: Vec<f32> = m
-            .iter()
-            .zip(&v)
-            .map(|(m, v)| m * lr_t / (v.sqrt() + eps_t))
-            .collect();
+        let update = lanes::update(&m, &v, lr_t, eps_t);
         self.moments = Some((m, v));
         self.sizes = gather.sizes;
         let module = module.map(&mut Apply {
@@ -255,6 +247,101 @@ impl Adam {
             sizes: Vec::new(),
             pending: state.moments,
             frozen: Vec::new(),
+        }
+    }
+}
+
+/// Adam's per-parameter loops, on AVX2 lanes where the CPU has them. Multiplication, addition,
+/// division and the square root are correctly rounded IEEE operations in every vector width,
+/// and Rust never fuses a multiply with an add, so the lanes give the scalar loop's bits; the
+/// gain is that the scalar build (x86-64's SSE2 baseline) takes the square root one element at
+/// a time, which made the update loop 8 % of an SA run.
+mod lanes {
+    /// `x = x b + g c`, element by element.
+    pub fn moments(x: &mut [f32], g: &[f32], b: f32, c: f32) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked above).
+            return unsafe { moments_avx2(x, g, b, c) };
+        }
+        moments_any(x, g, b, c)
+    }
+
+    /// `m lr / (sqrt(v) + eps)`, element by element.
+    pub fn update(m: &[f32], v: &[f32], lr: f32, eps: f32) -> Vec<f32> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2 (checked above).
+            return unsafe { update_avx2(m, v, lr, eps) };
+        }
+        update_any(m, v, lr, eps)
+    }
+
+    #[inline(always)]
+    fn moments_any(x: &mut [f32], g: &[f32], b: f32, c: f32) {
+        x.iter_mut().zip(g).for_each(|(x, g)| *x = *x * b + g * c);
+    }
+
+    #[inline(always)]
+    fn update_any(m: &[f32], v: &[f32], lr: f32, eps: f32) -> Vec<f32> {
+        // A loop into a buffer rather than `collect`, so that the loop is compiled inside the
+        // AVX2 function (`collect`'s code is shared, built for the baseline).
+        let mut out = vec![0.0; m.len().min(v.len())];
+        for ((out, m), v) in out.iter_mut().zip(m).zip(v) {
+            *out = m * lr / (v.sqrt() + eps);
+        }
+        out
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn moments_avx2(x: &mut [f32], g: &[f32], b: f32, c: f32) {
+        moments_any(x, g, b, c)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn update_avx2(m: &[f32], v: &[f32], lr: f32, eps: f32) -> Vec<f32> {
+        update_any(m, v, lr, eps)
+    }
+
+    #[cfg(test)]
+    mod tests {
+        use super::*;
+
+        /// Guards every algorithm's optimiser step: the vector loops give the scalar loops'
+        /// bits, on lengths that leave a tail, with zeros, subnormals and large values.
+        #[test]
+        fn adam_lanes_equal_the_scalar_loops_bit_for_bit() {
+            let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+            let mut next = || {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                let unit = (state >> 40) as f32 / (1u64 << 24) as f32;
+                (unit - 0.5) * 10f32.powi((state % 13) as i32 - 8)
+            };
+            for n in [1, 7, 8, 9, 31, 1000, 4099] {
+                let mut g: Vec<f32> = (0..n).map(|_| next()).collect();
+                g[0] = 0.0;
+                if n > 2 {
+                    g[1] = f32::MIN_POSITIVE / 8.0;
+                    g[2] = -0.0;
+                }
+                let g2: Vec<f32> = g.iter().map(|g| g * g).collect();
+                let (mut m, mut v) = (g.clone(), g2.clone());
+                let (mut m_ref, mut v_ref) = (m.clone(), v.clone());
+                moments(&mut m, &g, 0.9, 0.1);
+                moments(&mut v, &g2, 0.999, 0.001);
+                moments_any(&mut m_ref, &g, 0.9, 0.1);
+                moments_any(&mut v_ref, &g2, 0.999, 0.001);
+                let bits = |x: &[f32]| x.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&m), bits(&m_ref), "first moment, n = {n}");
+                assert_eq!(bits(&v), bits(&v_ref), "second moment, n = {n}");
+                let (u, u_ref) = (update(&m, &v, 3e-4, 1e-8), update_any(&m, &v, 3e-4, 1e-8));
+                assert_eq!(bits(&u), bits(&u_ref), "update, n = {n}");
+                assert!(n < 4 || u.iter().any(|u| *u != 0.0));
+            }
         }
     }
 }
