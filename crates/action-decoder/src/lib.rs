@@ -22,9 +22,9 @@
 use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::Linear;
-use burn::tensor::activation::softplus;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use sa_core::distributions::{CategoricalTensor, DiagGaussianTensor};
+use sa_core::fused::softplus;
 use sa_core::nn::{Activation, Init, Mlp, linear};
 use sa_core::plain::PlainGaussian;
 use sa_core::rng::{Rng, seeded};

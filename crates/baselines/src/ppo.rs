@@ -5,10 +5,10 @@
 
 use burn::module::{Module, Param};
 use burn::nn::Linear;
-use burn::tensor::activation::softplus;
 use burn::tensor::{Device, Tensor, TensorData};
 use sa_core::Space;
 use sa_core::distributions::{CategoricalTensor, DiagGaussianTensor};
+use sa_core::fused::softplus;
 use sa_core::nn::{Activation, Init, Mlp, linear, tensor2, to_vec};
 use sa_core::plain::PlainGaussian;
 use sa_core::rng::Rng;

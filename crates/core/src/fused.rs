@@ -15,7 +15,8 @@
 //! decomposition into three recorded ops. [`clipped_surrogate`] is PPO's policy loss as one node
 //! instead of nine. [`gaussian_log_prob`], [`gaussian_log_prob_per_group`] and
 //! [`gaussian_entropy`] are the diagonal Gaussian's log-density (ten or twelve ops) and entropy
-//! (five) as one node each; [`layer_norm`] is burn's LayerNorm (eleven ops) as one.
+//! (five) as one node each; [`layer_norm`] is burn's LayerNorm (eleven ops) as one;
+//! [`softplus`] (six) and the critic's [`value_loss`] (four) are one each.
 //!
 //! Tensors on another backend, not on an autodiff device, or under another checkpointing
 //! strategy than burn's default take the unfused formula.
@@ -34,8 +35,10 @@ use burn::tensor::{Shape, Tensor, TensorData};
 
 mod gaussian;
 mod layer_norm;
+mod softplus;
 pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
 pub use layer_norm::layer_norm;
+pub use softplus::{softplus, value_loss};
 
 /// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {

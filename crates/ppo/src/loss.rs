@@ -45,5 +45,7 @@ pub fn clipped_surrogate(
 /// The critic's loss `1/2 E[(v - target)^2]`, `[1]` (no value clipping, as in the DAC code and
 /// SA's released code).
 pub fn value_loss(v: Tensor<1>, target: Tensor<1>) -> Tensor<1> {
-    (v - target).square().mean().mul_scalar(0.5)
+    // One recorded op on the autodiff flex device (`sa_core::fused`, the same bits).
+    sa_core::fused::value_loss(&v, &target)
+        .unwrap_or_else(|| (v - target).square().mean().mul_scalar(0.5))
 }

@@ -10,8 +10,9 @@
 
 use burn::module::{Module, Param};
 use burn::nn::Linear;
-use burn::tensor::activation::{log_softmax, sigmoid, softplus};
+use burn::tensor::activation::{log_softmax, sigmoid};
 use burn::tensor::{Device, Int, Tensor, TensorData};
+use sa_core::fused::softplus;
 use sa_core::nn::{Activation, Init, Mlp, linear, orthogonal};
 use sa_core::rng::Rng;
 
