@@ -32,7 +32,7 @@
 use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear};
-use burn::tensor::activation::{log_softmax, relu, softmax};
+use burn::tensor::activation::{relu, softmax};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use sa_core::nn::{Activation, Init, Mlp, constant, linear, orthogonal};
 use sa_core::rng::{Rng, seeded, standard_normal};
@@ -420,6 +420,6 @@ impl SkillPolicy {
 
     /// `log P(o_t | s_t, o_hat_{t-1})`, `[B, M]`, from the attention (as [`SkillPolicy::probs`]).
     pub fn log_probs(&self, obs: Tensor<2>, prev_context: Tensor<2>) -> Tensor<2> {
-        log_softmax(self.forward(obs, prev_context).logits, 1)
+        sa_core::fused::log_softmax(self.forward(obs, prev_context).logits)
     }
 }

@@ -10,7 +10,7 @@
 
 use burn::module::{Module, Param};
 use burn::nn::Linear;
-use burn::tensor::activation::{log_softmax, sigmoid};
+use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use sa_core::fused::softplus;
 use sa_core::nn::{Activation, Init, Mlp, linear, orthogonal};
@@ -173,10 +173,10 @@ impl OptionNet {
 
     /// `log pi_Omega(. | s)`, `[B, M]`.
     pub fn log_master(&self, obs: Tensor<2>) -> Tensor<2> {
-        log_softmax(
-            sa_core::fused::linear(&self.master_out, self.master_body.forward(obs)),
-            1,
-        )
+        sa_core::fused::log_softmax(sa_core::fused::linear(
+            &self.master_out,
+            self.master_body.forward(obs),
+        ))
     }
 
     /// `Q_Omega(s, .)`, `[B, M]`.

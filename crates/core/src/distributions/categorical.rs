@@ -80,7 +80,8 @@ pub struct CategoricalTensor {
 impl CategoricalTensor {
     pub fn from_logits(logits: burn::Tensor<2>) -> Self {
         Self {
-            log_probs: burn::tensor::activation::log_softmax(logits, 1),
+            // One recorded op on the autodiff flex device (`crate::fused`, the same bits).
+            log_probs: crate::fused::log_softmax(logits),
         }
     }
 

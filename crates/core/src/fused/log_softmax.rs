@@ -1,0 +1,177 @@
+//! `log_softmax` over the rows of `[B, K]`, recorded as one autodiff node.
+//!
+//! burn records the backend trait's default formula, five ops after the detached row maximum:
+//! the shift `x - max`, `exp`, the row sums, `ln`, and `shifted - ln(sum)`. Here the forward
+//! computes the same values (the maximum and the sums by burn-flex's kernels, `exp` and `ln` the
+//! C library's, as burn-flex calls them) and the backward walks the unfused chain's gradients in
+//! order: `sum_cols(-g)` into the log-sum, `g (1 / sum)` through `ln`, the sum's broadcast, `g e`
+//! through `exp`, added to the shift's own gradient `g` as burn registers them (`g e + g`). So
+//! values and gradients are the unfused formula's bit for bit
+//! (`fused_log_softmax_equals_burns_bit_for_bit`).
+
+use super::{AdFloat, default_autodiff, f32_tensor, values};
+use burn::backend::autodiff::checkpoint::base::Checkpointer;
+use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
+use burn::backend::autodiff::grads::Gradients;
+use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
+use burn::backend::ops::FloatTensorOps;
+use burn::backend::{Autodiff, Flex};
+use burn::tensor::{Shape, Tensor};
+
+/// `burn::tensor::activation::log_softmax(x, 1)` for `x [B, K]`: one recorded node on the
+/// autodiff flex device, burn's function anywhere else.
+pub fn log_softmax(x: Tensor<2>) -> Tensor<2> {
+    match log_softmax_recorded(&x) {
+        Some(out) => Tensor::from_primitive::<Autodiff<Flex>>(out),
+        None => burn::tensor::activation::log_softmax(x, 1),
+    }
+}
+
+fn log_softmax_recorded(x: &Tensor<2>) -> Option<AdFloat> {
+    if !default_autodiff(x) {
+        return None;
+    }
+    let [b, k] = x.dims();
+    if b == 0 || k == 0 {
+        return None;
+    }
+    let (x_p, node) = x
+        .clone()
+        .try_into_primitive::<Autodiff<Flex>>()
+        .ok()?
+        .into_parts();
+    let xs = x_p.as_slice::<f32>()?.to_vec();
+    let shape = Shape::new([b, k]);
+    let max = values(Flex::float_max_dim(x_p, 1));
+    let mut shifted = xs;
+    for (row, m) in shifted.chunks_exact_mut(k).zip(&max) {
+        row.iter_mut().for_each(|x| *x -= m);
+    }
+    let e: Vec<f32> = shifted.iter().map(|s| s.exp()).collect();
+    let sums = values(Flex::float_sum_dim(f32_tensor(e.clone(), shape.clone()), 1));
+    let mut out = shifted;
+    for (row, s) in out.chunks_exact_mut(k).zip(&sums) {
+        let lse = s.ln();
+        row.iter_mut().for_each(|x| *x -= lse);
+    }
+    let state = LogSoftmaxState {
+        e,
+        sums,
+        shape: shape.clone(),
+    };
+    let out = f32_tensor(out, shape);
+    Some(
+        match LogSoftmax
+            .prepare::<NoCheckpointing>([node])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish(state, out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        },
+    )
+}
+
+#[derive(Debug, Clone)]
+struct LogSoftmaxState {
+    /// `exp(x - max)`, `[B, K]`, and its row sums.
+    e: Vec<f32>,
+    sums: Vec<f32>,
+    shape: Shape,
+}
+
+#[derive(Debug)]
+struct LogSoftmax;
+
+impl Backward<Flex, 1> for LogSoftmax {
+    type State = LogSoftmaxState;
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let LogSoftmaxState { e, sums, shape } = ops.state;
+        let (b, k) = (shape[0], shape[1]);
+        unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
+            let g = values(grad);
+            // `shifted - lse`: `g` into the shift, `sum_cols(-g)` into the log-sum.
+            let neg: Vec<f32> = g.iter().map(|g| -g).collect();
+            let g_lse = values(Flex::float_sum_dim(f32_tensor(neg, shape.clone()), 1));
+            // `ln`: `g (1 / sum)`; the sum's backward: `ones * sum_dim(g)` over the kept column.
+            let g_sum: Vec<f32> = g_lse
+                .iter()
+                .zip(&sums)
+                .map(|(g, s)| g * (1.0 / s))
+                .collect();
+            let g_sum = values(Flex::float_sum_dim(
+                f32_tensor(g_sum, Shape::new([b, 1])),
+                1,
+            ));
+            // `exp`: `g e`, added to the shift's gradient `g` (registered first), then the shift
+            // passes it to `x`.
+            let mut out = g;
+            for ((row, e_row), g_sum) in out.chunks_exact_mut(k).zip(e.chunks_exact(k)).zip(&g_sum)
+            {
+                for (g, e) in row.iter_mut().zip(e_row) {
+                    *g = g_sum * e + *g;
+                }
+            }
+            f32_tensor(out, shape)
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::rng::{seeded, standard_normal};
+    use burn::tensor::{Device, TensorData};
+
+    fn bits(t: Tensor<2>) -> Vec<u32> {
+        crate::nn::to_vec(t).iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// Guards every categorical policy (SA's skill policy, a discrete PPO, the option
+    /// baselines' masters): the fused log-softmax is burn's bit for bit, in its values and in
+    /// the gradient into its input, with the output used three times (as a log-probability
+    /// gathered, and twice in an entropy), rows with ties and large logits.
+    #[test]
+    fn fused_log_softmax_equals_burns_bit_for_bit() {
+        let device = Device::flex().autodiff();
+        let mut rng = seeded(31, 0);
+        let mut x: Vec<f32> = (0..64 * 5)
+            .map(|_| standard_normal(&mut rng) as f32 * 3.0)
+            .collect();
+        x[..5].copy_from_slice(&[1.0, 1.0, 1.0, 1.0, 1.0]);
+        x[5..10].copy_from_slice(&[90.0, -90.0, 0.0, 89.5, 90.0]);
+        for rows in [1, 2, 64] {
+            let run = |fused: bool| {
+                let p = Tensor::<2>::from_data(
+                    TensorData::new(x[..rows * 5].to_vec(), [rows, 5]),
+                    &device,
+                )
+                .require_grad();
+                let h = p.clone() * 1.5;
+                let lp = if fused {
+                    log_softmax(h)
+                } else {
+                    burn::tensor::activation::log_softmax(h, 1)
+                };
+                let idx = Tensor::<2, burn::tensor::Int>::from_data(
+                    TensorData::new(
+                        (0..rows as i64).map(|i| i % 5).collect::<Vec<_>>(),
+                        [rows, 1],
+                    ),
+                    &device,
+                );
+                let picked = lp.clone().gather(1, idx).sum();
+                let entropy = (lp.clone().exp() * lp.clone()).sum().neg();
+                let grads = (picked * 0.7 + entropy * 0.01).backward();
+                (
+                    bits(lp.inner()),
+                    bits(p.grad(&grads).expect("p has a gradient")),
+                )
+            };
+            let (fused, burn) = (run(true), run(false));
+            assert_eq!(fused.0, burn.0, "values, {rows} rows");
+            assert_eq!(fused.1, burn.1, "gradient, {rows} rows");
+        }
+    }
+}
