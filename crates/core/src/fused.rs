@@ -16,8 +16,8 @@
 //! instead of nine. [`gaussian_log_prob`], [`gaussian_log_prob_per_group`] and
 //! [`gaussian_entropy`] are the diagonal Gaussian's log-density (ten or twelve ops) and entropy
 //! (five) as one node each; [`layer_norm`] is burn's LayerNorm (eleven ops) as one;
-//! [`softplus`] (six), the critic's [`value_loss`] (four) and [`log_softmax`] (five) are one
-//! each.
+//! [`softplus`] (six), the critic's [`value_loss`] (four), [`log_softmax`] (five) and
+//! [`softmax`] (four) are one each.
 //!
 //! Tensors on another backend, not on an autodiff device, or under another checkpointing
 //! strategy than burn's default take the unfused formula.
@@ -40,7 +40,7 @@ mod log_softmax;
 mod softplus;
 pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
 pub use layer_norm::layer_norm;
-pub use log_softmax::log_softmax;
+pub use log_softmax::{log_softmax, softmax};
 pub use softplus::{softplus, value_loss};
 
 /// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).

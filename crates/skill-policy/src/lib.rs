@@ -338,7 +338,7 @@ impl SkillPolicy {
         let k = sa_core::fused::linear(&self.attn_k, w_s.clone());
         let v = sa_core::fused::linear(&self.attn_v, w_s);
         let q = sa_core::fused::linear(&self.attn_q, q_in.clone());
-        let attention = softmax(q.matmul(k.transpose()).div_scalar(e.sqrt()), 1);
+        let attention = sa_core::fused::softmax(q.matmul(k.transpose()).div_scalar(e.sqrt()));
         let weights = dropout(attention.clone(), p, noise.as_deref_mut());
         let d = dropout(
             sa_core::fused::linear(&self.attn_out, weights.matmul(v)),

@@ -1,13 +1,16 @@
-//! `log_softmax` over the rows of `[B, K]`, recorded as one autodiff node.
+//! `log_softmax` and `softmax` over the rows of `[B, K]`, each recorded as one autodiff node.
 //!
-//! burn records the backend trait's default formula, five ops after the detached row maximum:
-//! the shift `x - max`, `exp`, the row sums, `ln`, and `shifted - ln(sum)`. Here the forward
-//! computes the same values (the maximum and the sums by burn-flex's kernels, `exp` and `ln` the
-//! C library's, as burn-flex calls them) and the backward walks the unfused chain's gradients in
-//! order: `sum_cols(-g)` into the log-sum, `g (1 / sum)` through `ln`, the sum's broadcast, `g e`
-//! through `exp`, added to the shift's own gradient `g` as burn registers them (`g e + g`). So
-//! values and gradients are the unfused formula's bit for bit
-//! (`fused_log_softmax_equals_burns_bit_for_bit`).
+//! burn records the backend trait's default formulas after the detached row maximum:
+//! log-softmax as five ops (the shift `x - max`, `exp`, the row sums, `ln`, and
+//! `shifted - ln(sum)`), softmax as four (the shift, `exp`, the row sums, the quotient). Here the
+//! forwards compute the same values (the maximum and the sums by burn-flex's kernels, `exp` and
+//! `ln` the C library's, as burn-flex calls them) and the backwards walk the unfused chains'
+//! gradients in order. Log-softmax: `sum_cols(-g)` into the log-sum, `g (1 / sum)` through `ln`,
+//! the sum's broadcast, `g e` through `exp`, added to the shift's own gradient `g` as burn
+//! registers them (`g e + g`). Softmax: the quotient's `g (1 / sum)` into `e` and
+//! `sum_cols(g (-e / (sum sum)))` into the sum, the sum's broadcast added to the first
+//! (`s + g / sum`), then `exp`'s `g e`. So values and gradients are the unfused formulas' bit for
+//! bit (`fused_log_softmax_equals_burns_bit_for_bit`, `fused_softmax_equals_burns_bit_for_bit`).
 
 use super::{AdFloat, default_autodiff, f32_tensor, values};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
@@ -118,6 +121,102 @@ impl Backward<Flex, 1> for LogSoftmax {
     }
 }
 
+/// `burn::tensor::activation::softmax(x, 1)` for `x [B, K]`: one recorded node on the
+/// autodiff flex device, burn's function anywhere else.
+pub fn softmax(x: Tensor<2>) -> Tensor<2> {
+    match softmax_recorded(&x) {
+        Some(out) => Tensor::from_primitive::<Autodiff<Flex>>(out),
+        None => burn::tensor::activation::softmax(x, 1),
+    }
+}
+
+fn softmax_recorded(x: &Tensor<2>) -> Option<AdFloat> {
+    if !default_autodiff(x) {
+        return None;
+    }
+    let [b, k] = x.dims();
+    if b == 0 || k == 0 {
+        return None;
+    }
+    let (x_p, node) = x
+        .clone()
+        .try_into_primitive::<Autodiff<Flex>>()
+        .ok()?
+        .into_parts();
+    let mut e = x_p.as_slice::<f32>()?.to_vec();
+    let shape = Shape::new([b, k]);
+    let max = values(Flex::float_max_dim(x_p, 1));
+    for (row, m) in e.chunks_exact_mut(k).zip(&max) {
+        row.iter_mut().for_each(|x| *x = (*x - m).exp());
+    }
+    let sums = values(Flex::float_sum_dim(f32_tensor(e.clone(), shape.clone()), 1));
+    let mut out = e.clone();
+    for (row, s) in out.chunks_exact_mut(k).zip(&sums) {
+        row.iter_mut().for_each(|e| *e /= s);
+    }
+    let state = LogSoftmaxState {
+        e,
+        sums,
+        shape: shape.clone(),
+    };
+    let out = f32_tensor(out, shape);
+    Some(
+        match Softmax
+            .prepare::<NoCheckpointing>([node])
+            .compute_bound()
+            .stateful()
+        {
+            OpsKind::Tracked(prep) => prep.finish(state, out),
+            OpsKind::UnTracked(prep) => prep.finish(out),
+        },
+    )
+}
+
+#[derive(Debug)]
+struct Softmax;
+
+impl Backward<Flex, 1> for Softmax {
+    /// `exp(x - max)` and its row sums.
+    type State = LogSoftmaxState;
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let LogSoftmaxState { e, sums, shape } = ops.state;
+        let (b, k) = (shape[0], shape[1]);
+        unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
+            let g = values(grad);
+            // The quotient `e / sum`: `g (1 / sum)` into `e` (registered first), and
+            // `g (-e / (sum sum))` summed over the row into the sum.
+            let mut g_e = g.clone();
+            let mut g_sum_full = g;
+            for (i, s) in sums.iter().enumerate() {
+                let (recip, s2) = (1.0 / s, s * s);
+                let rows = i * k..(i + 1) * k;
+                g_e[rows.clone()].iter_mut().for_each(|g| *g *= recip);
+                g_sum_full[rows.clone()]
+                    .iter_mut()
+                    .zip(&e[rows])
+                    .for_each(|(g, e)| *g *= -e / s2);
+            }
+            let g_sum = values(Flex::float_sum_dim(
+                f32_tensor(g_sum_full, shape.clone()),
+                1,
+            ));
+            // The sum's backward: `ones * sum_dim(g)` over the kept column, added to `e`'s first
+            // gradient; then `exp`'s `g e`, and the shift passes it to `x`.
+            let g_sum = values(Flex::float_sum_dim(
+                f32_tensor(g_sum, Shape::new([b, 1])),
+                1,
+            ));
+            for ((row, e_row), s) in g_e.chunks_exact_mut(k).zip(e.chunks_exact(k)).zip(&g_sum) {
+                for (g, e) in row.iter_mut().zip(e_row) {
+                    *g = (s + *g) * e;
+                }
+            }
+            f32_tensor(g_e, shape)
+        });
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -166,6 +265,48 @@ mod tests {
                 let grads = (picked * 0.7 + entropy * 0.01).backward();
                 (
                     bits(lp.inner()),
+                    bits(p.grad(&grads).expect("p has a gradient")),
+                )
+            };
+            let (fused, burn) = (run(true), run(false));
+            assert_eq!(fused.0, burn.0, "values, {rows} rows");
+            assert_eq!(fused.1, burn.1, "gradient, {rows} rows");
+        }
+    }
+
+    /// Guards the skill policy's attention (Eq. 11): the fused softmax is burn's bit for bit, in
+    /// its values and in the gradient into its input, with ties and large logits, the output
+    /// used twice.
+    #[test]
+    fn fused_softmax_equals_burns_bit_for_bit() {
+        let device = Device::flex().autodiff();
+        let mut rng = seeded(37, 0);
+        let mut x: Vec<f32> = (0..64 * 5)
+            .map(|_| standard_normal(&mut rng) as f32 * 3.0)
+            .collect();
+        x[..5].copy_from_slice(&[1.0, 1.0, 1.0, 1.0, 1.0]);
+        x[5..10].copy_from_slice(&[90.0, -90.0, 0.0, 89.5, 90.0]);
+        let w: Vec<f32> = (0..5 * 7)
+            .map(|_| standard_normal(&mut rng) as f32)
+            .collect();
+        for rows in [1, 2, 64] {
+            let run = |fused: bool| {
+                let p = Tensor::<2>::from_data(
+                    TensorData::new(x[..rows * 5].to_vec(), [rows, 5]),
+                    &device,
+                )
+                .require_grad();
+                let h = p.clone() * 1.5;
+                let a = if fused {
+                    softmax(h)
+                } else {
+                    burn::tensor::activation::softmax(h, 1)
+                };
+                let v = Tensor::<2>::from_data(TensorData::new(w.clone(), [5, 7]), &device);
+                let y = a.clone().matmul(v);
+                let grads = ((y.clone() * y).sum() + a.clone().sum().mul_scalar(0.3)).backward();
+                (
+                    bits(a.inner()),
                     bits(p.grad(&grads).expect("p has a gradient")),
                 )
             };
