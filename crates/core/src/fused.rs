@@ -40,7 +40,7 @@ mod log_softmax;
 mod softplus;
 pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
 pub use layer_norm::layer_norm;
-pub use log_softmax::{log_softmax, softmax};
+pub use log_softmax::{categorical_entropy, log_softmax, softmax};
 pub use softplus::{softplus, value_loss};
 
 /// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).

@@ -100,6 +100,10 @@ impl CategoricalTensor {
 
     /// `[B]`.
     pub fn entropy(&self) -> burn::Tensor<1> {
+        // One recorded op on the autodiff flex device (`crate::fused`, the same bits).
+        if let Some(h) = crate::fused::categorical_entropy(&self.log_probs) {
+            return h;
+        }
         let [b, _] = self.log_probs.dims();
         (self.probs() * self.log_probs.clone())
             .sum_dim(1)

@@ -217,6 +217,76 @@ impl Backward<Flex, 1> for Softmax {
     }
 }
 
+/// The entropy `-sum_k p_k ln p_k` of each row of normalised log-probabilities `[B, K]`
+/// (`CategoricalTensor::entropy`'s formula, five recorded ops: `exp`, the product, the row
+/// sums, a reshape, the negation): `[B]`, one recorded node. Its backward registers the
+/// gradient of `ln p` as burn adds its two parts (`g ln p p + g p`: the product's half first).
+pub fn categorical_entropy(log_probs: &Tensor<2>) -> Option<Tensor<1>> {
+    if !default_autodiff(log_probs) {
+        return None;
+    }
+    let [b, k] = log_probs.dims();
+    if b == 0 || k == 0 {
+        return None;
+    }
+    let (lp_p, node) = log_probs
+        .clone()
+        .try_into_primitive::<Autodiff<Flex>>()
+        .ok()?
+        .into_parts();
+    let lp = lp_p.as_slice::<f32>()?.to_vec();
+    let shape = Shape::new([b, k]);
+    let p: Vec<f32> = lp.iter().map(|l| l.exp()).collect();
+    let h: Vec<f32> = p.iter().zip(&lp).map(|(p, l)| p * l).collect();
+    let sums = values(Flex::float_sum_dim(f32_tensor(h, shape.clone()), 1));
+    let out = f32_tensor(sums.iter().map(|s| -s).collect(), Shape::new([b]));
+    let state = EntropyState { lp, p, shape };
+    let out = match CategoricalEntropy
+        .prepare::<NoCheckpointing>([node])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => prep.finish(state, out),
+        OpsKind::UnTracked(prep) => prep.finish(out),
+    };
+    Some(Tensor::from_primitive::<Autodiff<Flex>>(out))
+}
+
+#[derive(Debug, Clone)]
+struct EntropyState {
+    /// `ln p` and `p`, `[B, K]`.
+    lp: Vec<f32>,
+    p: Vec<f32>,
+    shape: Shape,
+}
+
+#[derive(Debug)]
+struct CategoricalEntropy;
+
+impl Backward<Flex, 1> for CategoricalEntropy {
+    type State = EntropyState;
+
+    fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let EntropyState { lp, p, shape } = ops.state;
+        let (b, k) = (shape[0], shape[1]);
+        unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
+            // The negation, the reshape, then the row sum's `ones * sum_dim(g)` over the kept
+            // column.
+            let neg: Vec<f32> = values(grad).iter().map(|g| -g).collect();
+            let g = values(Flex::float_sum_dim(f32_tensor(neg, Shape::new([b, 1])), 1));
+            // The product `p ln p`: `g ln p` into `p`, then `exp`'s `g p`; `g p` into `ln p`
+            // (registered first); the two added.
+            let mut out = Vec::with_capacity(b * k);
+            for ((lp_row, p_row), g) in lp.chunks_exact(k).zip(p.chunks_exact(k)).zip(&g) {
+                for (l, p) in lp_row.iter().zip(p_row) {
+                    out.push((g * l) * p + g * p);
+                }
+            }
+            f32_tensor(out, shape)
+        });
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -313,6 +383,52 @@ mod tests {
             let (fused, burn) = (run(true), run(false));
             assert_eq!(fused.0, burn.0, "values, {rows} rows");
             assert_eq!(fused.1, burn.1, "gradient, {rows} rows");
+        }
+    }
+
+    /// Guards the categorical entropies (SA's skill entropy, a discrete PPO's): the fused
+    /// entropy is the five-op formula bit for bit, with the log-probabilities also gathered as
+    /// a policy's log-probability is.
+    #[test]
+    fn fused_categorical_entropy_equals_the_formula_bit_for_bit() {
+        let device = Device::flex().autodiff();
+        let mut rng = seeded(41, 0);
+        let x: Vec<f32> = (0..64 * 5)
+            .map(|_| standard_normal(&mut rng) as f32 * 2.0)
+            .collect();
+        for rows in [1, 64] {
+            let run = |fused: bool| {
+                let p = Tensor::<2>::from_data(
+                    TensorData::new(x[..rows * 5].to_vec(), [rows, 5]),
+                    &device,
+                )
+                .require_grad();
+                let lp = log_softmax(p.clone() * 1.5);
+                let h = if fused {
+                    categorical_entropy(&lp).expect("applies")
+                } else {
+                    (lp.clone().exp() * lp.clone())
+                        .sum_dim(1)
+                        .reshape([rows])
+                        .neg()
+                };
+                let idx = Tensor::<2, burn::tensor::Int>::from_data(
+                    TensorData::new(
+                        (0..rows as i64).map(|i| i % 5).collect::<Vec<_>>(),
+                        [rows, 1],
+                    ),
+                    &device,
+                );
+                let picked = lp.gather(1, idx).sum();
+                let grads = (picked * 0.7 - h.clone().mean() * 0.01).backward();
+                (
+                    bits(h.reshape([1, rows]).inner()),
+                    bits(p.grad(&grads).expect("p has a gradient")),
+                )
+            };
+            let (fused, formula) = (run(true), run(false));
+            assert_eq!(fused.0, formula.0, "values, {rows} rows");
+            assert_eq!(fused.1, formula.1, "gradient, {rows} rows");
         }
     }
 }
