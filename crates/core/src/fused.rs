@@ -41,7 +41,7 @@ mod softplus;
 pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
 pub use layer_norm::layer_norm;
 pub use log_softmax::{categorical_entropy, log_softmax, softmax};
-pub use softplus::{softplus, value_loss};
+pub use softplus::{Sign, add_scaled, softplus, value_loss};
 
 /// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {

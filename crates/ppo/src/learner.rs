@@ -12,13 +12,14 @@
 use crate::adam::{Adam, AdamConfig};
 use crate::agent::{AgentState, Metrics, UpdateError};
 use crate::config::PpoConfig;
-use crate::loss::Surrogate;
+use crate::loss::{Surrogate, plus_scaled};
 use crate::minibatch::minibatches;
 use crate::params::{check_snapshot, load_snapshot, snapshot};
 use crate::util::{MeanMetrics, int1};
 use burn::module::Module;
 use burn::tensor::kind::Basic;
 use burn::tensor::{Device, Int, Tensor};
+use sa_core::fused::Sign;
 use sa_core::rng::Rng;
 
 /// One minibatch: its rollout indices, and the same as an index tensor on the training device.
@@ -70,7 +71,7 @@ impl Loss {
         value_coef: f64,
         names: [&'static str; 4],
     ) -> Self {
-        let total = pg.loss.clone() + value.clone().mul_scalar(value_coef);
+        let total = plus_scaled(&pg.loss, &value, value_coef, Sign::Plus);
         let [policy_name, value_name, kl_name, clipfrac_name] = names;
         Self {
             total,
@@ -86,7 +87,7 @@ impl Loss {
     /// Subtract `coef * bonus` (an entropy bonus) from an [`Loss::actor_critic`] total; reported
     /// as `name`, after the value loss.
     pub fn minus_bonus(mut self, name: &'static str, bonus: Tensor<1>, coef: f64) -> Self {
-        self.total = self.total - bonus.clone().mul_scalar(coef);
+        self.total = plus_scaled(&self.total, &bonus, coef, Sign::Minus);
         self.parts.insert(2.min(self.parts.len()), (name, bonus));
         self
     }

@@ -1,6 +1,7 @@
 //! The PPO clipped surrogate objective (Schulman et al. 2017, Eq. 7) and the critic's loss.
 
 use burn::Tensor;
+use sa_core::fused::Sign;
 
 /// The clipped surrogate loss and its diagnostics, all scalar tensors (`[1]`).
 pub struct Surrogate {
@@ -48,4 +49,13 @@ pub fn value_loss(v: Tensor<1>, target: Tensor<1>) -> Tensor<1> {
     // One recorded op on the autodiff flex device (`sa_core::fused`, the same bits).
     sa_core::fused::value_loss(&v, &target)
         .unwrap_or_else(|| (v - target).square().mean().mul_scalar(0.5))
+}
+
+/// `a + c x` or `a - c x`, one recorded op on the autodiff flex device (`sa_core::fused`, the
+/// same bits as the two ops below).
+pub fn plus_scaled(a: &Tensor<1>, x: &Tensor<1>, c: f64, sign: Sign) -> Tensor<1> {
+    sa_core::fused::add_scaled(a, x, c, sign).unwrap_or_else(|| match sign {
+        Sign::Plus => a.clone() + x.clone().mul_scalar(c),
+        Sign::Minus => a.clone() - x.clone().mul_scalar(c),
+    })
 }

@@ -9,7 +9,9 @@ use sa_core::distributions::CategoricalTensor;
 use sa_core::nn::constant;
 use sa_core::rng::Rng;
 use sa_critic::v_arrival;
-use sa_ppo::{Loss, Minibatch, PpoConfig, Surrogate, clipped_surrogate, value_loss};
+use sa_ppo::{
+    Loss, Minibatch, PpoConfig, Sign, Surrogate, clipped_surrogate, plus_scaled, value_loss,
+};
 
 /// Samples of the rollout on the training device: all of it, or a minibatch taken from it.
 pub struct Batch {
@@ -87,9 +89,11 @@ pub fn sa_loss(
 
     let skill_entropy = p_skill.entropy().mean();
     let action_entropy = p_action.entropy().mean();
-    let total = skill.loss.clone() + action.loss.clone() + value.clone().mul_scalar(ppo.value_coef)
-        - skill_entropy.clone().mul_scalar(sa.skill_entropy_coef)
-        - action_entropy.clone().mul_scalar(sa.action_entropy_coef);
+    // skill + action + c_v value - c_o H^O - c_a H^A, each `+ c x` one recorded op.
+    let total = skill.loss.clone() + action.loss.clone();
+    let total = plus_scaled(&total, &value, ppo.value_coef, Sign::Plus);
+    let total = plus_scaled(&total, &skill_entropy, sa.skill_entropy_coef, Sign::Minus);
+    let total = plus_scaled(&total, &action_entropy, sa.action_entropy_coef, Sign::Minus);
     SaLoss {
         total,
         skill_policy: skill.loss,

@@ -188,6 +188,75 @@ impl Backward<Flex, 1> for ValueLoss {
     }
 }
 
+/// `a + c x` (`sign` = 1) or `a - c x` (`sign` = -1) for tensors `[n]` of the same shape, as
+/// burn computes `a + x.mul_scalar(c)` and `a - x.mul_scalar(c)` (the product rounded first),
+/// one recorded node instead of two: how a loss's terms are summed with their coefficients
+/// (`fused_add_scaled_equals_the_two_ops_bit_for_bit`). `None` off the autodiff flex device.
+pub fn add_scaled(a: &Tensor<1>, x: &Tensor<1>, c: f64, sign: Sign) -> Option<Tensor<1>> {
+    if !default_autodiff(a) || a.dims() != x.dims() {
+        return None;
+    }
+    let prim = |t: &Tensor<1>| t.clone().try_into_primitive::<Autodiff<Flex>>().ok();
+    let ((a_p, a_node), (x_p, x_node)) = (prim(a)?.into_parts(), prim(x)?.into_parts());
+    let (av, xv) = (a_p.as_slice::<f32>()?, x_p.as_slice::<f32>()?);
+    let c = c as f32;
+    let out: Vec<f32> = av
+        .iter()
+        .zip(xv)
+        .map(|(a, x)| match sign {
+            Sign::Plus => a + x * c,
+            Sign::Minus => a - x * c,
+        })
+        .collect();
+    let n = out.len();
+    let out = f32_tensor(out, Shape::new([n]));
+    let out = match AddScaled
+        .prepare::<NoCheckpointing>([a_node, x_node])
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => prep.finish((c, sign), out),
+        OpsKind::UnTracked(prep) => prep.finish(out),
+    };
+    Some(Tensor::from_primitive::<Autodiff<Flex>>(out))
+}
+
+/// The sign of [`add_scaled`]'s second term.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Sign {
+    Plus,
+    Minus,
+}
+
+#[derive(Debug)]
+struct AddScaled;
+
+impl Backward<Flex, 2> for AddScaled {
+    type State = (f32, Sign);
+
+    fn backward(self, ops: Ops<Self::State, 2>, grads: &mut Gradients, _: &mut Checkpointer) {
+        let (c, sign) = ops.state;
+        let g = values(grads.consume::<Flex>(&ops.node));
+        let n = g.len();
+        let [a_parent, x_parent] = ops.parents;
+        // The sum passes `g` to `a`, and `g` (`-g` for a difference) to the product, whose
+        // backward is `g c`.
+        let g_x: Vec<f32> = g
+            .iter()
+            .map(|g| match sign {
+                Sign::Plus => g * c,
+                Sign::Minus => -g * c,
+            })
+            .collect();
+        if let Some(node) = a_parent {
+            grads.register::<Flex>(node.id, f32_tensor(g, Shape::new([n])));
+        }
+        if let Some(node) = x_parent {
+            grads.register::<Flex>(node.id, f32_tensor(g_x, Shape::new([n])));
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -272,5 +341,34 @@ mod tests {
         };
         let (fused, formula) = (run(true), run(false));
         assert_eq!(fused, formula);
+    }
+
+    /// Guards how every loss sums its terms: `a + c x` and `a - c x` as one node are burn's two
+    /// ops bit for bit, in the value and in both gradients.
+    #[test]
+    fn fused_add_scaled_equals_the_two_ops_bit_for_bit() {
+        let device = Device::flex().autodiff();
+        let t =
+            |v: f32| Tensor::<1>::from_data(TensorData::new(vec![v], [1]), &device).require_grad();
+        for sign in [Sign::Plus, Sign::Minus] {
+            for c in [0.5, 0.01, 1e-3, 3.7] {
+                let run = |fused: bool| {
+                    let (p, q) = (t(0.123_456_7), t(-2.718_281_8));
+                    let (a, x) = (p.clone() * 1.3, q.clone() * 0.7);
+                    let y = if fused {
+                        add_scaled(&a, &x, c, sign).expect("applies")
+                    } else if sign == Sign::Plus {
+                        a + x.mul_scalar(c)
+                    } else {
+                        a - x.mul_scalar(c)
+                    };
+                    let grads = (y.clone() * 3.0).backward();
+                    let g = |t: &Tensor<1>| crate::nn::to_vec(t.grad(&grads).expect("a gradient"));
+                    let b = |v: Vec<f32>| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                    (b(crate::nn::to_vec(y.inner())), b(g(&p)), b(g(&q)))
+                };
+                assert_eq!(run(true), run(false), "{sign:?} {c}");
+            }
+        }
     }
 }
