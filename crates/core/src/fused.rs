@@ -16,8 +16,8 @@
 //! instead of nine. [`gaussian_log_prob`], [`gaussian_log_prob_per_group`] and
 //! [`gaussian_entropy`] are the diagonal Gaussian's log-density (ten or twelve ops) and entropy
 //! (five) as one node each; [`layer_norm`] is burn's LayerNorm (eleven ops) as one;
-//! [`softplus`] (six), the critic's [`value_loss`] (four), [`log_softmax`] (five) and
-//! [`softmax`] (four) are one each.
+//! [`softplus`] (six), the critic's [`value_loss`] (four), [`log_softmax`] (five), [`softmax`]
+//! (four), [`categorical_entropy`] (five) and a loss's [`add_scaled`] (two) are one each.
 //!
 //! Tensors on another backend, not on an autodiff device, or under another checkpointing
 //! strategy than burn's default take the unfused formula.

@@ -1,5 +1,6 @@
-//! `softplus` (burn's, threshold 20) and the critic's loss `1/2 mean((v - R)^2)`, each recorded
-//! as one autodiff node, with burn-flex's values and gradients bit for bit.
+//! `softplus` (burn's, threshold 20), the critic's loss `1/2 mean((v - R)^2)` and a loss's
+//! `a +- c x`, each recorded as one autodiff node, with burn-flex's values and gradients bit for
+//! bit.
 //!
 //! burn builds `softplus(x, beta)` from six recorded ops (`x beta`, the threshold's mask fill,
 //! `exp`, `log1p`, `/ beta`, and the mask-where that keeps `x` above the threshold); every
