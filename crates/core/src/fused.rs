@@ -91,14 +91,14 @@ pub fn linear(layer: &Linear, x: Tensor<2>) -> Tensor<2> {
 }
 
 /// PPO's clipped surrogate loss `-mean(min(rho A, clip(rho, 1 - eps, 1 + eps) A))` with
-/// `rho = exp(new_logp - old_logp)`, recorded as one autodiff node on the autodiff flex device;
-/// returns the loss `[1]` and `rho` and `ln rho` as constants (for the diagnostics).
+/// `rho = exp(new_logp - old_logp)`, recorded as one autodiff node on the autodiff flex device.
 ///
 /// burn records nine ops here (the difference, `exp`, two products, the clamp's two mask fills,
 /// the `min` as a mask-where, the mean and the negation). This node computes the same values
 /// element by element (`exp` by [`crate::expf`], the mean by burn-flex's kernel) and its backward
 /// the same chain of gradients, zeros of the masks and their signs included, so both are the
 /// unfused formula's bit for bit (`fused_surrogate_equals_the_unfused_formula_bit_for_bit`).
+/// Returns the loss `[1]` and the diagnostics `approx_kl` and `clipfrac` (constants, `[1]`).
 /// `None` where it does not apply: another device or backend, `f32` missing, or `old_logp` or
 /// `adv` carrying a gradient.
 pub fn clipped_surrogate(
@@ -164,12 +164,28 @@ pub fn clipped_surrogate(
         OpsKind::Tracked(prep) => prep.finish(state, loss),
         OpsKind::UnTracked(prep) => prep.finish(loss),
     };
+    // The diagnostics as `sa_ppo::clipped_surrogate` forms them on constants,
+    // `mean((rho - 1) - ln rho)` and `mean(|rho - 1| > eps)`, element by element, the means by
+    // burn-flex's kernel.
+    let clip32 = clip as f32;
+    let kl: Vec<f32> = ratio
+        .iter()
+        .zip(&log_ratio)
+        .map(|(r, l)| (r - 1.0) - l)
+        .collect();
+    let clipped: Vec<f32> = ratio
+        .iter()
+        .map(|r| if (r - 1.0).abs() > clip32 { 1.0 } else { 0.0 })
+        .collect();
     let device = new_logp.device();
-    let constant = |v: Vec<f32>| Tensor::<1>::from_data(TensorData::new(v, [n]), &device);
+    let mean = |v: Vec<f32>| {
+        let m = crate::fused::values(Flex::float_mean(f32_tensor(v, Shape::new([n]))));
+        crate::nn::constant(Tensor::<1>::from_data(TensorData::new(m, [1]), &device))
+    };
     Some((
         Tensor::from_primitive::<Autodiff<Flex>>(loss),
-        crate::nn::constant(constant(ratio)),
-        crate::nn::constant(constant(log_ratio)),
+        mean(kl),
+        mean(clipped),
     ))
 }
 
@@ -413,8 +429,9 @@ mod tests {
         }
     }
 
-    /// Guards every algorithm's policy loss: the fused surrogate's loss and its gradient into
-    /// the new log-probabilities are the nine-op formula's bit for bit, on samples on both sides
+    /// Guards every algorithm's policy loss: the fused surrogate's loss, its diagnostics
+    /// (`approx_kl`, `clipfrac`) and its gradient into the new log-probabilities are the
+    /// unfused formula's bit for bit, on samples on both sides
     /// of the clip range, at its edges, with both signs of the advantage and zero advantages
     /// (the masks' zeros and their signs), and with `new_logp` used again elsewhere.
     #[test]
@@ -443,23 +460,36 @@ mod tests {
             let old_t = Tensor::<1>::from_data(TensorData::new(old_v, [n]), &device);
             let adv_t = Tensor::<1>::from_data(TensorData::new(adv.clone(), [n]), &device);
             let new_logp = x.clone() * 1.5;
-            let loss = if fused {
+            let (loss, kl, clipfrac) = if fused {
                 clipped_surrogate(&new_logp, &old_t, &adv_t, clip)
                     .expect("applies on the autodiff flex device")
-                    .0
             } else {
-                let ratio = (new_logp.clone() - old_t).exp();
+                let log_ratio = new_logp.clone() - old_t;
+                let ratio = log_ratio.clone().exp();
                 let clipped = ratio.clone().clamp(1.0 - clip, 1.0 + clip) * adv_t.clone();
-                (ratio * adv_t).min_pair(clipped).mean().neg()
+                let loss = (ratio.clone() * adv_t).min_pair(clipped).mean().neg();
+                let (r, l) = (ratio.detach(), log_ratio.detach());
+                let kl = ((r.clone() - 1.0) - l).mean();
+                let clipfrac = (r - 1.0).abs().greater_elem(clip).float().mean();
+                (loss, kl, clipfrac)
             };
             let total = loss.clone() * 3.0 + (new_logp.clone() * new_logp).sum() * 0.25;
             let grads = total.backward();
             let gx = crate::nn::to_vec(x.grad(&grads).unwrap());
-            (crate::nn::to_vec(loss.inner()), gx)
+            let v = |t: Tensor<1>| crate::nn::to_vec(t.inner());
+            ([v(loss), v(kl), v(clipfrac)].concat(), gx)
         };
         let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         let (fused, unfused) = (run(true), run(false));
-        assert_eq!(bits(&fused.0), bits(&unfused.0), "loss");
+        assert_eq!(
+            bits(&fused.0),
+            bits(&unfused.0),
+            "loss, approx_kl, clipfrac"
+        );
+        assert!(
+            fused.0[2] > 0.0 && fused.0[2] < 1.0,
+            "some samples clipped, some not"
+        );
         assert_eq!(bits(&fused.1), bits(&unfused.1), "gradient");
     }
 

@@ -20,20 +20,23 @@ pub fn clipped_surrogate(
     adv: Tensor<1>,
     clip: f64,
 ) -> Surrogate {
-    // One recorded op on the autodiff flex device (`sa_core::fused`, the same bits); the formula
-    // below everywhere else.
-    let (loss, ratio_d, log_ratio_d) =
-        match sa_core::fused::clipped_surrogate(&new_logp, &old_logp, &adv, clip) {
-            Some(fused) => fused,
-            None => {
-                let log_ratio = new_logp - old_logp;
-                let ratio = log_ratio.clone().exp();
-                let unclipped = ratio.clone() * adv.clone();
-                let clipped = ratio.clone().clamp(1.0 - clip, 1.0 + clip) * adv;
-                let loss = unclipped.min_pair(clipped).mean().neg();
-                (loss, ratio.detach(), log_ratio.detach())
-            }
+    // One recorded op on the autodiff flex device, the diagnostics element by element
+    // (`sa_core::fused`, the same bits); the formula below everywhere else.
+    if let Some((loss, approx_kl, clipfrac)) =
+        sa_core::fused::clipped_surrogate(&new_logp, &old_logp, &adv, clip)
+    {
+        return Surrogate {
+            loss,
+            approx_kl,
+            clipfrac,
         };
+    }
+    let log_ratio = new_logp - old_logp;
+    let ratio = log_ratio.clone().exp();
+    let unclipped = ratio.clone() * adv.clone();
+    let clipped = ratio.clone().clamp(1.0 - clip, 1.0 + clip) * adv;
+    let loss = unclipped.min_pair(clipped).mean().neg();
+    let (ratio_d, log_ratio_d) = (ratio.detach(), log_ratio.detach());
     let approx_kl = ((ratio_d.clone() - 1.0) - log_ratio_d).mean();
     let clipfrac = (ratio_d - 1.0).abs().greater_elem(clip).float().mean();
     Surrogate {
