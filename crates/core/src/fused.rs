@@ -329,6 +329,13 @@ fn values(t: FloatTensor<Flex>) -> Vec<f32> {
     }
 }
 
+/// burn's `sum_dim` over a kept size-1 column, as the backward of a row sum or row mean runs
+/// it on `[rows, 1]`: the same kernel call, so that even the sign of a zero is burn's.
+fn sum_kept_column(v: Vec<f32>) -> Vec<f32> {
+    let rows = v.len();
+    values(Flex::float_sum_dim(f32_tensor(v, Shape::new([rows, 1])), 1))
+}
+
 /// A contiguous burn-flex tensor of `values`.
 fn f32_tensor(values: Vec<f32>, shape: Shape) -> FloatTensor<Flex> {
     FloatTensor::<Flex>::from_data(TensorData::new(values, shape))

@@ -17,7 +17,7 @@
 //!
 //! [`DiagGaussianTensor::log_prob`]: crate::distributions::DiagGaussianTensor::log_prob
 
-use super::{AdFloat, default_autodiff, f32_tensor, values};
+use super::{AdFloat, default_autodiff, f32_tensor, sum_kept_column, values};
 use crate::distributions::LN_SQRT_2PI;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
@@ -256,7 +256,7 @@ impl Backward<Flex, 2> for LogProb {
             dims,
         } = ops.state;
         let grad = grads.consume::<Flex>(&ops.node);
-        let g = row_gradient(grad, &dims.full());
+        let g = row_gradient(grad);
         // burn-flex's `recip` is the exact quotient `1 / sigma`.
         let recip: Vec<f32> = sigma.iter().map(|s| 1.0 / s).collect();
         let mut g_mean = Vec::with_capacity(z.len());
@@ -319,7 +319,7 @@ impl Backward<Flex, 1> for Entropy {
         } = ops.state;
         let grad = grads.consume::<Flex>(&ops.node);
         let a = shape[1];
-        let g = row_gradient(grad, &shape);
+        let g = row_gradient(grad);
         // `+ c` passes it on; `ln sigma`: `g (1 / sigma)`.
         let g_sigma: Vec<f32> = g
             .iter()
@@ -342,16 +342,9 @@ impl Backward<Flex, 1> for Entropy {
 }
 
 /// The gradient of each row's sum: the reshape's, then `sum_dim`'s `ones * sum_dim(g, last)`
-/// over the kept size-1 dimension (burn-flex's kernel, which turns a `-0` into a `0`); `1 x` is
-/// exact, so one value per row of `full`.
-fn row_gradient(grad: FloatTensor<Flex>, full: &Shape) -> Vec<f32> {
-    let last = full.num_dims() - 1;
-    let mut kept: Vec<usize> = full.iter().copied().collect();
-    kept[last] = 1;
-    values(Flex::float_sum_dim(
-        Flex::float_reshape(grad, Shape::from(kept)),
-        last,
-    ))
+/// over the kept size-1 dimension; `1 x` is exact, so one value per row.
+fn row_gradient(grad: FloatTensor<Flex>) -> Vec<f32> {
+    sum_kept_column(values(grad))
 }
 
 /// The `expand`'s backward: the sum over the broadcast rows (burn-flex's kernel over dimension

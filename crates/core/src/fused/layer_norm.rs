@@ -20,7 +20,7 @@
 //! So the output and the gradients into `x`, `gamma` and `beta` are the unfused formula's bit
 //! for bit (`fused_layer_norm_equals_burn_layer_norm_bit_for_bit`).
 
-use super::{AdFloat, default_autodiff, f32_tensor, values};
+use super::{AdFloat, default_autodiff, f32_tensor, sum_kept_column, values};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
@@ -174,7 +174,7 @@ impl Backward<Flex, 3> for LayerNormNode {
         // The variance, a mean over the row: `(1 / E) sum(g)` (the sum over the kept size-1
         // column by burn-flex's kernel).
         let share = (1.0 / e as f64) as f32;
-        let g_var = values(Flex::float_sum_dim(f32_tensor(g_v, Shape::new([b, 1])), 1));
+        let g_var = sum_kept_column(g_v);
         // The square `c c`: two halves `g c`, each added to the centred values' gradient in
         // turn (`m + (m + g_c)`).
         for ((row, c_row), g_var) in g_c.chunks_exact_mut(e).zip(c.chunks_exact(e)).zip(&g_var) {
@@ -188,10 +188,7 @@ impl Backward<Flex, 3> for LayerNormNode {
         // `(1 / E) sum(g)` into `x` again.
         let neg: Vec<f32> = g_c.iter().map(|g| -g).collect();
         let g_mean = values(Flex::float_sum_dim(f32_tensor(neg, shape.clone()), 1));
-        let g_mean = values(Flex::float_sum_dim(
-            f32_tensor(g_mean, Shape::new([b, 1])),
-            1,
-        ));
+        let g_mean = sum_kept_column(g_mean);
         let mut g_x = g_c;
         for (row, g_mean) in g_x.chunks_exact_mut(e).zip(&g_mean) {
             let from_mean = share * g_mean;

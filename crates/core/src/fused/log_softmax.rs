@@ -12,7 +12,7 @@
 //! (`s + g / sum`), then `exp`'s `g e`. So values and gradients are the unfused formulas' bit for
 //! bit (`fused_log_softmax_equals_burns_bit_for_bit`, `fused_softmax_equals_burns_bit_for_bit`).
 
-use super::{AdFloat, default_autodiff, f32_tensor, values};
+use super::{AdFloat, default_autodiff, f32_tensor, sum_kept_column, values};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
@@ -91,7 +91,7 @@ impl Backward<Flex, 1> for LogSoftmax {
 
     fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
         let LogSoftmaxState { e, sums, shape } = ops.state;
-        let (b, k) = (shape[0], shape[1]);
+        let k = shape[1];
         unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
             let g = values(grad);
             // `shifted - lse`: `g` into the shift, `sum_cols(-g)` into the log-sum.
@@ -103,10 +103,7 @@ impl Backward<Flex, 1> for LogSoftmax {
                 .zip(&sums)
                 .map(|(g, s)| g * (1.0 / s))
                 .collect();
-            let g_sum = values(Flex::float_sum_dim(
-                f32_tensor(g_sum, Shape::new([b, 1])),
-                1,
-            ));
+            let g_sum = sum_kept_column(g_sum);
             // `exp`: `g e`, added to the shift's gradient `g` (registered first), then the shift
             // passes it to `x`.
             let mut out = g;
@@ -181,7 +178,7 @@ impl Backward<Flex, 1> for Softmax {
 
     fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
         let LogSoftmaxState { e, sums, shape } = ops.state;
-        let (b, k) = (shape[0], shape[1]);
+        let k = shape[1];
         unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
             let g = values(grad);
             // The quotient `e / sum`: `g (1 / sum)` into `e` (registered first), and
@@ -203,10 +200,7 @@ impl Backward<Flex, 1> for Softmax {
             ));
             // The sum's backward: `ones * sum_dim(g)` over the kept column, added to `e`'s first
             // gradient; then `exp`'s `g e`, and the shift passes it to `x`.
-            let g_sum = values(Flex::float_sum_dim(
-                f32_tensor(g_sum, Shape::new([b, 1])),
-                1,
-            ));
+            let g_sum = sum_kept_column(g_sum);
             for ((row, e_row), s) in g_e.chunks_exact_mut(k).zip(e.chunks_exact(k)).zip(&g_sum) {
                 for (g, e) in row.iter_mut().zip(e_row) {
                     *g = (s + *g) * e;
@@ -268,15 +262,15 @@ impl Backward<Flex, 1> for CategoricalEntropy {
 
     fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
         let EntropyState { lp, p, shape } = ops.state;
-        let (b, k) = (shape[0], shape[1]);
+        let k = shape[1];
         unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
             // The negation, the reshape, then the row sum's `ones * sum_dim(g)` over the kept
             // column.
             let neg: Vec<f32> = values(grad).iter().map(|g| -g).collect();
-            let g = values(Flex::float_sum_dim(f32_tensor(neg, Shape::new([b, 1])), 1));
+            let g = sum_kept_column(neg);
             // The product `p ln p`: `g ln p` into `p`, then `exp`'s `g p`; `g p` into `ln p`
             // (registered first); the two added.
-            let mut out = Vec::with_capacity(b * k);
+            let mut out = Vec::with_capacity(lp.len());
             for ((lp_row, p_row), g) in lp.chunks_exact(k).zip(p.chunks_exact(k)).zip(&g) {
                 for (l, p) in lp_row.iter().zip(p_row) {
                     out.push((g * l) * p + g * p);
