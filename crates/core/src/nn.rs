@@ -4,9 +4,11 @@
 //! whatever the backend.
 
 use crate::rng::{Rng, standard_normal, uniform};
+use burn::backend::Flex;
+use burn::backend::tensor::FloatTensor;
 use burn::module::{Module, Param};
 use burn::nn::Linear;
-use burn::tensor::{Device, Tensor, TensorData};
+use burn::tensor::{DType, Device, Tensor, TensorData};
 
 /// How a linear layer's weights are initialised.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -166,4 +168,126 @@ pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
         .convert::<f32>()
         .try_into_vec::<f32>()
         .unwrap_or_default()
+}
+
+/// Appends a tensor's values, as `f32` in its logical order, to `out`: read straight from the
+/// buffer of a contiguous burn-flex `f32` tensor, through [`to_vec`] otherwise.
+pub fn extend_values<const D: usize>(out: &mut Vec<f32>, t: Tensor<D>) {
+    if crate::plain::is_flex(&t.device())
+        && let Ok(p) = t.clone().try_into_primitive::<Flex>()
+        && let Some(v) = p.as_slice::<f32>()
+    {
+        out.extend_from_slice(v);
+        return;
+    }
+    out.extend(to_vec(t));
+}
+
+/// `t - u` element by element, `u` in `t`'s logical order (one IEEE subtraction each, as
+/// burn's `sub` does it). A contiguous burn-flex `f32` tensor that holds its buffer alone is
+/// changed in place; a shared one is read once into a new tensor; elsewhere it takes the data
+/// round trip. The optimiser's step runs this on every parameter.
+///
+/// # Panics
+/// If `u` does not have one value per element of `t`.
+pub fn minus_values<const D: usize>(t: Tensor<D>, u: &[f32]) -> Tensor<D> {
+    let shape = t.shape();
+    assert_eq!(
+        shape.num_elements(),
+        u.len(),
+        "minus_values: one value per element"
+    );
+    let device = t.device();
+    let t = if crate::plain::is_flex(&device) {
+        match t.try_into_primitive::<Flex>() {
+            Ok(p) => match minus_in_flex(p, u) {
+                Ok(out) => return Tensor::from_primitive::<Flex>(out),
+                Err(p) => Tensor::from_primitive::<Flex>(p),
+            },
+            // A float tensor on burn-flex's device is burn-flex's.
+            Err(e) => unreachable!("a tensor on burn-flex's device: {e:?}"),
+        }
+    } else {
+        t
+    };
+    let mut values = to_vec(t);
+    values.iter_mut().zip(u).for_each(|(p, u)| *p -= u);
+    Tensor::from_data(TensorData::new(values, shape), &device)
+}
+
+/// [`minus_values`] on a contiguous `f32` burn-flex tensor: in its own buffer when it holds it
+/// alone, else into a new one. Gives the tensor back unchanged otherwise.
+fn minus_in_flex(
+    mut p: FloatTensor<Flex>,
+    u: &[f32],
+) -> Result<FloatTensor<Flex>, FloatTensor<Flex>> {
+    let Some((start, end)) = p.layout().contiguous_offsets() else {
+        return Err(p);
+    };
+    if p.dtype() != DType::F32 || end - start != u.len() {
+        return Err(p);
+    }
+    if let Some(storage) = p.try_storage_mut::<f32>() {
+        let own = &mut storage[start..end];
+        own.iter_mut().zip(u).for_each(|(p, u)| *p -= u);
+        return Ok(p);
+    }
+    let values = &p.storage::<f32>()[start..end];
+    let out: Vec<f32> = values.iter().zip(u).map(|(p, u)| p - u).collect();
+    Ok(FloatTensor::<Flex>::from_data(TensorData::new(
+        out,
+        p.layout().shape().clone(),
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bits(v: &[f32]) -> Vec<u32> {
+        v.iter().map(|v| v.to_bits()).collect()
+    }
+
+    /// Guards the optimiser's step: a parameter's buffer is changed in place only when nothing
+    /// else holds it (a rollout's `valid()` copy shares it), and every path gives `t - u`.
+    #[test]
+    fn minus_values_changes_only_a_buffer_nothing_else_holds() {
+        let p: Vec<f32> = (0..12).map(|i| i as f32 * 0.37 - 2.0).collect();
+        let u: Vec<f32> = (0..12).map(|i| (i as f32 - 5.5) * 1e-3).collect();
+        let want: Vec<f32> = p.iter().zip(&u).map(|(p, u)| p - u).collect();
+        #[allow(deprecated)] // Device::ndarray: the other backend `sa train --backend` offers
+        for device in [Device::flex(), Device::ndarray()] {
+            let t = || Tensor::<2>::from_data(TensorData::new(p.clone(), [3, 4]), &device);
+            // Alone: in place (on burn-flex, the same buffer comes back).
+            let ptr = |t: &Tensor<2>| match t.clone().try_into_primitive::<Flex>() {
+                Ok(p) => Some(p.bytes().as_ptr()),
+                Err(_) => None,
+            };
+            let alone = t();
+            let before = ptr(&alone);
+            let out = minus_values(alone, &u);
+            assert!(before.is_none() || ptr(&out) == before, "not in place");
+            assert_eq!(bits(&to_vec(out)), bits(&want));
+            // Shared: the other holder keeps its values.
+            let (a, b) = (t(), t());
+            let kept = a.clone();
+            assert_eq!(bits(&to_vec(minus_values(a, &u))), bits(&want));
+            assert_eq!(
+                bits(&to_vec(kept)),
+                bits(&p),
+                "{device:?}: a shared buffer changed"
+            );
+            // A transposed view: logical order.
+            let tt = b.transpose();
+            let ut: Vec<f32> = to_vec(
+                Tensor::<2>::from_data(TensorData::new(u.clone(), [3, 4]), &device).transpose(),
+            );
+            let wt = to_vec(t().transpose());
+            let wt: Vec<f32> = wt.iter().zip(&ut).map(|(p, u)| p - u).collect();
+            assert_eq!(bits(&to_vec(minus_values(tt, &ut))), bits(&wt));
+            let mut out = vec![1.0];
+            extend_values(&mut out, t().transpose());
+            assert_eq!(bits(&out[1..]), bits(&to_vec(t().transpose())));
+        }
+    }
 }

@@ -7,14 +7,14 @@
 //! scalar read back, and the moments and the update are one loop over plain numbers for the
 //! whole network (the same IEEE operations on the same `f32` values as burn-flex's element-wise
 //! kernels, so bit for bit the tensor form it replaced); each parameter takes its slice of the
-//! update. Small networks are bound by the per-op overhead, so this is far fewer ops than a
+//! update, in its own buffer where nothing else holds it (`sa_core::nn::minus_values`). The
+//! gradients are read straight from their buffers into the flat one (`extend_values`). Small networks are bound by the per-op overhead, so this is far fewer ops than a
 //! per-tensor optimiser. A parameter without a gradient in a step is treated as having a zero
 //! gradient.
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
-use burn::optim::GradientsParams;
 use burn::tensor::Gradients;
-use burn::tensor::{Tensor, TensorData};
+use burn::tensor::{Device, Tensor, TensorData};
 use serde::{Deserialize, Serialize};
 
 /// Adam hyperparameters; DAC/SA: lr 3e-4, eps 1e-5, clip 0.5.
@@ -62,21 +62,32 @@ pub struct AdamState {
     pub moments: Vec<Option<(Vec<f32>, Vec<f32>)>>,
 }
 
-/// Collects every parameter's gradient, flattened (zeros where a parameter has none).
+/// Collects every parameter's gradient into one flat buffer, in visit order (zeros where a
+/// parameter has none), taking each out of the backward's gradients as burn's
+/// `GradientsParams::from_grads` does, without the second map it builds.
 struct Gather<'a> {
-    grads: &'a GradientsParams,
-    flat: Vec<Tensor<1>>,
+    grads: &'a mut Gradients,
+    flat: Vec<f32>,
     sizes: Vec<usize>,
+    /// The gradients' device (the parameters' inner one), from the first parameter.
+    device: Option<Device>,
 }
 
 impl ModuleVisitor for Gather<'_> {
     fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
         let n = param.shape().num_elements();
-        let g = match self.grads.get::<D>(param.id) {
-            Some(g) => g.reshape([n]),
-            None => Tensor::zeros([n], &param.val().inner().device()),
+        if self.device.is_none() {
+            self.device = Some(param.val().inner().device());
+        }
+        // `grad_remove` is only for tensors that track gradients (as in `from_grads`).
+        let grad = match param.is_require_grad() {
+            true => param.val().grad_remove(self.grads),
+            false => None,
         };
-        self.flat.push(g);
+        match grad {
+            Some(g) => sa_core::nn::extend_values(&mut self.flat, g),
+            None => self.flat.resize(self.flat.len() + n, 0.0),
+        }
         self.sizes.push(n);
     }
 }
@@ -91,21 +102,14 @@ struct Apply<'a> {
 impl ModuleMapper for Apply<'_> {
     fn map_float<const D: usize>(&mut self, param: Param<Tensor<D>>) -> Param<Tensor<D>> {
         let n = param.shape().num_elements();
+        let u = &self.update[self.offset..self.offset + n];
+        self.offset += n;
         if self.frozen.contains(&param.id) {
-            self.offset += n;
             return param;
         }
         let (id, tensor, mapper) = param.consume();
-        let shape = tensor.shape();
         let require_grad = tensor.is_require_grad();
-        let inner = tensor.inner();
-        let device = inner.device();
-        let mut values = sa_core::nn::to_vec(inner);
-        let u = &self.update[self.offset..self.offset + n];
-        values.iter_mut().zip(u).for_each(|(p, u)| *p -= u);
-        self.offset += n;
-        let mut p: Tensor<D> =
-            Tensor::from_inner(Tensor::from_data(TensorData::new(values, shape), &device));
+        let mut p: Tensor<D> = Tensor::from_inner(sa_core::nn::minus_values(tensor.inner(), u));
         if require_grad {
             p = p.require_grad();
         }
@@ -140,20 +144,24 @@ impl Adam {
 
     /// One optimisation step from the gradients of a loss. Returns the updated module and the
     /// global gradient norm before clipping.
-    pub fn step<M: Module>(&mut self, module: M, grads: Gradients) -> (M, f64) {
-        let grads = GradientsParams::from_grads(grads, &module);
+    pub fn step<M: Module>(&mut self, module: M, mut grads: Gradients) -> (M, f64) {
         let mut gather = Gather {
-            grads: &grads,
+            grads: &mut grads,
             flat: Vec::new(),
             sizes: Vec::new(),
+            device: None,
         };
         module.visit(&mut gather);
-        if gather.flat.is_empty() {
+        let (g, sizes) = (gather.flat, gather.sizes);
+        let Some(device) = gather.device else {
             return (module, 0.0);
-        }
-        let g = Tensor::cat(gather.flat, 0);
-        let g2 = g.clone().square();
+        };
+        // burn's `square` is `g g`; the norm is burn's sum over the whole flat buffer, so it is
+        // the same reduction, in the same order, as over the concatenated gradients it replaced.
+        let g2: Vec<f32> = g.iter().map(|g| g * g).collect();
+        let g2 = Tensor::<1>::from_data(TensorData::new(g2, [g.len()]), &device);
         let norm = (g2.clone().sum().into_scalar::<f32>() as f64).sqrt();
+        let g2 = sa_core::nn::to_vec(g2);
         if !norm.is_finite() {
             // NaN or infinite gradients: leave parameters and moments as they are; the caller
             // sees the norm and stops.
@@ -164,12 +172,11 @@ impl Adam {
             Some(max) => (max / (norm + 1e-6)).min(1.0),
             None => 1.0,
         };
-        let (g, g2) = (sa_core::nn::to_vec(g), sa_core::nn::to_vec(g2));
         if self.moments.is_none() && !self.pending.is_empty() {
             let (m, v): (Vec<f32>, Vec<f32>) = self
                 .pending
                 .drain(..)
-                .zip(&gather.sizes)
+                .zip(&sizes)
                 .flat_map(|(mv, n)| {
                     let (m, v) = mv.unwrap_or_else(|| (vec![0.0; *n], vec![0.0; *n]));
                     m.into_iter().zip(v)
@@ -208,7 +215,7 @@ impl Adam {
         let (lr_t, eps_t) = (f(c.lr * bias2_sqrt / bias1), f(c.eps * bias2_sqrt));
         let update = lanes::update(&m, &v, lr_t, eps_t);
         self.moments = Some((m, v));
-        self.sizes = gather.sizes;
+        self.sizes = sizes;
         let module = module.map(&mut Apply {
             update: &update,
             offset: 0,
