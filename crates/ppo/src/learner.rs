@@ -284,6 +284,9 @@ impl<M: Module> Learner<M> {
         let net = self.net.take().expect("Learner: network present");
         let Loss { total, parts } = loss(&net);
         let grads = total.backward();
+        // The inference copy shares the parameters' buffers; it is stale after this step, and
+        // without it Adam updates each buffer in place instead of copying it.
+        self.actor = None;
         let (net, grad_norm) = self.adam.step(net, grads);
         self.net = Some(net);
         let mut reported = vec![("losses/loss", total.detach())];
