@@ -162,25 +162,45 @@ pub fn constant<const D: usize, K: burn::tensor::kind::Autodiff>(x: Tensor<D, K>
     }
 }
 
-/// A tensor's values, as `f32`.
+/// A tensor's values, as `f32` in its logical order. A contiguous burn-flex `f32` tensor is
+/// copied once, straight from its buffer; burn's `into_data` copies a shared buffer up to three
+/// times (out of the `Arc`, to its own alignment, to `Vec<f32>`'s), and the rollouts and the
+/// plain-Rust actors read many small tensors.
 pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data()
-        .convert::<f32>()
-        .try_into_vec::<f32>()
-        .unwrap_or_default()
+    read_flex(t, <[f32]>::to_vec).unwrap_or_else(|t| {
+        t.into_data()
+            .convert::<f32>()
+            .try_into_vec::<f32>()
+            .unwrap_or_default()
+    })
 }
 
-/// Appends a tensor's values, as `f32` in its logical order, to `out`: read straight from the
-/// buffer of a contiguous burn-flex `f32` tensor, through [`to_vec`] otherwise.
+/// Appends a tensor's values, as `f32` in its logical order, to `out` (one copy from a
+/// burn-flex buffer, as [`to_vec`]).
 pub fn extend_values<const D: usize>(out: &mut Vec<f32>, t: Tensor<D>) {
-    if crate::plain::is_flex(&t.device())
-        && let Ok(p) = t.clone().try_into_primitive::<Flex>()
-        && let Some(v) = p.as_slice::<f32>()
-    {
-        out.extend_from_slice(v);
-        return;
+    if let Err(t) = read_flex(t, |v| out.extend_from_slice(v)) {
+        out.extend(to_vec(t));
     }
-    out.extend(to_vec(t));
+}
+
+/// `read` on the values of a contiguous `f32` burn-flex tensor (an autodiff one's inner),
+/// or the tensor back.
+fn read_flex<const D: usize, R>(
+    t: Tensor<D>,
+    read: impl FnOnce(&[f32]) -> R,
+) -> Result<R, Tensor<D>> {
+    let t = if t.is_autodiff() { t.inner() } else { t };
+    if !crate::plain::is_flex(&t.device()) {
+        return Err(t);
+    }
+    match t.try_into_primitive::<Flex>() {
+        Ok(p) => match p.as_slice::<f32>() {
+            Some(v) => Ok(read(v)),
+            None => Err(Tensor::from_primitive::<Flex>(p)),
+        },
+        // A float tensor on burn-flex's device is burn-flex's.
+        Err(e) => unreachable!("a tensor on burn-flex's device: {e:?}"),
+    }
 }
 
 /// `t - u` element by element, `u` in `t`'s logical order (one IEEE subtraction each, as
@@ -288,6 +308,30 @@ mod tests {
             let mut out = vec![1.0];
             extend_values(&mut out, t().transpose());
             assert_eq!(bits(&out[1..]), bits(&to_vec(t().transpose())));
+        }
+    }
+
+    /// Guards every read of a tensor's values: the one-copy read gives `into_data`'s values,
+    /// in logical order, for a shared, a transposed and an autodiff tensor, on both backends.
+    #[test]
+    fn to_vec_reads_the_values_into_data_gives() {
+        let p: Vec<f32> = (0..12).map(|i| i as f32 * -0.61 + 1e-30).collect();
+        #[allow(deprecated)] // Device::ndarray: the other backend `sa train --backend` offers
+        for device in [Device::flex(), Device::ndarray()] {
+            for device in [device.clone(), device.autodiff()] {
+                let t = Tensor::<2>::from_data(TensorData::new(p.clone(), [3, 4]), &device);
+                let data = |t: Tensor<2>| t.into_data().to_vec::<f32>().unwrap_or_default();
+                let kept = t.clone();
+                assert_eq!(bits(&to_vec(t.clone())), bits(&p), "{device:?}");
+                assert_eq!(
+                    bits(&to_vec(t.clone().transpose())),
+                    bits(&data(t.transpose()))
+                );
+                if kept.is_autodiff() {
+                    let tracked = kept.require_grad().mul_scalar(2.0);
+                    assert_eq!(bits(&to_vec(tracked.clone())), bits(&data(tracked)));
+                }
+            }
         }
     }
 }

@@ -147,8 +147,8 @@ impl Adam {
     pub fn step<M: Module>(&mut self, module: M, mut grads: Gradients) -> (M, f64) {
         let mut gather = Gather {
             grads: &mut grads,
-            flat: Vec::new(),
-            sizes: Vec::new(),
+            flat: Vec::with_capacity(self.sizes.iter().sum()),
+            sizes: Vec::with_capacity(self.sizes.len()),
             device: None,
         };
         module.visit(&mut gather);
