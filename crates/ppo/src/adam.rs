@@ -258,7 +258,7 @@ impl Adam {
     }
 }
 
-/// Adam's per-parameter loops, on AVX2 lanes where the CPU has them. Multiplication, addition,
+/// Adam's per-parameter loops, on AVX-512 or AVX2 lanes where the CPU has them. Multiplication, addition,
 /// division and the square root are correctly rounded IEEE operations in every vector width,
 /// and Rust never fuses a multiply with an add, so the lanes give the scalar loop's bits; the
 /// gain is that the scalar build (x86-64's SSE2 baseline) takes the square root one element at
@@ -266,6 +266,11 @@ impl Adam {
 mod lanes {
     /// `x = x b + g c`, element by element.
     pub fn moments(x: &mut [f32], g: &[f32], b: f32, c: f32) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked above).
+            return unsafe { moments_avx512(x, g, b, c) };
+        }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked above).
@@ -276,6 +281,11 @@ mod lanes {
 
     /// `m lr / (sqrt(v) + eps)`, element by element.
     pub fn update(m: &[f32], v: &[f32], lr: f32, eps: f32) -> Vec<f32> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked above).
+            return unsafe { update_avx512(m, v, lr, eps) };
+        }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2 (checked above).
@@ -309,6 +319,18 @@ mod lanes {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn update_avx2(m: &[f32], v: &[f32], lr: f32, eps: f32) -> Vec<f32> {
+        update_any(m, v, lr, eps)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn moments_avx512(x: &mut [f32], g: &[f32], b: f32, c: f32) {
+        moments_any(x, g, b, c)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx512f")]
+    unsafe fn update_avx512(m: &[f32], v: &[f32], lr: f32, eps: f32) -> Vec<f32> {
         update_any(m, v, lr, eps)
     }
 
@@ -348,6 +370,40 @@ mod lanes {
                 let (u, u_ref) = (update(&m, &v, 3e-4, 1e-8), update_any(&m, &v, 3e-4, 1e-8));
                 assert_eq!(bits(&u), bits(&u_ref), "update, n = {n}");
                 assert!(n < 4 || u.iter().any(|u| *u != 0.0));
+                // Each width this CPU has, not only the one `update` picks.
+                #[cfg(target_arch = "x86_64")]
+                for (feature, width) in [("avx2", 8), ("avx512f", 16)] {
+                    let has = match width {
+                        8 => std::arch::is_x86_feature_detected!("avx2"),
+                        _ => std::arch::is_x86_feature_detected!("avx512f"),
+                    };
+                    if !has {
+                        continue;
+                    }
+                    let (mut m_w, mut v_w) = (g.clone(), g2.clone());
+                    // SAFETY: the CPU has the feature (checked above).
+                    let u_w = unsafe {
+                        match width {
+                            8 => {
+                                moments_avx2(&mut m_w, &g, 0.9, 0.1);
+                                moments_avx2(&mut v_w, &g2, 0.999, 0.001);
+                                update_avx2(&m_w, &v_w, 3e-4, 1e-8)
+                            }
+                            _ => {
+                                moments_avx512(&mut m_w, &g, 0.9, 0.1);
+                                moments_avx512(&mut v_w, &g2, 0.999, 0.001);
+                                update_avx512(&m_w, &v_w, 3e-4, 1e-8)
+                            }
+                        }
+                    };
+                    assert_eq!(bits(&m_w), bits(&m_ref), "{feature}: first moment, n = {n}");
+                    assert_eq!(
+                        bits(&v_w),
+                        bits(&v_ref),
+                        "{feature}: second moment, n = {n}"
+                    );
+                    assert_eq!(bits(&u_w), bits(&u_ref), "{feature}: update, n = {n}");
+                }
             }
         }
     }
