@@ -38,10 +38,12 @@ mod gaussian;
 mod layer_norm;
 mod log_softmax;
 mod softplus;
+mod stacked;
 pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
 pub use layer_norm::layer_norm;
 pub use log_softmax::{categorical_entropy, log_softmax, softmax};
 pub use softplus::{Sign, add_scaled, softplus, value_loss};
+pub use stacked::stacked_linear;
 
 /// `tanh(x) = 2 sigmoid(2x) - 1`, one recorded op on the autodiff flex device (see the module).
 pub fn tanh<const D: usize>(x: Tensor<D>) -> Tensor<D> {

@@ -82,7 +82,7 @@ impl StackedMlp {
         let mut h: Tensor<3> = x.unsqueeze_dim::<3>(0);
         let n = self.weights.len();
         for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
-            h = h.matmul(w.val()) + b.val();
+            h = sa_core::fused::stacked_linear(h, &w.val(), &b.val());
             if l + 1 < n || self.tanh_last {
                 h = self.activation.apply(h);
             }
