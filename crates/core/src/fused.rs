@@ -25,7 +25,7 @@
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
+use burn::backend::autodiff::ops::{Backward, NodeGuard, Ops, OpsKind, unary};
 use burn::backend::ops::{ActivationOps, FloatTensorOps, ModuleOps};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{
@@ -158,14 +158,7 @@ pub fn clipped_surrogate(
         adv: adv_v,
         masks,
     };
-    let loss = match ClippedSurrogate
-        .prepare::<NoCheckpointing>([node])
-        .compute_bound()
-        .stateful()
-    {
-        OpsKind::Tracked(prep) => prep.finish(state, loss),
-        OpsKind::UnTracked(prep) => prep.finish(loss),
-    };
+    let loss = record(ClippedSurrogate, [node], state, loss);
     // The diagnostics as `sa_ppo::clipped_surrogate` forms them on constants,
     // `mean((rho - 1) - ln rho)` and `mean(|rho - 1| > eps)`, element by element, the means by
     // burn-flex's kernel.
@@ -243,6 +236,25 @@ impl Backward<Flex, 1> for ClippedSurrogate {
     }
 }
 
+/// Records `out` as one autodiff node of kind `op` over `parents` (burn-autodiff's
+/// `prepare ... finish`, as every op here does it), keeping `state` for the backward where a
+/// parent takes a gradient.
+fn record<Op: Backward<Flex, N>, const N: usize>(
+    op: Op,
+    parents: [NodeGuard; N],
+    state: Op::State,
+    out: FloatTensor<Flex>,
+) -> AdFloat {
+    match op
+        .prepare::<NoCheckpointing>(parents)
+        .compute_bound()
+        .stateful()
+    {
+        OpsKind::Tracked(prep) => prep.finish(state, out),
+        OpsKind::UnTracked(prep) => prep.finish(out),
+    }
+}
+
 /// On an autodiff device with burn's default strategy (no gradient checkpointing), the one the
 /// ops here are recorded under.
 fn default_autodiff<const D: usize>(x: &Tensor<D>) -> bool {
@@ -291,14 +303,7 @@ type AdFloat = FloatTensor<Autodiff<Flex>>;
 fn tanh_recorded(x: AdFloat) -> AdFloat {
     let (x, node) = x.into_parts();
     let (s, out) = tanh_kernels(x);
-    match TanhViaSigmoid
-        .prepare::<NoCheckpointing>([node])
-        .compute_bound()
-        .stateful()
-    {
-        OpsKind::Tracked(prep) => prep.finish(s, out),
-        OpsKind::UnTracked(prep) => prep.finish(out),
-    }
+    record(TanhViaSigmoid, [node], s, out)
 }
 
 /// `(sigmoid(2x), 2 sigmoid(2x) - 1)`: on `f32` data one pass each, the sigmoid by

@@ -17,12 +17,11 @@
 //!
 //! [`DiagGaussianTensor::log_prob`]: crate::distributions::DiagGaussianTensor::log_prob
 
-use super::{AdFloat, default_autodiff, f32_tensor, sum_kept_column, values};
+use super::{AdFloat, default_autodiff, f32_tensor, record, sum_kept_column, values};
 use crate::distributions::LN_SQRT_2PI;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
-use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::autodiff::ops::{Backward, Ops};
 use burn::backend::ops::FloatTensorOps;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Flex};
@@ -114,14 +113,7 @@ pub fn gaussian_entropy(std: &Tensor<2>, rows: usize) -> Option<Tensor<1>> {
         per_row,
         std_shape: Shape::new([sb, a]),
     };
-    let out = match Entropy
-        .prepare::<NoCheckpointing>([node])
-        .compute_bound()
-        .stateful()
-    {
-        OpsKind::Tracked(prep) => prep.finish(state, out),
-        OpsKind::UnTracked(prep) => prep.finish(out),
-    };
+    let out = record(Entropy, [node], state, out);
     Some(Tensor::from_primitive::<Autodiff<Flex>>(out))
 }
 
@@ -220,16 +212,7 @@ fn log_prob_recorded<const D: usize>(
         sigma,
         dims,
     };
-    Some(
-        match LogProb
-            .prepare::<NoCheckpointing>([mean_node, std_node])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => prep.finish(state, out),
-            OpsKind::UnTracked(prep) => prep.finish(out),
-        },
-    )
+    Some(record(LogProb, [mean_node, std_node], state, out))
 }
 
 #[derive(Debug, Clone)]

@@ -20,11 +20,10 @@
 //! So the output and the gradients into `x`, `gamma` and `beta` are the unfused formula's bit
 //! for bit (`fused_layer_norm_equals_burn_layer_norm_bit_for_bit`).
 
-use super::{AdFloat, default_autodiff, f32_tensor, sum_kept_column, values};
+use super::{AdFloat, default_autodiff, f32_tensor, record, sum_kept_column, values};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
-use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind};
+use burn::backend::autodiff::ops::{Backward, Ops};
 use burn::backend::ops::FloatTensorOps;
 use burn::backend::{Autodiff, Flex};
 use burn::nn::LayerNorm;
@@ -95,16 +94,12 @@ fn layer_norm_recorded(norm: &LayerNorm, x: &Tensor<2>, epsilon: f64) -> Option<
         shape,
     };
     let out = f32_tensor(out, Shape::new([b, e]));
-    Some(
-        match LayerNormNode
-            .prepare::<NoCheckpointing>([x_node, gamma_node, beta_node])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => prep.finish(state, out),
-            OpsKind::UnTracked(prep) => prep.finish(out),
-        },
-    )
+    Some(record(
+        LayerNormNode,
+        [x_node, gamma_node, beta_node],
+        state,
+        out,
+    ))
 }
 
 #[derive(Debug, Clone)]

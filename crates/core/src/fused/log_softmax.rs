@@ -12,11 +12,10 @@
 //! (`s + g / sum`), then `exp`'s `g e`. So values and gradients are the unfused formulas' bit for
 //! bit (`fused_log_softmax_equals_burns_bit_for_bit`, `fused_softmax_equals_burns_bit_for_bit`).
 
-use super::{AdFloat, default_autodiff, f32_tensor, sum_kept_column, values};
+use super::{AdFloat, default_autodiff, f32_tensor, record, sum_kept_column, values};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
-use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
+use burn::backend::autodiff::ops::{Backward, Ops, unary};
 use burn::backend::ops::FloatTensorOps;
 use burn::backend::{Autodiff, Flex};
 use burn::tensor::{Shape, Tensor};
@@ -63,16 +62,7 @@ fn log_softmax_recorded(x: &Tensor<2>) -> Option<AdFloat> {
         shape: shape.clone(),
     };
     let out = f32_tensor(out, shape);
-    Some(
-        match LogSoftmax
-            .prepare::<NoCheckpointing>([node])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => prep.finish(state, out),
-            OpsKind::UnTracked(prep) => prep.finish(out),
-        },
-    )
+    Some(record(LogSoftmax, [node], state, out))
 }
 
 #[derive(Debug, Clone)]
@@ -157,16 +147,7 @@ fn softmax_recorded(x: &Tensor<2>) -> Option<AdFloat> {
         shape: shape.clone(),
     };
     let out = f32_tensor(out, shape);
-    Some(
-        match Softmax
-            .prepare::<NoCheckpointing>([node])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => prep.finish(state, out),
-            OpsKind::UnTracked(prep) => prep.finish(out),
-        },
-    )
+    Some(record(Softmax, [node], state, out))
 }
 
 #[derive(Debug)]
@@ -235,14 +216,7 @@ pub fn categorical_entropy(log_probs: &Tensor<2>) -> Option<Tensor<1>> {
     let sums = values(Flex::float_sum_dim(f32_tensor(h, shape.clone()), 1));
     let out = f32_tensor(sums.iter().map(|s| -s).collect(), Shape::new([b]));
     let state = EntropyState { lp, p, shape };
-    let out = match CategoricalEntropy
-        .prepare::<NoCheckpointing>([node])
-        .compute_bound()
-        .stateful()
-    {
-        OpsKind::Tracked(prep) => prep.finish(state, out),
-        OpsKind::UnTracked(prep) => prep.finish(out),
-    };
+    let out = record(CategoricalEntropy, [node], state, out);
     Some(Tensor::from_primitive::<Autodiff<Flex>>(out))
 }
 

@@ -9,11 +9,10 @@
 //! by element (`exp` and `log1p` the C library's, as burn-flex calls them; the mean by
 //! burn-flex's kernel), and both backwards walk the unfused chains' gradients in order.
 
-use super::{AdFloat, default_autodiff, f32_tensor, values};
+use super::{AdFloat, default_autodiff, f32_tensor, record, values};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
-use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, unary};
+use burn::backend::autodiff::ops::{Backward, Ops, unary};
 use burn::backend::ops::FloatTensorOps;
 use burn::backend::{Autodiff, Flex};
 use burn::tensor::activation::DEFAULT_SOFTPLUS_THRESHOLD;
@@ -63,16 +62,7 @@ fn softplus_recorded<const D: usize>(x: &Tensor<D>, beta: f64) -> Option<AdFloat
         shape: shape.clone(),
     };
     let out = f32_tensor(out, shape);
-    Some(
-        match Softplus
-            .prepare::<NoCheckpointing>([node])
-            .compute_bound()
-            .stateful()
-        {
-            OpsKind::Tracked(prep) => prep.finish(state, out),
-            OpsKind::UnTracked(prep) => prep.finish(out),
-        },
-    )
+    Some(record(Softplus, [node], state, out))
 }
 
 #[derive(Debug, Clone)]
@@ -150,14 +140,7 @@ pub fn value_loss(v: &Tensor<1>, target: &Tensor<1>) -> Option<Tensor<1>> {
     let sq: Vec<f32> = diff.iter().map(|d| d * d).collect();
     let mean = values(Flex::float_mean(f32_tensor(sq, Shape::new([n]))));
     let loss = f32_tensor(vec![mean[0] * 0.5], Shape::new([1]));
-    let out = match ValueLoss
-        .prepare::<NoCheckpointing>([node])
-        .compute_bound()
-        .stateful()
-    {
-        OpsKind::Tracked(prep) => prep.finish(diff, loss),
-        OpsKind::UnTracked(prep) => prep.finish(loss),
-    };
+    let out = record(ValueLoss, [node], diff, loss);
     Some(Tensor::from_primitive::<Autodiff<Flex>>(out))
 }
 
@@ -211,14 +194,7 @@ pub fn add_scaled(a: &Tensor<1>, x: &Tensor<1>, c: f64, sign: Sign) -> Option<Te
         .collect();
     let n = out.len();
     let out = f32_tensor(out, Shape::new([n]));
-    let out = match AddScaled
-        .prepare::<NoCheckpointing>([a_node, x_node])
-        .compute_bound()
-        .stateful()
-    {
-        OpsKind::Tracked(prep) => prep.finish((c, sign), out),
-        OpsKind::UnTracked(prep) => prep.finish(out),
-    };
+    let out = record(AddScaled, [a_node, x_node], (c, sign), out);
     Some(Tensor::from_primitive::<Autodiff<Flex>>(out))
 }
 

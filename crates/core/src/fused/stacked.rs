@@ -8,11 +8,10 @@
 //! then the product's (`g W^T` and `x^T g`, each summed over a broadcast batch dimension), the
 //! same kernels in the same order, registering the bias's gradient first as the add would.
 
-use super::{AdFloat, default_autodiff};
+use super::{AdFloat, default_autodiff, record};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
-use burn::backend::autodiff::checkpoint::strategy::NoCheckpointing;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, OpsKind, broadcast_shape};
+use burn::backend::autodiff::ops::{Backward, Ops, broadcast_shape};
 use burn::backend::ops::FloatTensorOps;
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Flex};
@@ -41,23 +40,14 @@ fn recorded(x: AdFloat, w: AdFloat, b: AdFloat) -> AdFloat {
     let product = Flex::float_matmul(x, w);
     let product_shape = product.layout().shape().clone();
     let out = Flex::float_add(product, b);
-    match StackedLinear
-        .prepare::<NoCheckpointing>([x_node, w_node, b_node])
-        .compute_bound()
-        .stateful()
-    {
-        OpsKind::Tracked(prep) => prep.finish(
-            StackedState {
-                x: x_kept,
-                w: w_kept,
-                x_shape,
-                product_shape,
-                b_shape,
-            },
-            out,
-        ),
-        OpsKind::UnTracked(prep) => prep.finish(out),
-    }
+    let state = StackedState {
+        x: x_kept,
+        w: w_kept,
+        x_shape,
+        product_shape,
+        b_shape,
+    };
+    record(StackedLinear, [x_node, w_node, b_node], state, out)
 }
 
 #[derive(Debug)]
