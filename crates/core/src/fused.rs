@@ -348,6 +348,12 @@ fn f32_tensor(values: Vec<f32>, shape: Shape) -> FloatTensor<Flex> {
     FloatTensor::<Flex>::from_data(TensorData::new(values, shape))
 }
 
+/// A tensor's values as bits, for the tests' bit-for-bit comparisons.
+#[cfg(test)]
+fn bits<const D: usize>(t: Tensor<D>) -> Vec<u32> {
+    crate::nn::to_vec(t).iter().map(|x| x.to_bits()).collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -349,15 +349,12 @@ fn expand_backward(
 
 #[cfg(test)]
 mod tests {
+    use super::super::bits;
     use super::*;
     use crate::distributions::{entropy_formula, log_prob_formula, log_prob_per_group_formula};
     use crate::rng::{seeded, standard_normal};
     use burn::tensor::activation::softplus;
     use burn::tensor::{Device, TensorData};
-
-    fn bits(t: Tensor<2>) -> Vec<u32> {
-        crate::nn::to_vec(t).iter().map(|x| x.to_bits()).collect()
-    }
 
     /// Guards every Gaussian policy's loss (PPO, SA's decoder, the option baselines): the fused
     /// log-density and entropy are the unfused formulas bit for bit, in their values and in the

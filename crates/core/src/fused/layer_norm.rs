@@ -204,15 +204,12 @@ impl Backward<Flex, 3> for LayerNormNode {
 
 #[cfg(test)]
 mod tests {
+    use super::super::bits;
     use super::*;
     use crate::rng::{seeded, standard_normal};
     use burn::module::Param;
     use burn::nn::LayerNormConfig;
     use burn::tensor::{Device, TensorData};
-
-    fn bits(t: Tensor<2>) -> Vec<u32> {
-        crate::nn::to_vec(t).iter().map(|x| x.to_bits()).collect()
-    }
 
     /// Guards SA's skill policy: the fused LayerNorm is burn's bit for bit, in its output and in
     /// the gradients into the input's weights, `gamma` and `beta`, for one row and many, with

@@ -15,7 +15,7 @@
 use super::{AdFloat, default_autodiff, f32_tensor, record, sum_kept_column, values};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops, unary};
+use burn::backend::autodiff::ops::{Backward, NodeGuard, Ops, unary};
 use burn::backend::ops::FloatTensorOps;
 use burn::backend::{Autodiff, Flex};
 use burn::tensor::{Shape, Tensor};
@@ -30,6 +30,21 @@ pub fn log_softmax(x: Tensor<2>) -> Tensor<2> {
 }
 
 fn log_softmax_recorded(x: &Tensor<2>) -> Option<AdFloat> {
+    let (node, shifted, state) = shifted_exp(x)?;
+    let k = state.shape[1];
+    let mut out = shifted;
+    for (row, s) in out.chunks_exact_mut(k).zip(&state.sums) {
+        let lse = s.ln();
+        row.iter_mut().for_each(|x| *x -= lse);
+    }
+    let out = f32_tensor(out, state.shape.clone());
+    Some(record(LogSoftmax, [node], state, out))
+}
+
+/// Both formulas' first steps on the autodiff flex device: the shift `x - max` (the detached
+/// row maximum by burn-flex's kernel), its `exp` and their row sums (burn-flex's kernel), with
+/// `x`'s node. `None` off that device, for an empty `x` or one not `f32`.
+fn shifted_exp(x: &Tensor<2>) -> Option<(NodeGuard, Vec<f32>, LogSoftmaxState)> {
     if !default_autodiff(x) {
         return None;
     }
@@ -42,27 +57,15 @@ fn log_softmax_recorded(x: &Tensor<2>) -> Option<AdFloat> {
         .try_into_primitive::<Autodiff<Flex>>()
         .ok()?
         .into_parts();
-    let xs = x_p.as_slice::<f32>()?.to_vec();
+    let mut shifted = x_p.as_slice::<f32>()?.to_vec();
     let shape = Shape::new([b, k]);
     let max = values(Flex::float_max_dim(x_p, 1));
-    let mut shifted = xs;
     for (row, m) in shifted.chunks_exact_mut(k).zip(&max) {
         row.iter_mut().for_each(|x| *x -= m);
     }
     let e: Vec<f32> = shifted.iter().map(|s| s.exp()).collect();
     let sums = values(Flex::float_sum_dim(f32_tensor(e.clone(), shape.clone()), 1));
-    let mut out = shifted;
-    for (row, s) in out.chunks_exact_mut(k).zip(&sums) {
-        let lse = s.ln();
-        row.iter_mut().for_each(|x| *x -= lse);
-    }
-    let state = LogSoftmaxState {
-        e,
-        sums,
-        shape: shape.clone(),
-    };
-    let out = f32_tensor(out, shape);
-    Some(record(LogSoftmax, [node], state, out))
+    Some((node, shifted, LogSoftmaxState { e, sums, shape }))
 }
 
 #[derive(Debug, Clone)]
@@ -118,35 +121,13 @@ pub fn softmax(x: Tensor<2>) -> Tensor<2> {
 }
 
 fn softmax_recorded(x: &Tensor<2>) -> Option<AdFloat> {
-    if !default_autodiff(x) {
-        return None;
-    }
-    let [b, k] = x.dims();
-    if b == 0 || k == 0 {
-        return None;
-    }
-    let (x_p, node) = x
-        .clone()
-        .try_into_primitive::<Autodiff<Flex>>()
-        .ok()?
-        .into_parts();
-    let mut e = x_p.as_slice::<f32>()?.to_vec();
-    let shape = Shape::new([b, k]);
-    let max = values(Flex::float_max_dim(x_p, 1));
-    for (row, m) in e.chunks_exact_mut(k).zip(&max) {
-        row.iter_mut().for_each(|x| *x = (*x - m).exp());
-    }
-    let sums = values(Flex::float_sum_dim(f32_tensor(e.clone(), shape.clone()), 1));
-    let mut out = e.clone();
-    for (row, s) in out.chunks_exact_mut(k).zip(&sums) {
+    let (node, _, state) = shifted_exp(x)?;
+    let k = state.shape[1];
+    let mut out = state.e.clone();
+    for (row, s) in out.chunks_exact_mut(k).zip(&state.sums) {
         row.iter_mut().for_each(|e| *e /= s);
     }
-    let state = LogSoftmaxState {
-        e,
-        sums,
-        shape: shape.clone(),
-    };
-    let out = f32_tensor(out, shape);
+    let out = f32_tensor(out, state.shape.clone());
     Some(record(Softmax, [node], state, out))
 }
 
@@ -257,13 +238,10 @@ impl Backward<Flex, 1> for CategoricalEntropy {
 
 #[cfg(test)]
 mod tests {
+    use super::super::bits;
     use super::*;
     use crate::rng::{seeded, standard_normal};
     use burn::tensor::{Device, TensorData};
-
-    fn bits(t: Tensor<2>) -> Vec<u32> {
-        crate::nn::to_vec(t).iter().map(|x| x.to_bits()).collect()
-    }
 
     /// Guards every categorical policy (SA's skill policy, a discrete PPO, the option
     /// baselines' masters): the fused log-softmax is burn's bit for bit, in its values and in

@@ -236,13 +236,10 @@ impl Backward<Flex, 2> for AddScaled {
 
 #[cfg(test)]
 mod tests {
+    use super::super::bits;
     use super::*;
     use crate::rng::{seeded, standard_normal};
     use burn::tensor::{Device, TensorData};
-
-    fn bits<const D: usize>(t: Tensor<D>) -> Vec<u32> {
-        crate::nn::to_vec(t).iter().map(|x| x.to_bits()).collect()
-    }
 
     /// Guards every Gaussian policy's std: the fused softplus is burn's bit for bit, in its
     /// values and in the gradient into its input, for a state-independent `[A]` parameter and a

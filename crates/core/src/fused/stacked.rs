@@ -100,13 +100,10 @@ impl Backward<Flex, 3> for StackedLinear {
 
 #[cfg(test)]
 mod tests {
+    use super::super::bits;
     use super::*;
     use crate::rng::{seeded, standard_normal};
     use burn::tensor::{Device, TensorData};
-
-    fn bits<const D: usize>(t: Tensor<D>) -> Vec<u32> {
-        crate::nn::to_vec(t).iter().map(|v| v.to_bits()).collect()
-    }
 
     /// Guards the option networks' layers: values and the gradients of the input, the weights
     /// and the biases equal burn's two ops bit for bit, for the first layer's broadcast input
