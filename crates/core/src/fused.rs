@@ -36,11 +36,13 @@ use burn::tensor::{Shape, Tensor, TensorData};
 
 mod gaussian;
 mod layer_norm;
+mod linear_act;
 mod log_softmax;
 mod softplus;
 mod stacked;
 pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
 pub use layer_norm::layer_norm;
+pub use linear_act::linear_act;
 pub use log_softmax::{categorical_entropy, log_softmax, softmax};
 pub use softplus::{Sign, add_scaled, softplus, value_loss};
 pub use stacked::stacked_linear;
@@ -278,23 +280,26 @@ impl Backward<Flex, 1> for TanhViaSigmoid {
 
     fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
         let s = ops.state;
-        unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
-            // The unfused chain's backward, last op first: `- 1` passes the gradient on, `x 2`,
-            // the sigmoid's `g s (1 - s)` (burn-flex's `sigmoid_backward`), `x 2`: one pass.
-            let same_shape = grad.layout().shape() == s.layout().shape();
-            match (same_shape, grad.as_slice::<f32>(), s.as_slice::<f32>()) {
-                (true, Some(g), Some(sv)) => {
-                    let out = g.iter().zip(sv).map(|(g, s)| g * 2.0 * s * (1.0 - s) * 2.0);
-                    f32_tensor(out.collect(), grad.layout().shape().clone())
-                }
-                _ => {
-                    let two = Scalar::new(2.0, &grad.dtype());
-                    let g = Flex::float_mul_scalar(grad, two);
-                    let g = Flex::sigmoid_backward(s, g);
-                    Flex::float_mul_scalar(g, two)
-                }
-            }
-        });
+        unary::<Flex, _>(ops.parents, ops.node, grads, |grad| tanh_backward(grad, s));
+    }
+}
+
+/// The tanh's gradient from `grad` and the forward's `s = sigmoid(2x)`: the unfused chain's
+/// backward, last op first: `- 1` passes the gradient on, `x 2`, the sigmoid's `g s (1 - s)`
+/// (burn-flex's `sigmoid_backward`), `x 2`; on `f32` data one pass.
+fn tanh_backward(grad: FloatTensor<Flex>, s: FloatTensor<Flex>) -> FloatTensor<Flex> {
+    let same_shape = grad.layout().shape() == s.layout().shape();
+    match (same_shape, grad.as_slice::<f32>(), s.as_slice::<f32>()) {
+        (true, Some(g), Some(sv)) => {
+            let out = g.iter().zip(sv).map(|(g, s)| g * 2.0 * s * (1.0 - s) * 2.0);
+            f32_tensor(out.collect(), grad.layout().shape().clone())
+        }
+        _ => {
+            let two = Scalar::new(2.0, &grad.dtype());
+            let g = Flex::float_mul_scalar(grad, two);
+            let g = Flex::sigmoid_backward(s, g);
+            Flex::float_mul_scalar(g, two)
+        }
     }
 }
 

@@ -127,7 +127,7 @@ impl Mlp {
 
     pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
         for l in &self.layers {
-            x = self.activation.apply(crate::fused::linear(l, x));
+            x = crate::fused::linear_act(l, x, self.activation);
         }
         x
     }

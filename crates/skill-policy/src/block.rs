@@ -9,9 +9,8 @@
 
 use burn::module::Module;
 use burn::nn::{LayerNorm, LayerNormConfig, Linear};
-use burn::tensor::activation::relu;
 use burn::tensor::{Device, Tensor, TensorData};
-use sa_core::nn::{Init, linear};
+use sa_core::nn::{Activation, Init, linear};
 use sa_core::rng::{Rng, uniform};
 
 /// The block after attention: FFN `E -> hidden -> E` with residual + LayerNorm, final LayerNorm.
@@ -42,7 +41,7 @@ impl TransformerFfn {
     pub fn forward(&self, x: Tensor<2>, mut noise: Option<&mut Rng>) -> Tensor<2> {
         let p = self.dropout;
         let h = dropout(
-            relu(sa_core::fused::linear(&self.linear1, x.clone())),
+            sa_core::fused::linear_act(&self.linear1, x.clone(), Activation::Relu),
             p,
             noise.as_deref_mut(),
         );

@@ -32,7 +32,7 @@
 use burn::config::Config;
 use burn::module::{Module, Param};
 use burn::nn::{LayerNorm, LayerNormConfig, Linear};
-use burn::tensor::activation::{relu, softmax};
+use burn::tensor::activation::softmax;
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use sa_core::nn::{Activation, Init, Mlp, constant, linear, orthogonal};
 use sa_core::rng::{Rng, seeded, standard_normal};
@@ -172,10 +172,7 @@ pub struct StartFfn {
 impl StartFfn {
     /// The first skill's logits for `obs [B, S]`: `[B, M]`, never negative.
     pub fn forward(&self, obs: Tensor<2>) -> Tensor<2> {
-        relu(sa_core::fused::linear(
-            &self.logits,
-            self.hidden.forward(obs),
-        ))
+        sa_core::fused::linear_act(&self.logits, self.hidden.forward(obs), Activation::Relu)
     }
 }
 
@@ -324,8 +321,10 @@ impl SkillPolicy {
                 sa_core::fused::linear(query, Tensor::cat(vec![obs, prev_context], 1))
             } // Eq. 10
             (None, Some(t)) => {
-                let state =
-                    block::layer_norm(&t.norm, relu(sa_core::fused::linear(&t.linear, obs)));
+                let state = block::layer_norm(
+                    &t.norm,
+                    sa_core::fused::linear_act(&t.linear, obs, Activation::Relu),
+                );
                 Tensor::cat(vec![state, prev_context.detach()], 0)
             }
             (None, None) => unreachable!("SkillPolicy: a query is always built"),
