@@ -82,10 +82,8 @@ impl StackedMlp {
         let mut h: Tensor<3> = x.unsqueeze_dim::<3>(0);
         let n = self.weights.len();
         for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
-            h = sa_core::fused::stacked_linear(h, &w.val(), &b.val());
-            if l + 1 < n || self.tanh_last {
-                h = self.activation.apply(h);
-            }
+            let gate = (l + 1 < n || self.tanh_last).then_some(self.activation);
+            h = sa_core::fused::stacked_linear(h, &w.val(), &b.val(), gate);
         }
         h
     }

@@ -43,13 +43,7 @@ fn recorded(layer: &Linear, x: &Tensor<2>, activation: Activation) -> Option<AdF
     let x_kept = w_tracked.then(|| x.clone());
     let w_kept = x_tracked.then(|| w.clone());
     let pre = <Flex as ModuleOps<Flex>>::linear(x, w, Some(b));
-    let (gate, out) = match activation {
-        Activation::Tanh => {
-            let (s, out) = tanh_kernels(pre);
-            (Gate::Tanh(s), out)
-        }
-        Activation::Relu => (Gate::Relu(pre.clone()), Flex::relu(pre)),
-    };
+    let (gate, out) = Gate::forward(activation, pre);
     let state = LinearActState {
         x: x_kept,
         w: w_kept,
@@ -61,13 +55,37 @@ fn recorded(layer: &Linear, x: &Tensor<2>, activation: Activation) -> Option<AdF
 #[derive(Debug)]
 struct LinearAct;
 
-/// What the activation's backward reads.
+/// An activation inside a fused node: what its backward reads.
 #[derive(Debug, Clone)]
-enum Gate {
+pub(super) enum Gate {
     /// `sigmoid(2 pre)`, as [`super::tanh`] keeps it.
     Tanh(FloatTensor<Flex>),
     /// The pre-activation, as burn-autodiff's relu keeps its input.
     Relu(FloatTensor<Flex>),
+}
+
+impl Gate {
+    /// The activation of `pre` by its own op's kernels, and what its backward keeps.
+    pub(super) fn forward(
+        activation: Activation,
+        pre: FloatTensor<Flex>,
+    ) -> (Self, FloatTensor<Flex>) {
+        match activation {
+            Activation::Tanh => {
+                let (s, out) = tanh_kernels(pre);
+                (Gate::Tanh(s), out)
+            }
+            Activation::Relu => (Gate::Relu(pre.clone()), Flex::relu(pre)),
+        }
+    }
+
+    /// The gradient into the pre-activation, as the activation's own node computes it.
+    pub(super) fn backward(self, grad: FloatTensor<Flex>) -> FloatTensor<Flex> {
+        match self {
+            Gate::Tanh(s) => tanh_backward(grad, s),
+            Gate::Relu(pre) => Flex::relu_backward(pre, grad),
+        }
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -86,10 +104,7 @@ impl Backward<Flex, 3> for LinearAct {
         let LinearActState { x, w, gate } = ops.state;
         let grad = grads.consume::<Flex>(&ops.node);
         // The activation's node, then the linear's.
-        let grad = match gate {
-            Gate::Tanh(s) => tanh_backward(grad, s),
-            Gate::Relu(pre) => Flex::relu_backward(pre, grad),
-        };
+        let grad = gate.backward(grad);
         let [x_parent, w_parent, b_parent] = ops.parents;
         if let (Some(node), Some(w)) = (x_parent, w) {
             let g = <Flex as ModuleOps<Flex>>::linear_x_backward(w, grad.clone());
