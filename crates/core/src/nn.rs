@@ -162,12 +162,14 @@ pub fn constant<const D: usize, K: burn::tensor::kind::Autodiff>(x: Tensor<D, K>
     }
 }
 
-/// A tensor's values, as `f32` in its logical order. A contiguous burn-flex `f32` tensor is
-/// copied once, straight from its buffer; burn's `into_data` copies a shared buffer up to three
-/// times (out of the `Arc`, to its own alignment, to `Vec<f32>`'s), and the rollouts and the
+/// A tensor's values, as `f32` in its logical order. A contiguous burn-flex `f32` tensor that
+/// shares its buffer is copied once, straight from it; burn's `into_data` copies a shared buffer
+/// up to three times (out of the `Arc`, to its own alignment, to `Vec<f32>`'s), and the rollouts and the
 /// plain-Rust actors read many small tensors.
 pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    read_flex(t, <[f32]>::to_vec).unwrap_or_else(|t| {
+    // A buffer held alone goes through `into_data`, which hands a `Vec<f32>`-born one back
+    // without a copy.
+    read_flex(t, false, <[f32]>::to_vec).unwrap_or_else(|t| {
         t.into_data()
             .convert::<f32>()
             .try_into_vec::<f32>()
@@ -178,15 +180,16 @@ pub fn to_vec<const D: usize>(t: Tensor<D>) -> Vec<f32> {
 /// Appends a tensor's values, as `f32` in its logical order, to `out` (one copy from a
 /// burn-flex buffer, as [`to_vec`]).
 pub fn extend_values<const D: usize>(out: &mut Vec<f32>, t: Tensor<D>) {
-    if let Err(t) = read_flex(t, |v| out.extend_from_slice(v)) {
+    if let Err(t) = read_flex(t, true, |v| out.extend_from_slice(v)) {
         out.extend(to_vec(t));
     }
 }
 
-/// `read` on the values of a contiguous `f32` burn-flex tensor (an autodiff one's inner),
-/// or the tensor back.
+/// `read` on the values of a contiguous `f32` burn-flex tensor (an autodiff one's inner), or
+/// the tensor back; a tensor that holds its buffer alone only where `unique_too`.
 fn read_flex<const D: usize, R>(
     t: Tensor<D>,
+    unique_too: bool,
     read: impl FnOnce(&[f32]) -> R,
 ) -> Result<R, Tensor<D>> {
     let t = if t.is_autodiff() { t.inner() } else { t };
@@ -195,8 +198,8 @@ fn read_flex<const D: usize, R>(
     }
     match t.try_into_primitive::<Flex>() {
         Ok(p) => match p.as_slice::<f32>() {
-            Some(v) => Ok(read(v)),
-            None => Err(Tensor::from_primitive::<Flex>(p)),
+            Some(v) if unique_too || !p.is_unique() => Ok(read(v)),
+            _ => Err(Tensor::from_primitive::<Flex>(p)),
         },
         // A float tensor on burn-flex's device is burn-flex's.
         Err(e) => unreachable!("a tensor on burn-flex's device: {e:?}"),

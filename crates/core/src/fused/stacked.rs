@@ -169,22 +169,14 @@ mod tests {
             };
             let (fused, unfused) = (run(true), run(false));
             assert!(!fused.1.is_empty() && !fused.2.is_empty() && !fused.3.is_empty());
-            assert_eq!(
-                fused.0, unfused.0,
-                "values, m = {m}, x lead {x_lead}, {act:?}"
-            );
-            assert_eq!(
-                fused.1, unfused.1,
-                "input gradient, m = {m}, x lead {x_lead}, {act:?}"
-            );
-            assert_eq!(
-                fused.2, unfused.2,
-                "weight gradient, m = {m}, x lead {x_lead}, {act:?}"
-            );
-            assert_eq!(
-                fused.3, unfused.3,
-                "bias gradient, m = {m}, x lead {x_lead}, {act:?}"
-            );
+            let (f, u) = (fused, unfused);
+            let pairs = [("values", f.0, u.0), ("input gradient", f.1, u.1)];
+            let pairs = pairs
+                .into_iter()
+                .chain([("weight gradient", f.2, u.2), ("bias gradient", f.3, u.3)]);
+            for (what, f, u) in pairs {
+                assert_eq!(f, u, "{what}, m = {m}, x lead {x_lead}, {act:?}");
+            }
         }
     }
 }
