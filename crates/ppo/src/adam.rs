@@ -8,8 +8,9 @@
 //! whole network (the same IEEE operations on the same `f32` values as burn-flex's element-wise
 //! kernels, so bit for bit the tensor form it replaced); each parameter takes its slice of the
 //! update, in its own buffer where nothing else holds it (`sa_core::nn::minus_values`). The
-//! gradients are read straight from their buffers into the flat one (`extend_values`). Small networks are bound by the per-op overhead, so this is far fewer ops than a
-//! per-tensor optimiser. A parameter without a gradient in a step is treated as having a zero
+//! gradients are read straight from their buffers into the flat one (`extend_values`). Small
+//! networks are bound by the per-op overhead, so this is far fewer ops than a per-tensor
+//! optimiser. A parameter without a gradient in a step is treated as having a zero
 //! gradient.
 
 use burn::module::{Module, ModuleMapper, ModuleVisitor, Param, ParamId};
