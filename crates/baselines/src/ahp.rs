@@ -4,8 +4,8 @@
 //! `V(s_t, o_{t-1}) = U(s_t)[o_{t-1}]` (`U(s_t)[M]` at an episode start).
 
 use crate::options::{
-    Core, OptionNet, OptionRollout, OptionsConfig, delegate_to_core, pick, sample_actions,
-    sample_options,
+    Core, OptionNet, OptionRollout, OptionsConfig, delegate_to_core, groups_at, pick,
+    sample_actions, sample_options,
 };
 use burn::tensor::{Device, Tensor};
 use sa_core::Space;
@@ -207,24 +207,25 @@ impl Agent for AhpAgent {
         let act_t = float2(buf.action, aw, d);
         let opt_t = int1(option.clone(), d);
         let u_idx_t = int1(prev.clone(), d);
-        let beta_idx_t = int1(beta_index(&prev, &option, m, compat), d);
+        let beta_idx = beta_index(&prev, &option, m, compat);
         let (stop_t, start_t) = (float1(st.stop, d), float1(starts(&prev, m), d));
         let (old_t, adv_t, ret_t) = (float1(st.log_p, d), float1(adv, d), float1(returns, d));
         let plan = Epochs::of(&ppo, len, self.core.track.updates);
         let phase = self.core.learner.epochs(rng, plan, |net, mb| {
-            let o_t = mb.take(&opt_t);
-            let out = net.forward(mb.take(&obs_t));
-            // One PPO objective on the joint (b, o, a) with the stored b_t, o_{t-1}, o_t, a_t.
+            let (obs, o_t) = (mb.take(&obs_t), mb.take(&opt_t));
+            let (log_master, _, u) = net.master_critic(obs.clone());
+            // One PPO objective on the joint (b, o, a) with the stored b_t, o_{t-1}, o_t, a_t;
+            // each row's beta and policy at its own option only.
             let log_p = ahp_log_joint(
                 mb.take(&stop_t),
                 mb.take(&start_t),
-                pick(out.beta.clone(), mb.take(&beta_idx_t)),
-                pick(out.log_master.clone(), o_t.clone()),
-                out.log_pi(mb.take(&act_t), o_t),
+                net.beta_at(obs.clone(), &groups_at(&beta_idx, mb, m)),
+                pick(log_master, o_t.clone()),
+                net.log_pi_at(obs, mb.take(&act_t), &groups_at(&option, mb, m), o_t),
                 compat,
             );
             let pg = clipped_surrogate(log_p, mb.take(&old_t), mb.take(&adv_t), ppo.clip_ratio);
-            let v = pick(out.u, mb.take(&u_idx_t));
+            let v = pick(u, mb.take(&u_idx_t));
             let value = value_loss(v, mb.take(&ret_t));
             Loss::actor_critic(pg, value, ppo.value_coef, PPO_NAMES)
         })?;

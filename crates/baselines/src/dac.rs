@@ -11,8 +11,9 @@
 //! bootstrapped from `v_bar` (before it, the two were swapped; [`dac_targets`] guards this).
 
 use crate::options::{
-    Core, OptionNet, OptionRollout, OptionsConfig, continuation, continuation_dac_code_update,
-    delegate_to_core, log_pi_all, pick, sample_actions, sample_options, stored_log,
+    Core, OptionNet, OptionRollout, OptionsConfig, continuation, continuation_at,
+    continuation_dac_code_update, delegate_to_core, groups_at, pick, sample_actions,
+    sample_options, stored_log,
 };
 use burn::tensor::{Device, Tensor};
 use sa_core::Space;
@@ -265,6 +266,11 @@ impl Agent for DacAgent {
         let (adv_hat, ret_hat) = (float1(t.adv_hat, d), float1(t.ret_hat, d));
         let (adv_bar, ret_bar) = (float1(t.adv_bar, d), float1(t.ret_bar, d));
         let compat = opt.dac_compat;
+        // o_{t-1} as an option (0 at starts, where the continuation reads the master alone).
+        let prev_at: Vec<i64> = prev
+            .iter()
+            .map(|p| if (*p as usize) < m { *p } else { 0 })
+            .collect();
 
         // High MDP: PPO on pi_hat(o_t | s_t, o_{t-1}) with A^hat, entropy of pi_hat, value
         // sum_o pi_hat_old(o) Q(s_t, o) against R^hat. Each MDP evaluates only the parts of the
@@ -273,11 +279,15 @@ impl Agent for DacAgent {
             let prev_mb: Vec<i64> = mb.indices.iter().map(|i| prev[*i]).collect();
             let obs = mb.take(&obs_t);
             let q = net.q(obs.clone());
-            let (master, betas) = (net.log_master(obs.clone()).exp(), net.betas(obs));
+            let master = net.log_master(obs.clone()).exp();
             let pi_hat = if opt.dac_pi_hat_row0_bug {
-                continuation_dac_code_update(master, betas, &prev_mb, d)
+                continuation_dac_code_update(master, net.betas(obs), &prev_mb, d)
+            } else if compat {
+                continuation(master, net.betas(obs), &prev_mb, true, d)
             } else {
-                continuation(master, betas, &prev_mb, compat, d)
+                // The exact form reads one termination per row: beta_{o_prev}(s) alone.
+                let beta = net.beta_at(obs, &groups_at(&prev_at, mb, m));
+                continuation_at(master, beta, &prev_mb, d)
             };
             let pg = clipped_surrogate(
                 log_of(pick(pi_hat.clone(), mb.take(&opt_t)), compat),
@@ -300,10 +310,8 @@ impl Agent for DacAgent {
         let mut low = |net: &OptionNet, mb: &sa_ppo::Minibatch| {
             let obs = mb.take(&obs_t);
             let o_t = mb.take(&opt_t);
-            let log_pi = pick(
-                log_pi_all(net.means(obs.clone()), net.std(), mb.take(&act_t)),
-                o_t.clone(),
-            );
+            let o_g = groups_at(&option, mb, m);
+            let log_pi = net.log_pi_at(obs.clone(), mb.take(&act_t), &o_g, o_t.clone());
             let log_pi = if compat {
                 (log_pi.exp() + 1e-5).log()
             } else {

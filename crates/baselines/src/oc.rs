@@ -11,6 +11,7 @@ use crate::options::{
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
 use sa_core::Space;
+use sa_core::fused::Groups;
 use sa_core::nn::to_vec;
 use sa_core::rng::Rng;
 use sa_ppo::util::{float1, float2, int1};
@@ -191,33 +192,36 @@ impl Agent for OcAgent {
             .iter()
             .map(|p| if (*p as usize) < m { 1.0 } else { 0.0 })
             .collect();
-        let o_prev = int1(
-            prev.iter()
-                .map(|p| if (*p as usize) < m { *p } else { 0 })
-                .collect(),
-            d,
-        );
+        let prev_at: Vec<i64> = prev
+            .iter()
+            .map(|p| if (*p as usize) < m { *p } else { 0 })
+            .collect();
+        let o_prev = int1(prev_at.clone(), d);
         let update = self.core.track.updates;
         // One gradient step on the whole rollout.
         let phase = self.core.learner.step_once(update, |net| {
-            let out = net.forward(float2(buf.obs, s, d));
+            let obs = float2(buf.obs, s, d);
+            let (_, q, _) = net.master_critic(obs.clone());
             let o_t = int1(option.clone(), d);
             let g_t = float1(g, d);
-            let q_o = pick(out.q.clone(), o_t.clone());
+            let q_o = pick(q.clone(), o_t.clone());
             // adv_t = G_t - Q(s_t, o_t); A^beta_t = Q(s_t, o_{t-1}) - V_eps(s_t) + xi,
             // V_eps = (1 - eps) max_o Q + eps mean_o Q; both detached.
             let adv = (g_t.clone() - q_o.clone()).detach();
             let eps = opt.oc_epsilon;
-            let q_d = out.q.clone().detach();
+            let q_d = q.detach();
             let v_eps = q_d.clone().max_dim(1).reshape([len]).mul_scalar(1.0 - eps)
                 + q_d.clone().mean_dim(1).reshape([len]).mul_scalar(eps);
             let adv_beta = pick(q_d, o_prev.clone()) - v_eps + opt.xi;
             let value = value_loss(q_o, g_t);
-            let log_pi = out.log_pi(float2(buf.action, aw, d), o_t.clone());
-            let entropy = out.entropy_per_option().select(0, o_t);
+            // Each row's policy and termination at its own option alone.
+            let (o_g, prev_g) = (Groups::from_i64(&option, m), Groups::from_i64(&prev_at, m));
+            let actions = float2(buf.action, aw, d);
+            let log_pi = net.log_pi_at(obs.clone(), actions, &o_g, o_t.clone());
+            let entropy = net.entropy_per_option().select(0, o_t);
             let policy = (log_pi * adv).neg().mean();
             let policy_entropy = entropy.mean();
-            let termination = (pick(out.beta, o_prev) * adv_beta * float1(not_start, d)).mean();
+            let termination = (net.beta_at(obs, &prev_g) * adv_beta * float1(not_start, d)).mean();
             let total = value.clone().mul_scalar(ppo.value_coef) + policy.clone()
                 - policy_entropy.clone().mul_scalar(opt.oc_entropy_coef)
                 + termination.clone();

@@ -5,7 +5,7 @@
 //! policy gradient with an entropy bonus.
 
 use crate::options::{
-    Core, OptionNet, OptionRollout, OptionsConfig, continuation, delegate_to_core, pick,
+    Core, OptionNet, OptionRollout, OptionsConfig, continuation, delegate_to_core, groups_at, pick,
     sample_actions, sample_options, stored_log,
 };
 use burn::tensor::Device;
@@ -149,23 +149,24 @@ impl Agent for PpocAgent {
             .iter()
             .map(|p| if (*p as usize) < m { 1.0 } else { 0.0 })
             .collect();
-        let prev_t = int1(
-            prev.iter()
-                .map(|p| if (*p as usize) < m { *p } else { 0 })
-                .collect(),
-            d,
-        );
+        let prev_at: Vec<i64> = prev
+            .iter()
+            .map(|p| if (*p as usize) < m { *p } else { 0 })
+            .collect();
+        let prev_t = int1(prev_at.clone(), d);
         let not_start_t = float1(not_start, d);
         let (old_t, adv_t, ret_t) = (float1(st.log_pi, d), float1(adv, d), float1(returns, d));
         let plan = Epochs::of(&ppo, len, self.core.track.updates);
         let phase = self.core.learner.epochs(rng, plan, |net, mb| {
             let o_t = mb.take(&opt_t);
             let o_prev = mb.take(&prev_t);
-            let out = net.forward(mb.take(&obs_t));
+            let obs = mb.take(&obs_t);
+            let (log_master, q, _) = net.master_critic(obs.clone());
             let adv = mb.take(&adv_t);
 
-            // 1. Intra-option PPO clip on pi_{o_t}(a_t | s_t).
-            let log_pi = out.log_pi(mb.take(&act_t), o_t.clone());
+            // 1. Intra-option PPO clip on pi_{o_t}(a_t | s_t) (each row's option alone).
+            let o_g = groups_at(&option, mb, m);
+            let log_pi = net.log_pi_at(obs.clone(), mb.take(&act_t), &o_g, o_t.clone());
             let log_pi = if opt.dac_compat {
                 (log_pi.exp() + 1e-5).log()
             } else {
@@ -174,18 +175,16 @@ impl Agent for PpocAgent {
             let pg = clipped_surrogate(log_pi, mb.take(&old_t), adv.clone(), ppo.clip_ratio);
             // 2. Termination: beta_{o_{t-1}}(s_t) [Q(s_t, o_{t-1}) - V(s_t) + xi], bracket detached,
             //    V(s_t) = sum_o pi_Omega(o | s_t) Q(s_t, o).
-            let master = out.log_master.clone().exp();
-            let v = (master.clone() * out.q.clone())
-                .sum_dim(1)
-                .reshape([mb.len()]);
-            let adv_beta = (pick(out.q.clone(), o_prev.clone()) - v + opt.xi).detach();
-            let termination =
-                (pick(out.beta.clone(), o_prev) * adv_beta * mb.take(&not_start_t)).mean();
+            let master = log_master.clone().exp();
+            let v = (master.clone() * q.clone()).sum_dim(1).reshape([mb.len()]);
+            let adv_beta = (pick(q.clone(), o_prev) - v + opt.xi).detach();
+            let beta = net.beta_at(obs, &groups_at(&prev_at, mb, m));
+            let termination = (beta * adv_beta * mb.take(&not_start_t)).mean();
             // 3. Critic 1/2 (Q(s_t, o_t) - R_t)^2.
-            let value = value_loss(pick(out.q.clone(), o_t.clone()), mb.take(&ret_t));
+            let value = value_loss(pick(q, o_t.clone()), mb.take(&ret_t));
             // 4. Master policy: plain policy gradient with A_t on every step, entropy bonus.
-            let master_pg = (pick(out.log_master.clone(), o_t) * adv).mean().neg();
-            let master_entropy = (master * out.log_master).sum_dim(1).neg().mean();
+            let master_pg = (pick(log_master.clone(), o_t) * adv).mean().neg();
+            let master_entropy = (master * log_master).sum_dim(1).neg().mean();
             let total = pg.loss.clone()
                 + termination.clone()
                 + value.clone().mul_scalar(ppo.value_coef)

@@ -35,12 +35,14 @@ use burn::nn::Linear;
 use burn::tensor::{Shape, Tensor, TensorData};
 
 mod gaussian;
+mod grouped;
 mod layer_norm;
 mod linear_act;
 mod log_softmax;
 mod softplus;
 mod stacked;
 pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
+pub use grouped::{Groups, grouped_linear, grouped_linear_formula};
 pub use layer_norm::layer_norm;
 pub use linear_act::linear_act;
 pub use log_softmax::{categorical_entropy, log_softmax, softmax};

@@ -18,7 +18,42 @@ pub fn continuation(
     dac_compat: bool,
     device: &Device,
 ) -> Tensor<2> {
-    build(master, beta, prev, dac_compat, false, device)
+    let beta = if dac_compat {
+        Beta::PerOption(beta)
+    } else {
+        Beta::AtPrev(prev_beta(beta, prev))
+    };
+    build(master, beta, prev, false, device)
+}
+
+/// [`continuation`]'s exact form from `beta_prev [B]`, each row's `beta_{o_prev}(s)` (any
+/// value at an episode start, where it is not read).
+pub fn continuation_at(
+    master: Tensor<2>,
+    beta_prev: Tensor<1>,
+    prev: &[i64],
+    device: &Device,
+) -> Tensor<2> {
+    build(master, Beta::AtPrev(beta_prev), prev, false, device)
+}
+
+/// The terminations the continuation reads.
+enum Beta {
+    /// `beta [B, M]`, element-wise (the DAC code's form).
+    PerOption(Tensor<2>),
+    /// `beta_{o_prev}(s)`, `[B]`.
+    AtPrev(Tensor<1>),
+}
+
+/// `beta [B, M]` at each row's previous option (at column 0 at a start): `[B]`.
+fn prev_beta(beta: Tensor<2>, prev: &[i64]) -> Tensor<1> {
+    let [b, m] = beta.dims();
+    let idx: Vec<i64> = prev
+        .iter()
+        .map(|&p| if p as usize >= m { 0 } else { p })
+        .collect();
+    let idx = Tensor::from_data(TensorData::new(idx, [b, 1]), &beta.device());
+    beta.gather(1, idx).reshape([b])
 }
 
 /// `pi_hat` as the DAC code's update recomputes it on a minibatch (`ASquaredC_PPO_agent.py`,
@@ -35,37 +70,33 @@ pub fn continuation_dac_code_update(
     prev: &[i64],
     device: &Device,
 ) -> Tensor<2> {
-    build(master, beta, prev, true, true, device)
+    build(master, Beta::PerOption(beta), prev, true, device)
 }
 
 fn build(
     master: Tensor<2>,
-    beta: Tensor<2>,
+    beta: Beta,
     prev: &[i64],
-    dac_compat: bool,
     row0_bug: bool,
     device: &Device,
 ) -> Tensor<2> {
     let [b, m] = master.dims();
     let mut onehot = vec![0f32; b * m];
     let mut start = vec![0f32; b];
-    let mut prev_idx = vec![0i64; b];
     for (i, &p) in prev.iter().enumerate() {
         if p as usize >= m {
             start[i] = 1.0;
         } else {
             let row = if row0_bug { 0 } else { i };
             onehot[row * m + p as usize] = 1.0;
-            prev_idx[i] = p;
         }
     }
     let onehot: Tensor<2> = Tensor::from_data(TensorData::new(onehot, [b, m]), device);
     let start: Tensor<2> = Tensor::from_data(TensorData::new(start, [b, 1]), device);
-    let beta_used = if dac_compat {
-        beta
-    } else {
-        let idx = Tensor::from_data(TensorData::new(prev_idx, [b, 1]), device);
-        beta.gather(1, idx).expand([b, m]) // beta_{o_prev}(s) in every column
+    let beta_used = match beta {
+        Beta::PerOption(beta) => beta,
+        // beta_{o_prev}(s) in every column
+        Beta::AtPrev(beta) => beta.reshape([b, 1]).expand([b, m]),
     };
     let keep = (beta_used.clone().neg() + 1.0) * onehot + beta_used * master.clone();
     start.clone() * master + (start.neg() + 1.0) * keep

@@ -7,10 +7,10 @@ mod core;
 mod net;
 mod plain;
 
-pub use continuation::{continuation, continuation_dac_code_update};
+pub use continuation::{continuation, continuation_at, continuation_dac_code_update};
 pub use core::Core;
 pub(crate) use core::delegate_to_core;
-pub use net::{OptionNet, OptionOut, StackedMlp, log_pi_all, pick};
+pub use net::{OptionNet, OptionOut, StackedMlp, groups_at, log_pi_all, pick};
 pub use plain::PlainOptionNet;
 
 use sa_core::distributions::DiagGaussian;

@@ -6,15 +6,21 @@
 //! orthogonal init, output layers scaled by 1e-3.
 //!
 //! The M option MLPs are separate networks, stored stacked (`[M, in, out]` weights) so that all
-//! M run in one batched matmul per layer instead of M small ones.
+//! M run in one batched matmul per layer instead of M small ones ([`OptionNet::forward`], for
+//! the rollout). The losses read each option MLP at one option per row (the policy at `o_t`, a
+//! termination at `o_{t-1}` or `o_t`), so they run each row through that option's MLP alone
+//! ([`OptionNet::log_pi_at`], [`OptionNet::beta_at`]; `sa_core::fused::grouped_linear`): the
+//! same values to float rounding, with 1/M of the option MLPs' products.
 
 use burn::module::{Module, Param};
 use burn::nn::Linear;
 use burn::tensor::activation::sigmoid;
 use burn::tensor::{Device, Int, Tensor, TensorData};
-use sa_core::fused::softplus;
+use sa_core::distributions::DiagGaussianTensor;
+use sa_core::fused::{Groups, softplus};
 use sa_core::nn::{Activation, Init, Mlp, linear, orthogonal};
 use sa_core::rng::Rng;
+use sa_ppo::Minibatch;
 
 /// `ln(sqrt(2 pi))`.
 const LN_SQRT_2PI: f32 = 0.918_938_5;
@@ -84,6 +90,18 @@ impl StackedMlp {
         for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
             let gate = (l + 1 < n || self.tanh_last).then_some(self.activation);
             h = sa_core::fused::stacked_linear(h, &w.val(), &b.val(), gate);
+        }
+        h
+    }
+
+    /// `[B, in] -> [B, out]`: row `i` through option `groups[i]`'s MLP alone (the rows a loss
+    /// reads of [`Self::forward`]'s `[M, B, out]`, without the other M - 1 options' products).
+    pub fn forward_at(&self, x: Tensor<2>, groups: &Groups) -> Tensor<2> {
+        let n = self.weights.len();
+        let mut h = x;
+        for (l, (w, b)) in self.weights.iter().zip(&self.biases).enumerate() {
+            let gate = (l + 1 < n || self.tanh_last).then_some(self.activation);
+            h = sa_core::fused::grouped_linear(h, &w.val(), &b.val(), groups, gate);
         }
         h
     }
@@ -200,12 +218,48 @@ impl OptionNet {
             .swap_dims(0, 1)
     }
 
-    /// Every output (rollouts, and the losses that read most of them).
-    pub fn forward(&self, obs: Tensor<2>) -> OptionOut {
+    /// The outputs shared by all options: `(log pi_Omega(. | s) [B, M], Q_Omega(s, .) [B, M],
+    /// U(s, .) [B, M + 1])`, as [`Self::forward`] computes them.
+    pub fn master_critic(&self, obs: Tensor<2>) -> (Tensor<2>, Tensor<2>, Tensor<2>) {
         let log_master = self.log_master(obs.clone());
-        let c = self.critic_body.forward(obs.clone());
+        let c = self.critic_body.forward(obs);
         let q = sa_core::fused::linear(&self.q_out, c.clone());
         let u = sa_core::fused::linear(&self.u_out, c);
+        (log_master, q, u)
+    }
+
+    /// The mean `[B, A]` of option `options[i]` at row `i` (only those options' MLPs run).
+    pub fn mean_at(&self, obs: Tensor<2>, options: &Groups) -> Tensor<2> {
+        sa_core::nn::tanh(self.pi.forward_at(obs, options))
+    }
+
+    /// `log pi_{o_i}(a_i | s_i)` of `actions [B, A]` at `options` (the same as an index tensor
+    /// in `options_t`): `[B]`, with only those options' MLPs run.
+    pub fn log_pi_at(
+        &self,
+        obs: Tensor<2>,
+        actions: Tensor<2>,
+        options: &Groups,
+        options_t: Tensor<1, Int>,
+    ) -> Tensor<1> {
+        let std = self.std().select(0, options_t);
+        DiagGaussianTensor::new(self.mean_at(obs, options), std).log_prob(actions)
+    }
+
+    /// Entropy of each option's Gaussian: `[M]` (see [`OptionOut::entropy_per_option`]).
+    pub fn entropy_per_option(&self) -> Tensor<1> {
+        entropy_per_option(self.std())
+    }
+
+    /// `beta_{o_i}(s_i)` at `options`: `[B]`, with only those options' MLPs run.
+    pub fn beta_at(&self, obs: Tensor<2>, options: &Groups) -> Tensor<1> {
+        let [b, _] = obs.dims();
+        sigmoid(self.beta.forward_at(obs, options)).reshape([b])
+    }
+
+    /// Every output (rollouts, and the losses that read most of them).
+    pub fn forward(&self, obs: Tensor<2>) -> OptionOut {
+        let (log_master, q, u) = self.master_critic(obs.clone());
         let mean = self.means(obs.clone());
         let std = self.std();
         let beta = self.betas(obs);
@@ -238,10 +292,7 @@ impl OptionOut {
 
     /// Entropy of each option's Gaussian (state-independent std): `[M]`.
     pub fn entropy_per_option(&self) -> Tensor<1> {
-        let [m, _] = self.std.dims();
-        (self.std.clone().log() + (0.5 + LN_SQRT_2PI))
-            .sum_dim(1)
-            .reshape([m])
+        entropy_per_option(self.std.clone())
     }
 
     /// The mean `[B, A]` of the given options.
@@ -260,8 +311,21 @@ pub fn log_pi_all(mean: Tensor<3>, std: Tensor<2>, actions: Tensor<2>) -> Tensor
     sa_core::distributions::log_prob_per_group(mean, std, actions)
 }
 
+/// Entropy of each diagonal Gaussian of stds `std [M, A]`: `[M]`.
+fn entropy_per_option(std: Tensor<2>) -> Tensor<1> {
+    let [m, _] = std.dims();
+    (std.log() + (0.5 + LN_SQRT_2PI)).sum_dim(1).reshape([m])
+}
+
 /// Rows of a `[B, K]` tensor at per-row column indices: `[B]`.
 pub fn pick(t: Tensor<2>, idx: Tensor<1, Int>) -> Tensor<1> {
     let [b, _] = t.dims();
     t.gather(1, idx.reshape([b, 1])).reshape([b])
+}
+
+/// The groups of a minibatch's rows for [`OptionNet`]'s per-row options: row `j` takes
+/// `per_row[mb.indices[j]]`, an option below `m`.
+pub fn groups_at(per_row: &[i64], mb: &Minibatch, m: usize) -> Groups {
+    let at: Vec<i64> = mb.indices.iter().map(|i| per_row[*i]).collect();
+    Groups::from_i64(&at, m)
 }
