@@ -5,8 +5,8 @@
 //! iterations (env steps per worker).
 
 use crate::options::{
-    Core, OptionNet, OptionRollout, OptionsConfig, continuation, pick, sample_actions,
-    sample_options,
+    Core, OptionNet, OptionOut, OptionRollout, OptionsConfig, PlainOptionNet, continuation, pick,
+    sample_actions, sample_options,
 };
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -20,6 +20,7 @@ use sa_ppo::{
     load_snapshot, next_values, snapshot, value_loss,
 };
 use serde::{Deserialize, Serialize};
+use std::cell::OnceCell;
 
 /// `pi_eps(. | s)`: `eps / M` everywhere plus `1 - eps` on `argmax_o Q(s, o)`, `[B, M]`.
 pub fn epsilon_greedy(q: &[f32], m: usize, eps: f64) -> Vec<f32> {
@@ -56,6 +57,9 @@ pub struct OcAgent {
     core: Core,
     /// `Q^-`: the target network (inference copy).
     target: OptionNet,
+    /// Its plain copy for the bootstraps (`None` inside off burn-flex), made at first use after
+    /// each copy.
+    target_plain: OnceCell<Option<PlainOptionNet>>,
     iterations: u64,
     target_copies: u64,
 }
@@ -74,6 +78,7 @@ impl OcAgent {
         Self {
             core,
             target,
+            target_plain: OnceCell::new(),
             iterations: 0,
             target_copies: 0,
         }
@@ -81,6 +86,26 @@ impl OcAgent {
 
     pub fn net(&self) -> &OptionNet {
         self.core.net()
+    }
+
+    fn set_target(&mut self, net: OptionNet) {
+        self.target = net;
+        self.target_plain = OnceCell::new();
+    }
+
+    /// The target network's forward over `obs [rows, S]`: on its plain copy on burn-flex (the
+    /// same values, `plain_option_net_equals_burn_bit_for_bit`), else through burn.
+    fn target_forward(&self, obs: Vec<f32>, rows: usize) -> OptionOut {
+        let plain = self
+            .target_plain
+            .get_or_init(|| PlainOptionNet::new(&self.target));
+        match plain {
+            Some(p) => p.forward(&obs, rows),
+            None => {
+                let dev = self.target.q_out.weight.val().device();
+                self.target.forward(float2(obs, self.core.obs_dim, &dev))
+            }
+        }
     }
 
     /// The target network's copies so far (tests: the schedule).
@@ -137,7 +162,7 @@ impl Agent for OcAgent {
         // is at this step (the reference checks after each step).
         self.iterations += 1;
         if copies_target(self.iterations, self.core.opt.oc_target_every) {
-            self.target = self.core.net().valid();
+            self.set_target(self.core.net().valid());
             self.target_copies += 1;
         }
     }
@@ -164,8 +189,8 @@ impl Agent for OcAgent {
         let boot = if boot_at.is_empty() {
             Vec::new()
         } else {
-            let dev = self.target.q_out.weight.val().device();
-            let out = self.target.forward(float2(boot_obs, s, &dev));
+            let out = self.target_forward(boot_obs, boot_at.len());
+            let dev = out.q.device();
             let o = int1(boot_at.iter().map(|i| option[*i]).collect(), &dev);
             let b = boot_at.len();
             let beta = pick(out.beta, o.clone());
@@ -289,7 +314,8 @@ impl Agent for OcAgent {
         let mut core_state = state.clone();
         core_state.extra = serde_json::to_value(&oc.track).map_err(|e| e.to_string())?;
         self.core.load_state(&core_state, "oc")?;
-        self.target = load_snapshot(self.target.clone(), &target).map_err(|e| e.to_string())?;
+        let target = load_snapshot(self.target.clone(), &target).map_err(|e| e.to_string())?;
+        self.set_target(target);
         self.iterations = oc.iterations;
         self.target_copies = oc.target_copies;
         Ok(())
