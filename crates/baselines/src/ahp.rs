@@ -107,19 +107,19 @@ impl AhpAgent {
         self.core.track.ensure(m, n);
         let prev = self.core.track.prev_i64();
         let compat = self.core.opt.dac_compat;
-        let out = self.core.acting_forward(obs);
-        let dev = out.q.device();
-        let (beta, master) = (
-            to_vec(out.beta.clone()),
-            to_vec(out.log_master.clone().exp()),
-        );
+        let out = self.core.acting(obs);
+        let dev = out.device();
+        // beta_{o_{t-1}}(s_t) (read only where the previous option can stop).
+        let at_prev: Vec<usize> = prev.iter().map(|p| (*p as usize).min(m - 1)).collect();
+        let beta_prev = out.beta_at(&at_prev);
+        let (beta, master) = (to_vec(beta_prev.clone()), to_vec(out.log_master().exp()));
         let candidates = sample_options(&master, m, rng, deterministic);
         let mut stops = Vec::with_capacity(n);
         let mut options = Vec::with_capacity(n);
         for i in 0..n {
             let p = prev[i] as usize;
             let stop = p >= m || {
-                let b = beta[i * m + p];
+                let b = beta[i];
                 if deterministic {
                     b > 0.5
                 } else {
@@ -131,27 +131,29 @@ impl AhpAgent {
         }
         let o_i64: Vec<i64> = options.iter().map(|o| *o as i64).collect();
         let o_t = int1(o_i64.clone(), &dev);
-        let raw = sample_actions(
-            &to_vec(out.mean_of(o_t.clone())),
-            &to_vec(out.std.clone()),
-            &options,
-            rng,
-            deterministic,
-        );
+        let mean = out.mean_at(&options);
+        let std = to_vec(out.std());
+        let raw = sample_actions(&to_vec(mean.clone()), &std, &options, rng, deterministic);
         let aw = raw.len() / n.max(1);
+        let beta_idx: Vec<usize> = beta_index(&prev, &o_i64, m, compat)
+            .iter()
+            .map(|b| *b as usize)
+            .collect();
+        let beta = if beta_idx == at_prev {
+            beta_prev
+        } else {
+            out.beta_at(&beta_idx)
+        };
         let log_p = ahp_log_joint(
             float1(stops.clone(), &dev),
             float1(starts(&prev, m), &dev),
-            pick(
-                out.beta.clone(),
-                int1(beta_index(&prev, &o_i64, m, compat), &dev),
-            ),
-            pick(out.log_master.clone(), o_t.clone()),
-            out.log_pi(float2(raw.clone(), aw, &dev), o_t),
+            beta,
+            pick(out.log_master(), o_t.clone()),
+            out.log_pi_at(float2(raw.clone(), aw, &dev), &options, mean),
             compat,
         );
         let u_idx = int1(prev.clone(), &dev); // M at starts: U's extra entry
-        let value = to_vec(pick(out.u, u_idx));
+        let value = to_vec(pick(out.u(), u_idx));
         (stops, options, raw, to_vec(log_p), value)
     }
 }

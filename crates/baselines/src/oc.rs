@@ -5,8 +5,8 @@
 //! iterations (env steps per worker).
 
 use crate::options::{
-    Core, OptionNet, OptionOut, OptionRollout, OptionsConfig, PlainOptionNet, continuation, pick,
-    sample_actions, sample_options,
+    Core, OptionNet, OptionOut, OptionRollout, OptionsConfig, PlainOptionNet, pick, sample_actions,
+    sample_options,
 };
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -128,20 +128,14 @@ impl OcAgent {
         self.core.track.ensure(m, n);
         let prev = self.core.track.prev_i64();
         let (eps, compat) = (self.core.opt.oc_epsilon, self.core.opt.dac_compat);
-        let out = self.core.acting_forward(obs);
-        let dev = out.q.device();
-        let pi_eps = epsilon_greedy(&to_vec(out.q.clone()), m, eps);
+        let out = self.core.acting(obs);
+        let dev = out.device();
+        let pi_eps = epsilon_greedy(&to_vec(out.q()), m, eps);
         let pi_eps: Tensor<2> = Tensor::from_data(TensorData::new(pi_eps, [n, m]), &dev);
-        let pi_hat = continuation(pi_eps, out.beta.clone(), &prev, compat, &dev);
+        let pi_hat = out.continuation(pi_eps, &prev, compat);
         let options = sample_options(&to_vec(pi_hat), m, rng, deterministic);
-        let o_t = int1(options.iter().map(|o| *o as i64).collect(), &dev);
-        let raw = sample_actions(
-            &to_vec(out.mean_of(o_t)),
-            &to_vec(out.std),
-            &options,
-            rng,
-            deterministic,
-        );
+        let mean = to_vec(out.mean_at(&options));
+        let raw = sample_actions(&mean, &to_vec(out.std()), &options, rng, deterministic);
         (options, raw)
     }
 }

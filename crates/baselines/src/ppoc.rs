@@ -64,27 +64,17 @@ impl PpocAgent {
         self.core.track.ensure(m, n);
         let prev = self.core.track.prev_i64();
         let compat = self.core.opt.dac_compat;
-        let out = self.core.acting_forward(obs);
-        let dev = out.q.device();
-        let pi_hat = continuation(
-            out.log_master.clone().exp(),
-            out.beta.clone(),
-            &prev,
-            compat,
-            &dev,
-        );
+        let out = self.core.acting(obs);
+        let dev = out.device();
+        let pi_hat = out.continuation(out.log_master().exp(), &prev, compat);
         let options = sample_options(&to_vec(pi_hat), m, rng, deterministic);
-        let o_t = int1(options.iter().map(|o| *o as i64).collect(), &dev);
-        let raw = sample_actions(
-            &to_vec(out.mean_of(o_t.clone())),
-            &to_vec(out.std.clone()),
-            &options,
-            rng,
-            deterministic,
-        );
+        let mean = out.mean_at(&options);
+        let std = to_vec(out.std());
+        let raw = sample_actions(&to_vec(mean.clone()), &std, &options, rng, deterministic);
         let aw = raw.len() / n.max(1);
-        let log_pi = to_vec(out.log_pi(float2(raw.clone(), aw, &dev), o_t.clone()));
-        let q_o = to_vec(pick(out.q, o_t));
+        let log_pi = to_vec(out.log_pi_at(float2(raw.clone(), aw, &dev), &options, mean));
+        let o_t = int1(options.iter().map(|o| *o as i64).collect(), &dev);
+        let q_o = to_vec(pick(out.q(), o_t));
         (options, raw, log_pi, q_o)
     }
 }

@@ -3,7 +3,7 @@
 //! do not depend on the algorithm.
 
 use super::{
-    OptionNet, OptionOut, OptionRollout, OptionsConfig, PlainOptionNet, Track, box_space,
+    Acting, OptionNet, OptionRollout, OptionsConfig, PlainOptionNet, Track, box_space,
     option_metrics,
 };
 use burn::tensor::Device;
@@ -65,15 +65,18 @@ impl Core {
     }
 
     /// The acting step's forward pass over `obs [n, S]`: on the plain copy where it covers the
-    /// network (burn-flex), else on the inference copy; the same values either way.
-    pub fn acting_forward(&mut self, obs: &[f32]) -> OptionOut {
+    /// network (burn-flex), each option's MLPs only where read, else the inference copy's full
+    /// forward; the same values either way.
+    pub fn acting<'a>(&'a mut self, obs: &'a [f32]) -> Acting<'a> {
         let n = obs.len() / self.obs_dim.max(1);
-        if let Some(p) = self.plain.get(&mut self.learner, PlainOptionNet::new) {
-            return p.forward(obs, n);
+        match self.plain.get(&mut self.learner, PlainOptionNet::new) {
+            Some(p) => Acting::plain(p, obs, n),
+            None => {
+                let actor = self.learner.actor();
+                let dev = actor.q_out.weight.val().device();
+                Acting::Full(actor.forward(tensor2(obs.to_vec(), n, self.obs_dim, &dev)))
+            }
         }
-        let actor = self.learner.actor();
-        let dev = actor.q_out.weight.val().device();
-        actor.forward(tensor2(obs.to_vec(), n, self.obs_dim, &dev))
     }
 
     /// The autodiff training device.

@@ -2,11 +2,13 @@
 //! distribution, their settings, the rollout buffer with the per-env previous option, sampling
 //! and the option-usage metrics.
 
+mod acting;
 mod continuation;
 mod core;
 mod net;
 mod plain;
 
+pub use acting::Acting;
 pub use continuation::{continuation, continuation_at, continuation_dac_code_update};
 pub use core::Core;
 pub(crate) use core::delegate_to_core;

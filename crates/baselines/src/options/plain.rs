@@ -42,22 +42,44 @@ impl PlainStacked {
     /// `[B, in] -> [M, B, out]`, as `StackedMlp::forward` (per option the gemm burn-flex's
     /// batched matmul calls for that batch entry).
     fn forward(&self, x: &[f32], b: usize) -> Vec<f32> {
+        (0..self.m)
+            .flat_map(|o| self.forward_one(x, b, o))
+            .collect()
+    }
+
+    /// Option `o`'s MLP alone, `[B, in] -> [B, out]`: its block of [`Self::forward`].
+    fn forward_one(&self, x: &[f32], b: usize, o: usize) -> Vec<f32> {
         let n = self.layers.len();
-        let mut out = Vec::new();
-        for o in 0..self.m {
-            let mut h = x.to_vec();
-            for (l, (w, bias, d_in, d_out)) in self.layers.iter().enumerate() {
-                let w_o = &w[o * d_in * d_out..(o + 1) * d_in * d_out];
-                h = matmul(&h, b, *d_in, w_o, *d_out);
-                let b_o = &bias[o * d_out..(o + 1) * d_out];
-                for row in h.chunks_mut(*d_out) {
-                    row.iter_mut().zip(b_o).for_each(|(v, b)| *v += b);
-                }
-                if l + 1 < n || self.tanh_last {
-                    activate(&mut h, self.activation);
-                }
+        let mut h = x.to_vec();
+        for (l, (w, bias, d_in, d_out)) in self.layers.iter().enumerate() {
+            let w_o = &w[o * d_in * d_out..(o + 1) * d_in * d_out];
+            h = matmul(&h, b, *d_in, w_o, *d_out);
+            let b_o = &bias[o * d_out..(o + 1) * d_out];
+            for row in h.chunks_mut(*d_out) {
+                row.iter_mut().zip(b_o).for_each(|(v, b)| *v += b);
             }
-            out.extend(h);
+            if l + 1 < n || self.tanh_last {
+                activate(&mut h, self.activation);
+            }
+        }
+        h
+    }
+
+    /// Row `i`'s output under option `options[i]`, `[B, out]`: each option that a row reads
+    /// runs on all B rows, as in [`Self::forward`], so the values are its, bit for bit.
+    fn forward_rows(&self, x: &[f32], b: usize, options: &[usize]) -> Vec<f32> {
+        let mut out = Vec::new();
+        let mut done = vec![false; self.m];
+        for &o in options {
+            if std::mem::replace(&mut done[o], true) {
+                continue;
+            }
+            let y = self.forward_one(x, b, o);
+            let width = y.len() / b.max(1);
+            out.resize(b * width, 0.0);
+            for (i, _) in options.iter().enumerate().filter(|(_, p)| **p == o) {
+                out[i * width..(i + 1) * width].copy_from_slice(&y[i * width..(i + 1) * width]);
+            }
         }
         out
     }
@@ -97,8 +119,8 @@ impl PlainOptionNet {
         })
     }
 
-    /// [`OptionNet::forward`] for `obs [B, S]` (row-major).
-    pub fn forward(&self, obs: &[f32], b: usize) -> OptionOut {
+    /// [`OptionNet::master_critic`] for `obs [B, S]` (row-major): `(log pi_Omega, Q, U)`.
+    pub fn master_critic(&self, obs: &[f32], b: usize) -> (Tensor<2>, Tensor<2>, Tensor<2>) {
         let (m, dev) = (self.pi.m, &self.device);
         let rows = |v: Vec<f32>, cols: usize| sa_core::nn::tensor2(v, b, cols, dev);
         let logits = self
@@ -106,6 +128,36 @@ impl PlainOptionNet {
             .forward(&self.master_body.forward(obs.to_vec(), b), b);
         let c = self.critic_body.forward(obs.to_vec(), b);
         let (q, u) = (self.q_out.forward(&c, b), self.u_out.forward(&c, b));
+        (log_softmax(rows(logits, m), 1), rows(q, m), rows(u, m + 1))
+    }
+
+    /// `beta_{o_i}(s_i)` for `obs [B, S]` at `options [B]`: `[B]`, the values of
+    /// [`Self::forward`]'s `beta` at those columns.
+    pub fn beta_rows(&self, obs: &[f32], b: usize, options: &[usize]) -> Tensor<1> {
+        let v: Vec<f32> = self.beta.forward_rows(obs, b, options);
+        let v = v.into_iter().map(sigmoid).collect::<Vec<f32>>();
+        Tensor::from_data(TensorData::new(v, [b]), &self.device)
+    }
+
+    /// The means `[B, A]` of `options [B]` for `obs [B, S]`: [`Self::forward`]'s at those
+    /// options.
+    pub fn mean_rows(&self, obs: &[f32], b: usize, options: &[usize]) -> Tensor<2> {
+        let mut mean = self.pi.forward_rows(obs, b, options);
+        activate(&mut mean, Activation::Tanh);
+        let a = mean.len() / b.max(1);
+        sa_core::nn::tensor2(mean, b, a, &self.device)
+    }
+
+    /// The stds `[M, A]`.
+    pub fn std(&self) -> Tensor<2> {
+        self.std.clone()
+    }
+
+    /// [`OptionNet::forward`] for `obs [B, S]` (row-major).
+    pub fn forward(&self, obs: &[f32], b: usize) -> OptionOut {
+        let (m, dev) = (self.pi.m, &self.device);
+        let rows = |v: Vec<f32>, cols: usize| sa_core::nn::tensor2(v, b, cols, dev);
+        let (log_master, q, u) = self.master_critic(obs, b);
         // Option means: tanh of each option's MLP, [M, B, A] as burn computes them, seen as
         // [B, M, A].
         let mut mean = self.pi.forward(obs, b);
@@ -118,9 +170,9 @@ impl PlainOptionNet {
             .map(|i| sigmoid(beta_mb[(i % m) * b + i / m]))
             .collect();
         OptionOut {
-            log_master: log_softmax(rows(logits, m), 1),
-            q: rows(q, m),
-            u: rows(u, m + 1),
+            log_master,
+            q,
+            u,
             mean,
             std: self.std.clone(),
             beta: rows(beta, m),
