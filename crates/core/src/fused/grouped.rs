@@ -117,6 +117,9 @@ impl Groups {
 /// `act(x_i w[g_i] + b[g_i])` per row for `x [B, in]`, `w [M, in, out]`, `b [M, 1, out]`:
 /// `[B, out]`. One recorded node on the autodiff flex device; elsewhere the stacked layer on
 /// every row and the pick ([`grouped_linear_formula`]).
+///
+/// # Panics
+/// If `groups` is not of `B` rows in `M` groups.
 pub fn grouped_linear(
     x: Tensor<2>,
     w: &Tensor<3>,
@@ -124,8 +127,14 @@ pub fn grouped_linear(
     groups: &Groups,
     activation: Option<Activation>,
 ) -> Tensor<2> {
-    let [rows, _] = x.dims();
-    if default_autodiff(&x) && rows == groups.len() && w.dims()[0] == groups.count() {
+    let ([rows, _], [m, _, _]) = (x.dims(), w.dims());
+    assert!(
+        rows == groups.len() && m == groups.count(),
+        "grouped_linear: {} rows in {} groups for a [{rows}, _] input and {m} weights",
+        groups.len(),
+        groups.count()
+    );
+    if default_autodiff(&x) {
         let prim = |t: &Tensor<3>| t.clone().try_into_primitive::<Autodiff<Flex>>().ok();
         if let (Ok(xp), Some(wp), Some(bp)) = (
             x.clone().try_into_primitive::<Autodiff<Flex>>(),
@@ -419,5 +428,19 @@ mod tests {
             let dw = &f[2][d_in * d_out..2 * d_in * d_out];
             assert!(dw.iter().all(|v| *v == 0.0), "group 1's weight gradient");
         }
+    }
+
+    /// Guards against a minibatch's groups reaching a layer of another size: a clear panic,
+    /// not an index past the stacked output.
+    #[test]
+    #[should_panic(expected = "grouped_linear: 3 rows in 4 groups")]
+    fn grouped_linear_rejects_groups_of_another_shape() {
+        let device = Device::flex().autodiff();
+        let x = Tensor::<2>::zeros([5, 2], &device);
+        let (w, b) = (
+            Tensor::<3>::zeros([4, 2, 3], &device),
+            Tensor::<3>::zeros([4, 1, 3], &device),
+        );
+        grouped_linear(x, &w, &b, &Groups::new(vec![0, 1, 3], 4), None);
     }
 }
