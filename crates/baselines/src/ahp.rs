@@ -67,7 +67,8 @@ fn starts(prev: &[i64], m: usize) -> Vec<f32> {
 }
 
 /// Where to read `beta`: the previous option (the current one under `dac_compat`, its quirk),
-/// 0 at starts (masked out or, under `dac_compat`, the current option).
+/// and the current one at starts (masked out there by default, multiplied in under
+/// `dac_compat`).
 fn beta_index(prev: &[i64], option: &[i64], m: usize, compat: bool) -> Vec<i64> {
     prev.iter()
         .zip(option)
@@ -223,7 +224,7 @@ impl Agent for AhpAgent {
                 mb.take(&start_t),
                 net.beta_at(obs.clone(), &groups_at(&beta_idx, mb, m)),
                 pick(log_master, o_t.clone()),
-                net.log_pi_at(obs, mb.take(&act_t), &groups_at(&option, mb, m), o_t),
+                net.log_pi_at(obs, mb.take(&act_t), &groups_at(&option, mb, m)),
                 compat,
             );
             let pg = clipped_surrogate(log_p, mb.take(&old_t), mb.take(&adv_t), ppo.clip_ratio);

@@ -299,7 +299,7 @@ impl Agent for DacAgent {
             let obs = mb.take(&obs_t);
             let o_t = mb.take(&opt_t);
             let o_g = groups_at(&option, mb, m);
-            let log_pi = net.log_pi_at(obs.clone(), mb.take(&act_t), &o_g, o_t.clone());
+            let log_pi = net.log_pi_at(obs.clone(), mb.take(&act_t), &o_g);
             let log_pi = if compat {
                 (log_pi.exp() + 1e-5).log()
             } else {

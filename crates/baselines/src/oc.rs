@@ -57,8 +57,8 @@ pub struct OcAgent {
     core: Core,
     /// `Q^-`: the target network (inference copy).
     target: OptionNet,
-    /// Its plain copy for the bootstraps (`None` inside off burn-flex), made at first use after
-    /// each copy.
+    /// Its plain copy for the bootstraps, made at the first use after each copy (holding `None`
+    /// off burn-flex, where the bootstraps go through burn).
     target_plain: OnceCell<Option<PlainOptionNet>>,
     iterations: u64,
     target_copies: u64,
@@ -220,7 +220,7 @@ impl Agent for OcAgent {
         // One gradient step on the whole rollout.
         let phase = self.core.learner.step_once(update, |net| {
             let obs = float2(buf.obs, s, d);
-            let (_, q, _) = net.master_critic(obs.clone());
+            let q = net.q(obs.clone());
             let o_t = int1(option.clone(), d);
             let g_t = float1(g, d);
             let q_o = pick(q.clone(), o_t.clone());
@@ -236,7 +236,7 @@ impl Agent for OcAgent {
             // Each row's policy and termination at its own option alone.
             let (o_g, prev_g) = (Groups::from_i64(&option, m), Groups::from_i64(&prev_at, m));
             let actions = float2(buf.action, aw, d);
-            let log_pi = net.log_pi_at(obs.clone(), actions, &o_g, o_t.clone());
+            let log_pi = net.log_pi_at(obs.clone(), actions, &o_g);
             let entropy = net.entropy_per_option().select(0, o_t);
             let policy = (log_pi * adv).neg().mean();
             let policy_entropy = entropy.mean();

@@ -156,7 +156,7 @@ impl Agent for PpocAgent {
 
             // 1. Intra-option PPO clip on pi_{o_t}(a_t | s_t) (each row's option alone).
             let o_g = groups_at(&option, mb, m);
-            let log_pi = net.log_pi_at(obs.clone(), mb.take(&act_t), &o_g, o_t.clone());
+            let log_pi = net.log_pi_at(obs.clone(), mb.take(&act_t), &o_g);
             let log_pi = if opt.dac_compat {
                 (log_pi.exp() + 1e-5).log()
             } else {

@@ -104,7 +104,7 @@ impl<'a> Acting<'a> {
     }
 
     /// `log pi_{o_i}(a_i | s_i)` of `actions [n, A]` at `options [n]`, whose means
-    /// [`Self::mean_at`] returned as `mean`: `[n]`.
+    /// [`Self::mean_at`] returned as `mean`: `[n]` (the full forward reads its own means).
     pub fn log_pi_at(&self, actions: Tensor<2>, options: &[usize], mean: Tensor<2>) -> Tensor<1> {
         let idx = index(options, &self.device());
         match self {

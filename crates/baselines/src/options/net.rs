@@ -233,16 +233,10 @@ impl OptionNet {
         sa_core::nn::tanh(self.pi.forward_at(obs, options))
     }
 
-    /// `log pi_{o_i}(a_i | s_i)` of `actions [B, A]` at `options` (the same as an index tensor
-    /// in `options_t`): `[B]`, with only those options' MLPs run.
-    pub fn log_pi_at(
-        &self,
-        obs: Tensor<2>,
-        actions: Tensor<2>,
-        options: &Groups,
-        options_t: Tensor<1, Int>,
-    ) -> Tensor<1> {
-        let std = self.std().select(0, options_t);
+    /// `log pi_{o_i}(a_i | s_i)` of `actions [B, A]` at `options`: `[B]`, with only those
+    /// options' MLPs run.
+    pub fn log_pi_at(&self, obs: Tensor<2>, actions: Tensor<2>, options: &Groups) -> Tensor<1> {
+        let std = self.std().select(0, options.tensor(&obs.device()));
         DiagGaussianTensor::new(self.mean_at(obs, options), std).log_prob(actions)
     }
 

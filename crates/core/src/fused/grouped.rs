@@ -86,6 +86,7 @@ impl Groups {
         self.inner.of_row.len()
     }
 
+    /// Whether there are no rows.
     pub fn is_empty(&self) -> bool {
         self.inner.of_row.is_empty()
     }
@@ -95,7 +96,7 @@ impl Groups {
         self.inner.starts.len() - 1
     }
 
-    /// Row `i`'s group.
+    /// Each row's group.
     pub fn of_row(&self) -> &[usize] {
         &self.inner.of_row
     }
@@ -119,7 +120,7 @@ impl Groups {
 /// every row and the pick ([`grouped_linear_formula`]).
 ///
 /// # Panics
-/// If `groups` is not of `B` rows in `M` groups.
+/// If `groups` is not of `B` rows in `M` groups, or `x` is not `in` wide.
 pub fn grouped_linear(
     x: Tensor<2>,
     w: &Tensor<3>,
@@ -127,10 +128,11 @@ pub fn grouped_linear(
     groups: &Groups,
     activation: Option<Activation>,
 ) -> Tensor<2> {
-    let ([rows, _], [m, _, _]) = (x.dims(), w.dims());
+    let ([rows, d_in], [m, w_in, _]) = (x.dims(), w.dims());
     assert!(
-        rows == groups.len() && m == groups.count(),
-        "grouped_linear: {} rows in {} groups for a [{rows}, _] input and {m} weights",
+        rows == groups.len() && m == groups.count() && d_in == w_in,
+        "grouped_linear: {} rows in {} groups for a [{rows}, {d_in}] input and [{m}, {w_in}, _] \
+         weights",
         groups.len(),
         groups.count()
     );
@@ -325,7 +327,7 @@ impl Backward<Flex, 3> for GroupedLinear {
             let mut dw = vec![0f32; m * d_in * d_out];
             let mut offset = 0;
             for (g, span) in spans.iter().enumerate() {
-                let k = span.len() / d_out.max(1);
+                let k = groups.rows(g).len();
                 if k == 0 {
                     continue;
                 }
