@@ -4,7 +4,7 @@
 //! `V(s_t, o_{t-1}) = U(s_t)[o_{t-1}]` (`U(s_t)[M]` at an episode start).
 
 use crate::options::{
-    Core, OptionNet, OptionRollout, OptionsConfig, delegate_to_core, groups_at, pick,
+    Core, OptionNet, OptionRollout, OptionsConfig, delegate_to_core, groups_at, pick, prev_or_zero,
     sample_actions, sample_options,
 };
 use burn::tensor::{Device, Tensor};
@@ -111,7 +111,7 @@ impl AhpAgent {
         let out = self.core.acting(obs);
         let dev = out.device();
         // beta_{o_{t-1}}(s_t) (read only where the previous option can stop).
-        let at_prev: Vec<usize> = prev.iter().map(|p| (*p as usize).min(m - 1)).collect();
+        let at_prev: Vec<usize> = prev_or_zero(&prev, m).iter().map(|p| *p as usize).collect();
         let beta_prev = out.beta_at(&at_prev);
         let (beta, master) = (to_vec(beta_prev.clone()), to_vec(out.log_master().exp()));
         let candidates = sample_options(&master, m, rng, deterministic);

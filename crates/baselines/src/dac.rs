@@ -12,7 +12,7 @@
 
 use crate::options::{
     Core, OptionNet, OptionRollout, OptionsConfig, continuation, continuation_at,
-    continuation_dac_code_update, delegate_to_core, groups_at, pick, sample_actions,
+    continuation_dac_code_update, delegate_to_core, groups_at, pick, prev_or_zero, sample_actions,
     sample_options, stored_log,
 };
 use burn::tensor::{Device, Tensor};
@@ -255,10 +255,7 @@ impl Agent for DacAgent {
         let (adv_bar, ret_bar) = (float1(t.adv_bar, d), float1(t.ret_bar, d));
         let compat = opt.dac_compat;
         // o_{t-1} as an option (0 at starts, where the continuation reads the master alone).
-        let prev_at: Vec<i64> = prev
-            .iter()
-            .map(|p| if (*p as usize) < m { *p } else { 0 })
-            .collect();
+        let prev_at = prev_or_zero(&prev, m);
 
         // High MDP: PPO on pi_hat(o_t | s_t, o_{t-1}) with A^hat, entropy of pi_hat, value
         // sum_o pi_hat_old(o) Q(s_t, o) against R^hat. Each MDP evaluates only the parts of the

@@ -5,8 +5,8 @@
 //! iterations (env steps per worker).
 
 use crate::options::{
-    Core, OptionNet, OptionOut, OptionRollout, OptionsConfig, PlainOptionNet, pick, sample_actions,
-    sample_options,
+    Core, OptionNet, OptionOut, OptionRollout, OptionsConfig, PlainOptionNet, pick, prev_or_zero,
+    sample_actions, sample_options,
 };
 use burn::module::Module;
 use burn::tensor::{Device, Tensor, TensorData};
@@ -211,10 +211,7 @@ impl Agent for OcAgent {
             .iter()
             .map(|p| if (*p as usize) < m { 1.0 } else { 0.0 })
             .collect();
-        let prev_at: Vec<i64> = prev
-            .iter()
-            .map(|p| if (*p as usize) < m { *p } else { 0 })
-            .collect();
+        let prev_at = prev_or_zero(&prev, m);
         let o_prev = int1(prev_at.clone(), d);
         let update = self.core.track.updates;
         // One gradient step on the whole rollout.

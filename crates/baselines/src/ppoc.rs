@@ -6,7 +6,7 @@
 
 use crate::options::{
     Core, OptionNet, OptionRollout, OptionsConfig, continuation, delegate_to_core, groups_at, pick,
-    sample_actions, sample_options, stored_log,
+    prev_or_zero, sample_actions, sample_options, stored_log,
 };
 use burn::tensor::Device;
 use sa_core::Space;
@@ -139,10 +139,7 @@ impl Agent for PpocAgent {
             .iter()
             .map(|p| if (*p as usize) < m { 1.0 } else { 0.0 })
             .collect();
-        let prev_at: Vec<i64> = prev
-            .iter()
-            .map(|p| if (*p as usize) < m { *p } else { 0 })
-            .collect();
+        let prev_at = prev_or_zero(&prev, m);
         let prev_t = int1(prev_at.clone(), d);
         let not_start_t = float1(not_start, d);
         let (old_t, adv_t, ret_t) = (float1(st.log_pi, d), float1(adv, d), float1(returns, d));

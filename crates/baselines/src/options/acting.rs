@@ -7,7 +7,7 @@
 //! every value is the full forward's bit for bit (`acting_reads_equal_the_full_forward`). Off
 //! burn-flex the inference copy's full forward is read instead.
 
-use super::{OptionOut, PlainOptionNet, continuation, continuation_at, pick};
+use super::{OptionOut, PlainOptionNet, continuation, continuation_at, pick, prev_or_zero};
 use burn::tensor::{Device, Tensor};
 use sa_core::distributions::DiagGaussianTensor;
 use sa_ppo::util::int1;
@@ -125,10 +125,7 @@ impl<'a> Acting<'a> {
         if dac_compat {
             return continuation(master, self.betas(m), prev, true, &dev);
         }
-        let at: Vec<usize> = prev
-            .iter()
-            .map(|&p| if p as usize >= m { 0 } else { p as usize })
-            .collect();
+        let at: Vec<usize> = prev_or_zero(prev, m).iter().map(|p| *p as usize).collect();
         continuation_at(master, self.beta_at(&at), prev, &dev)
     }
 }

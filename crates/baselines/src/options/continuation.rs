@@ -48,10 +48,7 @@ enum Beta {
 /// `beta [B, M]` at each row's previous option (at column 0 at a start): `[B]`.
 fn prev_beta(beta: Tensor<2>, prev: &[i64]) -> Tensor<1> {
     let [b, m] = beta.dims();
-    let idx: Vec<i64> = prev
-        .iter()
-        .map(|&p| if p as usize >= m { 0 } else { p })
-        .collect();
+    let idx = super::prev_or_zero(prev, m);
     let idx = Tensor::from_data(TensorData::new(idx, [b, 1]), &beta.device());
     beta.gather(1, idx).reshape([b])
 }

@@ -176,6 +176,14 @@ impl Track {
     }
 }
 
+/// Each row's previous option `o_{t-1}`, an episode start (`M`) read as option 0: where a
+/// per-option value is read that the start's mask then drops.
+pub fn prev_or_zero(prev: &[i64], m: usize) -> Vec<i64> {
+    prev.iter()
+        .map(|&p| if (p as usize) < m { p } else { 0 })
+        .collect()
+}
+
 /// Sample one option per row of `probs` (`[B, M]`, renormalised as PyTorch's
 /// `Categorical(probs=...)` does), or take the most likely one.
 pub fn sample_options(probs: &[f32], m: usize, rng: &mut Rng, deterministic: bool) -> Vec<usize> {

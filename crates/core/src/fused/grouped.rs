@@ -197,10 +197,12 @@ fn recorded(
             x_sorted.extend_from_slice(&xv[r * d_in..(r + 1) * d_in]);
         }
         let w_g = &wv[g * d_in * d_out..(g + 1) * d_in * d_out];
-        let y = rows_times(
-            &x_sorted[start..],
+        let (k, x_rows) = (d_in as isize, &x_sorted[start..]);
+        let y = matmul_strided(
+            x_rows,
             rows.len(),
             d_in,
+            (k, 1),
             w_g,
             d_out,
             (d_out as isize, 1),
@@ -229,19 +231,6 @@ fn recorded(
         gate,
     };
     record(GroupedLinear, [x_node, w_node, b_node], state, out)
-}
-
-/// `x [m, k] w [k, n]` for a group's rows (`x` contiguous, `w` read with `(row, col)`
-/// strides), by the gemm burn-flex calls.
-fn rows_times(
-    x: &[f32],
-    m: usize,
-    k: usize,
-    w: &[f32],
-    n: usize,
-    w_strides: (isize, isize),
-) -> Vec<f32> {
-    matmul_strided(x, m, k, (k as isize, 1), w, n, w_strides)
 }
 
 #[derive(Debug)]
@@ -308,10 +297,11 @@ impl Backward<Flex, 3> for GroupedLinear {
                 }
                 let w_g = &w[g * d_in * d_out..(g + 1) * d_in * d_out];
                 // W^T [out, in] read from W [in, out]: row stride 1, column stride `out`.
-                let v = rows_times(
+                let v = matmul_strided(
                     &g_sorted[span.clone()],
                     rows.len(),
                     d_out,
+                    (d_out as isize, 1),
                     w_g,
                     d_in,
                     (1, d_out as isize),
