@@ -119,12 +119,35 @@ impl SkillCritic {
     }
 
     /// `Q_O(s_b, W_S[o])` for every sample and every skill: `[B, M]`.
+    ///
+    /// The first layer's product is split along its input, `[s, o_hat] W = s W_s + o_hat W_e`:
+    /// `s W_s` once per sample and `W_S W_e + b` once per skill, summed into the `[B M, H]`
+    /// pre-activation. The other layers run on the `B M` rows. The same values as
+    /// [`Self::forward`] on the `B M` concatenated rows, up to the order of the first layer's
+    /// sums (`q_all_equals_the_critic_at_every_skill`), without that `[B M, S + E]` input.
     pub fn q_all(&self, obs: Tensor<2>, w_s: Tensor<2>) -> Tensor<2> {
         let [b, s] = obs.dims();
         let [m, e] = w_s.dims();
-        let obs = obs.reshape([b, 1, s]).expand([b, m, s]).reshape([b * m, s]);
-        let ctx = w_s.reshape([1, m, e]).expand([b, m, e]).reshape([b * m, e]);
-        self.forward(obs, ctx).reshape([b, m])
+        let split = self.body.layers.split_first().filter(|_| !self.is_vector());
+        let Some((first, rest)) = split else {
+            // The vector head normalises the concatenation; a bodiless critic has no first layer.
+            let obs = obs.reshape([b, 1, s]).expand([b, m, s]).reshape([b * m, s]);
+            let ctx = w_s.reshape([1, m, e]).expand([b, m, e]).reshape([b * m, e]);
+            return self.forward(obs, ctx).reshape([b, m]);
+        };
+        let w = first.weight.val(); // [S + E, H]
+        let h = w.dims()[1];
+        let per_sample = obs.matmul(w.clone().narrow(0, 0, s)); // s W_s: [B, H]
+        let mut per_skill = w_s.matmul(w.narrow(0, s, e)); // W_S W_e: [M, H]
+        if let Some(bias) = &first.bias {
+            per_skill = per_skill + bias.val().reshape([1, h]);
+        }
+        let pre = per_sample.reshape([b, 1, h]) + per_skill.reshape([1, m, h]);
+        let mut x = self.body.activation.apply(pre).reshape([b * m, h]);
+        for layer in rest {
+            x = sa_core::fused::linear_act(layer, x, self.body.activation);
+        }
+        sa_core::fused::linear(&self.head, x).reshape([b, m])
     }
 }
 

@@ -149,3 +149,59 @@ fn q_all_passes_gradients_to_the_skill_rows_and_the_critic_but_not_to_a_detached
     assert!(w_s.grad(&grads).is_none());
     assert!(c.head.weight.val().grad(&grads).is_some());
 }
+
+/// `q_all` by `forward` on the `B M` concatenated rows `[s_b, W_S[o]]`: Eq. 15 as written.
+fn q_all_concatenated(c: &SkillCritic, obs: Tensor<2>, w_s: Tensor<2>) -> Tensor<2> {
+    let ([b, s], [m, e]) = (obs.dims(), w_s.dims());
+    let obs = obs.reshape([b, 1, s]).expand([b, m, s]).reshape([b * m, s]);
+    let ctx = w_s.reshape([1, m, e]).expand([b, m, e]).reshape([b * m, e]);
+    c.forward(obs, ctx).reshape([b, m])
+}
+
+fn assert_close(what: &str, got: Vec<f32>, want: Vec<f32>) {
+    assert_eq!(got.len(), want.len(), "{what}: lengths");
+    let scale = want.iter().fold(0f32, |a, v| a.max(v.abs()));
+    assert!(scale > 0.0, "{what}: all zero");
+    for (i, (g, w)) in got.iter().zip(&want).enumerate() {
+        assert!(
+            (g - w).abs() <= 1e-5 * scale,
+            "{what}[{i}]: {g} vs {w} (scale {scale})"
+        );
+    }
+}
+
+#[test]
+fn q_all_equals_the_critic_at_every_skill() {
+    // q_all splits the first layer's product, s W_s once per sample and W_S W_e + b once per
+    // skill: the same values and gradients as the concatenated rows, up to the order of the
+    // first layer's sums. The paper's sizes (HalfCheetah's 17-wide state, E = 40, 64-64) at
+    // M = 64, and a one-skill, one-sample case.
+    let d = dev().autodiff();
+    for (b, s, m, seed) in [(37, 17, 64, 21), (1, 3, 1, 22)] {
+        let c = SkillCriticConfig::new(s, 40).with_seed(seed).init(&d);
+        let obs = rand(b, s, seed + 1, &d).require_grad();
+        let w_s = rand(m, 40, seed + 2, &d).require_grad();
+        let weights = rand(b, m, seed + 3, &d); // a loss that reads every entry differently
+        let run = |q: Tensor<2>| {
+            let grads = (q.clone() * weights.clone()).sum().backward();
+            let grad = |t: Tensor<2>| to_vec(t.grad(&grads).expect("a gradient"));
+            let first = &c.body.layers[0];
+            let bias = first.bias.as_ref().expect("a bias").val();
+            [
+                to_vec(q),
+                grad(obs.clone()),
+                grad(w_s.clone()),
+                grad(first.weight.val()),
+                to_vec(bias.grad(&grads).expect("a gradient")),
+                grad(c.body.layers[1].weight.val()),
+                grad(c.head.weight.val()),
+            ]
+        };
+        let got = run(c.q_all(obs.clone(), w_s.clone()));
+        let want = run(q_all_concatenated(&c, obs.clone(), w_s.clone()));
+        let names = ["Q", "dobs", "dW_S", "dW_1", "db_1", "dW_2", "dW_head"];
+        for ((name, g), w) in names.iter().zip(got).zip(want) {
+            assert_close(&format!("b={b} m={m} {name}"), g, w);
+        }
+    }
+}
