@@ -63,7 +63,8 @@ fn shifted_exp(x: &Tensor<2>) -> Option<(NodeGuard, Vec<f32>, LogSoftmaxState)> 
     for (row, m) in shifted.chunks_exact_mut(k).zip(&max) {
         row.iter_mut().for_each(|x| *x -= m);
     }
-    let e: Vec<f32> = shifted.iter().map(|s| s.exp()).collect();
+    let mut e = shifted.clone();
+    crate::expf::exp_in_place(&mut e); // f32::exp's values, on vector lanes
     let sums = values(Flex::float_sum_dim(f32_tensor(e.clone(), shape.clone()), 1));
     Some((node, shifted, LogSoftmaxState { e, sums, shape }))
 }
@@ -192,7 +193,8 @@ pub fn categorical_entropy(log_probs: &Tensor<2>) -> Option<Tensor<1>> {
         .into_parts();
     let lp = lp_p.as_slice::<f32>()?.to_vec();
     let shape = Shape::new([b, k]);
-    let p: Vec<f32> = lp.iter().map(|l| l.exp()).collect();
+    let mut p = lp.to_vec();
+    crate::expf::exp_in_place(&mut p); // f32::exp's values, on vector lanes
     let h: Vec<f32> = p.iter().zip(&lp).map(|(p, l)| p * l).collect();
     let sums = values(Flex::float_sum_dim(f32_tensor(h, shape.clone()), 1));
     let out = f32_tensor(sums.iter().map(|s| -s).collect(), Shape::new([b]));
