@@ -397,7 +397,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     }
     let mut markdown = render_markdown(&machine, &command, &run_command, &sa_desc, &rows, &results);
     if let Some(counts) = &skill_counts {
-        markdown.push_str(&skills::render(&rows, &entries, counts));
+        markdown.push_str(&skills::render(&rows, &results, &entries, counts));
     }
     if !speed_md.is_empty() {
         markdown.push('\n');

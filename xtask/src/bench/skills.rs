@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 
 use anyhow::{Result, bail};
 
-use super::Row;
+use super::{Row, RunResult};
 
 /// One timed configuration: an algorithm at one skill count (or at its own, `skills: None`).
 #[derive(Debug, Clone, PartialEq)]
@@ -78,9 +78,12 @@ pub fn entries(algos: &[String], skills: &[usize]) -> Vec<Entry> {
     out
 }
 
-/// The scaling table: per algorithm with skills, its env-steps/s (wall) at each M on the current
-/// build and the first backend, and the share of its rate at the smallest M that remains.
-pub fn render(rows: &[Row], entries: &[Entry], skills: &[usize]) -> String {
+/// The scaling table: per algorithm with skills and per build (the current one, then
+/// `--baseline-bin`'s), its env-steps/s (wall) at each M on the first backend, the share of its
+/// rate at the smallest M that remains at the largest, and that share per repeat with its
+/// median. The per-repeat shares compare runs made minutes apart, so a machine whose speed
+/// drifts over the invocation moves them less than the share of the means.
+pub fn render(rows: &[Row], results: &[RunResult], entries: &[Entry], skills: &[usize]) -> String {
     let mut md = String::new();
     let _ = writeln!(
         md,
@@ -93,8 +96,8 @@ pub fn render(rows: &[Row], entries: &[Entry], skills: &[usize]) -> String {
         rule.push_str("---:|");
     }
     let (first, last) = (skills[0], skills[skills.len() - 1]);
-    let _ = write!(header, " M={last} / M={first} |");
-    rule.push_str("---:|");
+    let _ = write!(header, " M={last} / M={first} | per repeat | median |");
+    rule.push_str("---:|---|---:|");
     let _ = writeln!(md, "{header}\n{rule}");
     let mut algos: Vec<&str> = Vec::new();
     for e in entries.iter().filter(|e| e.skills.is_some()) {
@@ -102,28 +105,84 @@ pub fn render(rows: &[Row], entries: &[Entry], skills: &[usize]) -> String {
             algos.push(&e.algo);
         }
     }
+    let Some(backend) = rows.first().map(|r| r.backend.as_str()) else {
+        return md;
+    };
     for algo in algos {
-        let rate = |m: usize| {
-            let label = format!("{algo} M={m}");
-            rows.iter()
-                .find(|r| r.algo == label && r.build == "current")
-                .and_then(|r| r.wall_env_steps_per_s)
-        };
-        let mut line = format!("| {algo} |");
-        for &m in skills {
-            let _ = write!(
-                line,
-                " {} |",
-                rate(m).map_or("-".into(), |v| format!("{v:.0}"))
+        for build in ["current", "baseline"] {
+            let label = |m: usize| format!("{algo} M={m}");
+            let row = |m: usize| {
+                rows.iter()
+                    .find(|r| r.algo == label(m) && r.build == build && r.backend == backend)
+            };
+            if row(first).is_none() {
+                continue;
+            }
+            let rate = |m: usize| row(m).and_then(|r| r.wall_env_steps_per_s);
+            let name = if build == "current" {
+                algo.to_owned()
+            } else {
+                format!("{algo} (baseline)")
+            };
+            let mut line = format!("| {name} |");
+            for &m in skills {
+                let _ = write!(
+                    line,
+                    " {} |",
+                    rate(m).map_or("-".into(), |v| format!("{v:.0}"))
+                );
+            }
+            let share = |a: Option<f64>, b: Option<f64>| match (a, b) {
+                (Some(a), Some(b)) if a > 0.0 => Some(b / a),
+                _ => None,
+            };
+            let pct = |v: Option<f64>| v.map_or("-".into(), |v| format!("{:.0} %", 100.0 * v));
+            let run_rate = |m: usize, repeat: u32| {
+                results
+                    .iter()
+                    .find(|r| {
+                        r.algo == label(m)
+                            && r.build == build
+                            && r.backend == backend
+                            && r.repeat == repeat
+                    })
+                    .filter(|r| r.wall_s > 0.0)
+                    .map(|r| r.perf.env_steps as f64 / r.wall_s)
+            };
+            let mut repeats: Vec<u32> = results.iter().map(|r| r.repeat).collect();
+            repeats.sort_unstable();
+            repeats.dedup();
+            let per_repeat: Vec<f64> = repeats
+                .iter()
+                .filter_map(|&r| share(run_rate(first, r), run_rate(last, r)))
+                .collect();
+            let listed: Vec<String> = per_repeat.iter().map(|v| pct(Some(*v))).collect();
+            let _ = writeln!(
+                md,
+                "{line} {} | {} | {} |",
+                pct(share(rate(first), rate(last))),
+                if listed.is_empty() {
+                    "-".into()
+                } else {
+                    listed.join(", ")
+                },
+                pct(median(&per_repeat))
             );
         }
-        let share = match (rate(first), rate(last)) {
-            (Some(a), Some(b)) if a > 0.0 => format!("{:.0} %", 100.0 * b / a),
-            _ => "-".into(),
-        };
-        let _ = writeln!(md, "{line} {share} |");
     }
     md
+}
+
+/// The median of `values` (the mean of the middle two for an even count); `None` if empty.
+fn median(values: &[f64]) -> Option<f64> {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    match n {
+        0 => None,
+        _ if n % 2 == 1 => Some(v[n / 2]),
+        _ => Some((v[n / 2 - 1] + v[n / 2]) / 2.0),
+    }
 }
 
 #[cfg(test)]
@@ -147,38 +206,72 @@ mod tests {
     }
 
     #[test]
-    fn the_scaling_table_gives_each_rate_and_the_share_left_at_the_largest_m() {
+    fn the_scaling_table_gives_each_builds_rates_and_the_share_per_repeat() {
         let algos = vec!["sa".to_owned(), "ppo".to_owned()];
         let e = entries(&algos, &[4, 64]);
-        let row = |algo: &str, rate: f64| Row {
-            algo: algo.into(),
-            backend: "flex".into(),
-            build: "current".into(),
-            runs: 1,
-            env_steps: 1.0,
-            wall_s: 1.0,
-            wall_env_steps_per_s: Some(rate),
-            last_sps: rate,
-            rollout_s: 0.0,
-            update_s: 0.0,
-            update_share_pct: None,
-            rollout_env_steps_per_s: None,
-            update_ms_per_iter: None,
+        // (label, build, repeat, wall seconds of 1000 env steps)
+        let runs = [
+            ("sa M=4", "current", 1, 0.25),
+            ("sa M=64", "current", 1, 1.0 / 3.0),
+            ("sa M=4", "current", 2, 0.5), // a slow repeat: the machine drifted
+            ("sa M=64", "current", 2, 0.5),
+            ("sa M=4", "current", 3, 0.25),
+            ("sa M=64", "current", 3, 0.3125),
+            ("sa M=4", "baseline", 1, 0.25),
+            ("sa M=64", "baseline", 1, 0.5),
+            ("ppo", "current", 1, 0.125),
+        ];
+        let results: Vec<RunResult> = runs
+            .iter()
+            .map(|&(algo, build, repeat, wall_s)| RunResult {
+                algo: algo.into(),
+                backend: "flex".into(),
+                build: build.into(),
+                repeat,
+                run_dir: String::new(),
+                wall_s,
+                perf: super::super::Perf {
+                    env_steps: 1000,
+                    iterations: 1,
+                    rollout_s: 0.0,
+                    update_s: 0.0,
+                    last_sps: 0.0,
+                },
+            })
+            .collect();
+        let row = |algo: &str, build: &str| {
+            let mine: Vec<RunResult> = results
+                .iter()
+                .filter(|r| r.algo == algo && r.build == build)
+                .cloned()
+                .collect();
+            super::super::aggregate(algo, "flex", build, &mine).expect("a row")
         };
-        let md = render(
-            &[
-                row("sa M=4", 4000.0),
-                row("sa M=64", 3000.0),
-                row("ppo", 8000.0),
-            ],
-            &e,
-            &[4, 64],
-        );
+        let rows = [
+            row("sa M=4", "current"),
+            row("sa M=64", "current"),
+            row("sa M=4", "baseline"),
+            row("sa M=64", "baseline"),
+            row("ppo", "current"),
+        ];
+        let md = render(&rows, &results, &e, &[4, 64]);
         assert!(
-            md.contains("| algo | M=4 | M=64 | M=64 / M=4 |\n|---|---:|---:|---:|\n"),
+            md.contains(
+                "| algo | M=4 | M=64 | M=64 / M=4 | per repeat | median |\n|---|---:|---:|---:|---|---:|\n"
+            ),
             "{md}"
         );
-        assert!(md.contains("| sa | 4000 | 3000 | 75 % |"), "{md}");
-        assert!(!md.contains("| ppo |"), "{md}");
+        // Means: 3000 / 1.0 s and 3000 / 1.1458 s; per repeat 75 %, 100 %, 80 %.
+        assert!(
+            md.contains("| sa | 3000 | 2618 | 87 % | 75 %, 100 %, 80 % | 80 % |"),
+            "{md}"
+        );
+        assert!(
+            md.contains("| sa (baseline) | 4000 | 2000 | 50 % | 50 % | 50 % |"),
+            "{md}"
+        );
+        assert!(!md.contains("| ppo"), "{md}");
+        assert_eq!(median(&[3.0, 1.0, 2.0, 10.0]), Some(2.5));
+        assert_eq!(median(&[]), None);
     }
 }
