@@ -118,7 +118,8 @@ impl SkillCritic {
         sa_core::fused::linear(&self.head, self.body.forward(x))
     }
 
-    /// `Q_O(s_b, W_S[o])` for every sample and every skill: `[B, M]`.
+    /// `Q_O(s_b, W_S[o])` for every sample and every skill: `[B, M]`, for the per-skill head
+    /// (`CriticHead::Vector` gives its `M` values from one pass: [`Self::q_vector`]).
     ///
     /// The first layer's product is split along its input, `[s, o_hat] W = s W_s + o_hat W_e`:
     /// `s W_s` once per sample and `W_S W_e + b` once per skill, summed into the `[B M, H]`
@@ -128,15 +129,23 @@ impl SkillCritic {
     pub fn q_all(&self, obs: Tensor<2>, w_s: Tensor<2>) -> Tensor<2> {
         let [b, s] = obs.dims();
         let [m, e] = w_s.dims();
-        let split = self.body.layers.split_first().filter(|_| !self.is_vector());
-        let Some((first, rest)) = split else {
-            // The vector head normalises the concatenation; a bodiless critic has no first layer.
+        assert!(
+            !self.is_vector(),
+            "SkillCritic::q_all is the per-skill head's; the vector head's M values come from q_vector"
+        );
+        let Some((first, rest)) = self.body.layers.split_first() else {
+            // A critic without hidden layers: the head alone, on the concatenated rows.
             let obs = obs.reshape([b, 1, s]).expand([b, m, s]).reshape([b * m, s]);
             let ctx = w_s.reshape([1, m, e]).expand([b, m, e]).reshape([b * m, e]);
             return self.forward(obs, ctx).reshape([b, m]);
         };
         let w = first.weight.val(); // [S + E, H]
-        let h = w.dims()[1];
+        let [d_in, h] = w.dims();
+        assert_eq!(
+            d_in,
+            s + e,
+            "SkillCritic::q_all: states of width {s} and skill rows of width {e} for a first layer of width {d_in}"
+        );
         let per_sample = obs.matmul(w.clone().narrow(0, 0, s)); // s W_s: [B, H]
         let mut per_skill = w_s.matmul(w.narrow(0, s, e)); // W_S W_e: [M, H]
         if let Some(bias) = &first.bias {

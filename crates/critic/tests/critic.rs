@@ -2,6 +2,8 @@
 //! for every skill at once, and the skill value upon arrival
 //! `V[s, o_hat_prev] = sum_o P(o | s, o_hat_prev) Q_O(s, W_S[o])` (Eq. 5).
 
+use burn::module::Param;
+use burn::nn::Linear;
 use burn::tensor::{Device, Tensor, TensorData};
 use sa_core::nn::to_vec;
 use sa_core::rng::{seeded, uniform};
@@ -178,28 +180,42 @@ fn q_all_equals_the_critic_at_every_skill() {
     // M = 64, and a one-skill, one-sample case.
     let d = dev().autodiff();
     for (b, s, m, seed) in [(37, 17, 64, 21), (1, 3, 1, 22)] {
-        let c = SkillCriticConfig::new(s, 40).with_seed(seed).init(&d);
+        let mut c = SkillCriticConfig::new(s, 40).with_seed(seed).init(&d);
+        // Biases start at zero: give every layer one, so that the values exercise them too.
+        let layers = c.body.layers.iter_mut().chain([&mut c.head]);
+        for (i, layer) in layers.enumerate() {
+            let [_, width] = layer.weight.dims();
+            let bias = rand(1, width, seed + 10 + i as u64, &d).reshape([width]);
+            layer.bias = Some(Param::from_tensor(bias));
+        }
         let obs = rand(b, s, seed + 1, &d).require_grad();
         let w_s = rand(m, 40, seed + 2, &d).require_grad();
         let weights = rand(b, m, seed + 3, &d); // a loss that reads every entry differently
         let run = |q: Tensor<2>| {
             let grads = (q.clone() * weights.clone()).sum().backward();
             let grad = |t: Tensor<2>| to_vec(t.grad(&grads).expect("a gradient"));
-            let first = &c.body.layers[0];
-            let bias = first.bias.as_ref().expect("a bias").val();
+            let bias = |l: &Linear| {
+                let b = l.bias.as_ref().expect("a bias").val();
+                to_vec(b.grad(&grads).expect("a gradient"))
+            };
+            let [first, second] = [&c.body.layers[0], &c.body.layers[1]];
             [
                 to_vec(q),
                 grad(obs.clone()),
                 grad(w_s.clone()),
                 grad(first.weight.val()),
-                to_vec(bias.grad(&grads).expect("a gradient")),
-                grad(c.body.layers[1].weight.val()),
+                bias(first),
+                grad(second.weight.val()),
+                bias(second),
                 grad(c.head.weight.val()),
+                bias(&c.head),
             ]
         };
         let got = run(c.q_all(obs.clone(), w_s.clone()));
         let want = run(q_all_concatenated(&c, obs.clone(), w_s.clone()));
-        let names = ["Q", "dobs", "dW_S", "dW_1", "db_1", "dW_2", "dW_head"];
+        let names = [
+            "Q", "dobs", "dW_S", "dW_1", "db_1", "dW_2", "db_2", "dW_head", "db_head",
+        ];
         for ((name, g), w) in names.iter().zip(got).zip(want) {
             assert_close(&format!("b={b} m={m} {name}"), g, w);
         }

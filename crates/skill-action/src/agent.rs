@@ -509,8 +509,8 @@ impl Agent for SaAgent {
 const Q_ALL_CHUNK: usize = 256;
 
 /// `Q_O[s, o]` for every skill `o` of every row, as `actor.q_all`, `Q_ALL_CHUNK` rows at a time
-/// (no row depends on another): over a whole rollout at M = 64, the critic's input of
-/// `[s, W_S[o]]` rows is tens of MB, allocated and zeroed afresh every iteration.
+/// (no row depends on another): over a whole rollout at M = 64, the critic's `[2048 M, H]`
+/// activations would be tens of MB, allocated and zeroed afresh every iteration.
 fn q_all_in_chunks(actor: &SaNet, obs: Tensor<2>, w_s: Tensor<2>, taken: Tensor<2>) -> Tensor<2> {
     let [len, _] = obs.dims();
     let chunks: Vec<Tensor<2>> = (0..len)

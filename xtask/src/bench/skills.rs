@@ -80,9 +80,9 @@ pub fn entries(algos: &[String], skills: &[usize]) -> Vec<Entry> {
 
 /// The scaling table: per algorithm with skills and per build (the current one, then
 /// `--baseline-bin`'s), its env-steps/s (wall) at each M on the first backend, the share of its
-/// rate at the smallest M that remains at the largest, and that share per repeat with its
-/// median. The per-repeat shares compare runs made minutes apart, so a machine whose speed
-/// drifts over the invocation moves them less than the share of the means.
+/// rate at the smallest M that remains at the largest (of the means over the repeats), and
+/// that share per repeat with its median. The share of the means weighs a slow repeat more;
+/// the per-repeat shares show the spread, and their median is not moved by one odd repeat.
 pub fn render(rows: &[Row], results: &[RunResult], entries: &[Entry], skills: &[usize]) -> String {
     let mut md = String::new();
     let _ = writeln!(
@@ -96,7 +96,10 @@ pub fn render(rows: &[Row], results: &[RunResult], entries: &[Entry], skills: &[
         rule.push_str("---:|");
     }
     let (first, last) = (skills[0], skills[skills.len() - 1]);
-    let _ = write!(header, " M={last} / M={first} | per repeat | median |");
+    let _ = write!(
+        header,
+        " M={last} / M={first} | M={last} / M={first} per repeat | median of the repeats |"
+    );
     rule.push_str("---:|---|---:|");
     let _ = writeln!(md, "{header}\n{rule}");
     let mut algos: Vec<&str> = Vec::new();
@@ -170,6 +173,12 @@ pub fn render(rows: &[Row], results: &[RunResult], entries: &[Entry], skills: &[
             );
         }
     }
+    let _ = writeln!(
+        md,
+        "\nM={last} / M={first}: the share of the mean rate at M={first} left at M={last}; per repeat, \
+         the same share of each repeat's two runs (a repeat missing a run is left out), and the \
+         median of those. The share of the means weighs a slow repeat more."
+    );
     md
 }
 
@@ -257,7 +266,7 @@ mod tests {
         let md = render(&rows, &results, &e, &[4, 64]);
         assert!(
             md.contains(
-                "| algo | M=4 | M=64 | M=64 / M=4 | per repeat | median |\n|---|---:|---:|---:|---|---:|\n"
+                "| algo | M=4 | M=64 | M=64 / M=4 | M=64 / M=4 per repeat | median of the repeats |\n|---|---:|---:|---:|---|---:|\n"
             ),
             "{md}"
         );

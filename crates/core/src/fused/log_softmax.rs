@@ -193,7 +193,7 @@ pub fn categorical_entropy(log_probs: &Tensor<2>) -> Option<Tensor<1>> {
         .into_parts();
     let lp = lp_p.as_slice::<f32>()?.to_vec();
     let shape = Shape::new([b, k]);
-    let mut p = lp.to_vec();
+    let mut p = lp.clone();
     crate::expf::exp_in_place(&mut p); // f32::exp's values, on vector lanes
     let h: Vec<f32> = p.iter().zip(&lp).map(|(p, l)| p * l).collect();
     let sums = values(Flex::float_sum_dim(f32_tensor(h, shape.clone()), 1));
