@@ -47,7 +47,8 @@ pub struct BenchArgs {
     /// Environment steps per run, e.g. 20480 or 1e5.
     #[arg(long, value_name = "N", default_value = "20480", value_parser = sa_run::parse_steps)]
     steps: u64,
-    /// Runs per (algorithm, backend); repeats are interleaved.
+    /// Runs per (algorithm, backend); repeats are interleaved, every second one in the reverse
+    /// order (a drift of the machine's speed then favours no algorithm, M or build).
     #[arg(long, value_name = "N", default_value_t = 1)]
     repeats: u32,
     /// Output directory [default: <workspace>/results/bench].
@@ -330,34 +331,30 @@ pub fn run(args: BenchArgs) -> Result<()> {
     );
 
     let mut results = Vec::new();
-    for repeat in 1..=args.repeats {
-        for entry in &entries {
-            for (backend, (build, bin)) in backends
-                .iter()
-                .flat_map(|b| builds.iter().map(move |build| (b, build)))
-            {
-                let done = results.len();
-                let suffix = if *build == "current" { "" } else { "-baseline" };
-                let name = format!(
-                    "{}-{}{suffix}-r{repeat}",
-                    runs::file_safe(&entry.label),
-                    runs::file_safe(backend)
-                );
-                eprintln!("[{}/{total}] {name} ...", done + 1);
-                let result = run_one(bin, &out, &name, (entry, backend, build), repeat, &args)?;
-                let p = &result.perf;
-                eprintln!(
-                    "[{}/{total}] {name}: {} env steps in {:.1} s wall ({:.0} env-steps/s), rollout {:.1} s, update {:.1} s",
-                    done + 1,
-                    p.env_steps,
-                    result.wall_s,
-                    p.env_steps as f64 / result.wall_s.max(1e-9),
-                    p.rollout_s,
-                    p.update_s
-                );
-                results.push(result);
-            }
-        }
+    for slot in order::schedule(args.repeats, entries.len(), backends.len(), builds.len()) {
+        let (entry, backend) = (&entries[slot.entry], &backends[slot.backend]);
+        let (build, bin) = &builds[slot.build];
+        let repeat = slot.repeat;
+        let done = results.len();
+        let suffix = if *build == "current" { "" } else { "-baseline" };
+        let name = format!(
+            "{}-{}{suffix}-r{repeat}",
+            runs::file_safe(&entry.label),
+            runs::file_safe(backend)
+        );
+        eprintln!("[{}/{total}] {name} ...", done + 1);
+        let result = run_one(bin, &out, &name, (entry, backend, build), repeat, &args)?;
+        let p = &result.perf;
+        eprintln!(
+            "[{}/{total}] {name}: {} env steps in {:.1} s wall ({:.0} env-steps/s), rollout {:.1} s, update {:.1} s",
+            done + 1,
+            p.env_steps,
+            result.wall_s,
+            p.env_steps as f64 / result.wall_s.max(1e-9),
+            p.rollout_s,
+            p.update_s
+        );
+        results.push(result);
     }
 
     let rows: Vec<Row> = entries
@@ -391,7 +388,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
     };
     if let Some((_, path)) = builds.get(1) {
         sa_desc.push_str(&format!(
-            "; build `baseline`: `{}` (given by --baseline-bin), run right after the current build's run of each (algorithm, backend)",
+            "; build `baseline`: `{}` (given by --baseline-bin), interleaved run by run with the current build: each repeat runs the (algorithm, backend, build) triples in order, every second repeat in the reverse order",
             path.display()
         ));
     }
@@ -566,6 +563,7 @@ pub fn render_markdown(
 }
 
 mod command;
+mod order;
 mod skills;
 
 #[cfg(test)]
