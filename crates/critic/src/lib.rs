@@ -135,9 +135,7 @@ impl SkillCritic {
         );
         let Some((first, rest)) = self.body.layers.split_first() else {
             // A critic without hidden layers: the head alone, on the concatenated rows.
-            let obs = obs.reshape([b, 1, s]).expand([b, m, s]).reshape([b * m, s]);
-            let ctx = w_s.reshape([1, m, e]).expand([b, m, e]).reshape([b * m, e]);
-            return self.forward(obs, ctx).reshape([b, m]);
+            return self.q_all_concatenated(obs, w_s);
         };
         let w = first.weight.val(); // [S + E, H]
         let [d_in, h] = w.dims();
@@ -157,6 +155,15 @@ impl SkillCritic {
             x = sa_core::fused::linear_act(layer, x, self.body.activation);
         }
         sa_core::fused::linear(&self.head, x).reshape([b, m])
+    }
+
+    /// [`Self::q_all`] as Eq. 15 writes it: [`Self::forward`] on the `B M` concatenated rows
+    /// `[s_b, W_S[o]]`, sample index major, skill index minor.
+    pub fn q_all_concatenated(&self, obs: Tensor<2>, w_s: Tensor<2>) -> Tensor<2> {
+        let ([b, s], [m, e]) = (obs.dims(), w_s.dims());
+        let obs = obs.reshape([b, 1, s]).expand([b, m, s]).reshape([b * m, s]);
+        let ctx = w_s.reshape([1, m, e]).expand([b, m, e]).reshape([b * m, e]);
+        self.forward(obs, ctx).reshape([b, m])
     }
 }
 

@@ -152,14 +152,6 @@ fn q_all_passes_gradients_to_the_skill_rows_and_the_critic_but_not_to_a_detached
     assert!(c.head.weight.val().grad(&grads).is_some());
 }
 
-/// `q_all` by `forward` on the `B M` concatenated rows `[s_b, W_S[o]]`: Eq. 15 as written.
-fn q_all_concatenated(c: &SkillCritic, obs: Tensor<2>, w_s: Tensor<2>) -> Tensor<2> {
-    let ([b, s], [m, e]) = (obs.dims(), w_s.dims());
-    let obs = obs.reshape([b, 1, s]).expand([b, m, s]).reshape([b * m, s]);
-    let ctx = w_s.reshape([1, m, e]).expand([b, m, e]).reshape([b * m, e]);
-    c.forward(obs, ctx).reshape([b, m])
-}
-
 fn assert_close(what: &str, got: Vec<f32>, want: Vec<f32>) {
     assert_eq!(got.len(), want.len(), "{what}: lengths");
     let scale = want.iter().fold(0f32, |a, v| a.max(v.abs()));
@@ -212,7 +204,7 @@ fn q_all_equals_the_critic_at_every_skill() {
             ]
         };
         let got = run(c.q_all(obs.clone(), w_s.clone()));
-        let want = run(q_all_concatenated(&c, obs.clone(), w_s.clone()));
+        let want = run(c.q_all_concatenated(obs.clone(), w_s.clone()));
         let names = [
             "Q", "dobs", "dW_S", "dW_1", "db_1", "dW_2", "db_2", "dW_head", "db_head",
         ];

@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 
 use anyhow::{Result, bail};
 
-use super::{Row, RunResult};
+use super::{Row, RunResult, aggregate, ratio};
 
 /// One timed configuration: an algorithm at one skill count (or at its own, `skills: None`).
 #[derive(Debug, Clone, PartialEq)]
@@ -135,29 +135,26 @@ pub fn render(rows: &[Row], results: &[RunResult], entries: &[Entry], skills: &[
                     rate(m).map_or("-".into(), |v| format!("{v:.0}"))
                 );
             }
-            let share = |a: Option<f64>, b: Option<f64>| match (a, b) {
-                (Some(a), Some(b)) if a > 0.0 => Some(b / a),
-                _ => None,
-            };
+            // `b / a`: the share of the rate at the smallest M left at the largest.
+            let share = |a: Option<f64>, b: Option<f64>| a.zip(b).and_then(|(a, b)| ratio(b, a));
             let pct = |v: Option<f64>| v.map_or("-".into(), |v| format!("{:.0} %", 100.0 * v));
-            let run_rate = |m: usize, repeat: u32| {
-                results
-                    .iter()
-                    .find(|r| {
-                        r.algo == label(m)
-                            && r.build == build
-                            && r.backend == backend
-                            && r.repeat == repeat
-                    })
-                    .filter(|r| r.wall_s > 0.0)
-                    .map(|r| r.perf.env_steps as f64 / r.wall_s)
-            };
             let mut repeats: Vec<u32> = results.iter().map(|r| r.repeat).collect();
             repeats.sort_unstable();
             repeats.dedup();
             let per_repeat: Vec<f64> = repeats
                 .iter()
-                .filter_map(|&r| share(run_rate(first, r), run_rate(last, r)))
+                .filter_map(|&repeat| {
+                    let runs: Vec<RunResult> = results
+                        .iter()
+                        .filter(|r| r.repeat == repeat)
+                        .cloned()
+                        .collect();
+                    let rate = |m: usize| {
+                        aggregate(&label(m), backend, build, &runs)
+                            .and_then(|r| r.wall_env_steps_per_s)
+                    };
+                    share(rate(first), rate(last))
+                })
                 .collect();
             let listed: Vec<String> = per_repeat.iter().map(|v| pct(Some(*v))).collect();
             let _ = writeln!(
