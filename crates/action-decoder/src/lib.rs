@@ -148,14 +148,22 @@ impl ActionDecoderConfig {
 impl ActionDecoder {
     /// Eq. 13-14: the action distribution for `obs [B, S]` and skill contexts `[B, E]`.
     pub fn forward(&self, obs: Tensor<2>, context: Tensor<2>) -> ActionDist {
-        let h = self.body.forward(Tensor::cat(vec![obs, context], 1));
-        let out = sa_core::fused::linear(&self.out, h.clone());
-        let std = match (&self.std_param, &self.std_out) {
+        let x = Tensor::cat(vec![obs, context], 1);
+        let (out, std) = match &self.std_out {
+            // The body's output feeds two heads.
+            Some(l) => {
+                let h = self.body.forward(x);
+                let out = sa_core::fused::linear(&self.out, h.clone());
+                (out, Some(softplus(sa_core::fused::linear(l, h), 1.0)))
+            }
+            None => (self.body.forward_head(x, &self.out), None),
+        };
+        let std = match (&self.std_param, std) {
             (Some(p), _) => {
                 let a = p.shape()[0];
                 softplus(p.val(), 1.0).reshape([1, a])
             }
-            (None, Some(l)) => softplus(sa_core::fused::linear(l, h), 1.0),
+            (None, Some(std)) => std,
             (None, None) => return ActionDist::Categorical(CategoricalTensor::from_logits(out)),
         };
         ActionDist::Gaussian(DiagGaussianTensor::new(sa_core::nn::tanh(out), std))

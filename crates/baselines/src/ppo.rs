@@ -105,7 +105,7 @@ impl ActorCritic {
     }
 
     fn dist(&self, obs: Tensor<2>) -> Dist {
-        let out = sa_core::fused::linear(&self.actor_out, self.actor_body.forward(obs));
+        let out = self.actor_body.forward_head(obs, &self.actor_out);
         match &self.std_param {
             Some(p) => {
                 let a = p.shape()[0];
@@ -119,7 +119,9 @@ impl ActorCritic {
     /// `V(s)`, `[B]`.
     pub fn value(&self, obs: Tensor<2>) -> Tensor<1> {
         let [b, _] = obs.dims();
-        sa_core::fused::linear(&self.critic_out, self.critic_body.forward(obs)).reshape([b])
+        self.critic_body
+            .forward_head(obs, &self.critic_out)
+            .reshape([b])
     }
 }
 

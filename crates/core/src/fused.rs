@@ -34,6 +34,7 @@ use burn::backend::{
 use burn::nn::Linear;
 use burn::tensor::{Shape, Tensor, TensorData};
 
+mod chain;
 mod gaussian;
 mod grouped;
 mod layer_norm;
@@ -41,6 +42,7 @@ mod linear_act;
 mod log_softmax;
 mod softplus;
 mod stacked;
+pub use chain::chain;
 pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
 pub use grouped::{Groups, grouped_linear, grouped_linear_formula};
 pub use layer_norm::layer_norm;

@@ -125,11 +125,21 @@ impl Mlp {
         self.layers.last().map(|l| l.weight.shape()[1]).unwrap_or(0)
     }
 
-    pub fn forward(&self, mut x: Tensor<2>) -> Tensor<2> {
-        for l in &self.layers {
-            x = crate::fused::linear_act(l, x, self.activation);
-        }
-        x
+    /// The layers, one recorded node for all of them on the autodiff flex device
+    /// ([`crate::fused::chain`]).
+    pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        crate::fused::chain(x, &self.chain(None))
+    }
+
+    /// The layers, then `head` (no activation): `fused::linear(head, self.forward(x))`, as one
+    /// recorded node with the layers.
+    pub fn forward_head(&self, x: Tensor<2>, head: &Linear) -> Tensor<2> {
+        crate::fused::chain(x, &self.chain(Some(head)))
+    }
+
+    fn chain<'a>(&'a self, head: Option<&'a Linear>) -> Vec<(&'a Linear, Option<Activation>)> {
+        let body = self.layers.iter().map(|l| (l, Some(self.activation)));
+        body.chain(head.map(|h| (h, None))).collect()
     }
 }
 

@@ -115,7 +115,7 @@ impl SkillCritic {
             Some(norm) => norm.forward(x),
             None => x,
         };
-        sa_core::fused::linear(&self.head, self.body.forward(x))
+        self.body.forward_head(x, &self.head)
     }
 
     /// `Q_O(s_b, W_S[o])` for every sample and every skill: `[B, M]`, for the per-skill head
@@ -150,11 +150,14 @@ impl SkillCritic {
             per_skill = per_skill + bias.val().reshape([1, h]);
         }
         let pre = per_sample.reshape([b, 1, h]) + per_skill.reshape([1, m, h]);
-        let mut x = self.body.activation.apply(pre).reshape([b * m, h]);
-        for layer in rest {
-            x = sa_core::fused::linear_act(layer, x, self.body.activation);
-        }
-        sa_core::fused::linear(&self.head, x).reshape([b, m])
+        let x = self.body.activation.apply(pre).reshape([b * m, h]);
+        let act = Some(self.body.activation);
+        let layers: Vec<_> = rest
+            .iter()
+            .map(|l| (l, act))
+            .chain([(&self.head, None)])
+            .collect();
+        sa_core::fused::chain(x, &layers).reshape([b, m])
     }
 
     /// [`Self::q_all`] as Eq. 15 writes it: [`Self::forward`] on the `B M` concatenated rows

@@ -345,17 +345,23 @@ impl SkillPolicy {
             noise.as_deref_mut(),
         );
         let h = block::layer_norm(&self.norm, q_in + d);
-        let h = match (&self.ffn, &self.transformer) {
-            (Some(ffn), _) => ffn.forward(h),
-            (None, Some(t)) => t.forward(h, noise),
-            (None, None) => unreachable!("SkillPolicy: a block is always built"),
+        // Eq. 12: the skill logits, after the FFN (one recorded node with it for one token).
+        let logits = match (&self.ffn, &self.transformer, &self.state_token) {
+            (Some(ffn), _, None) => ffn.forward_head(h, &self.logits),
+            (ffn, transformer, state_token) => {
+                let h = match (ffn, transformer) {
+                    (Some(ffn), _) => ffn.forward(h),
+                    (None, Some(t)) => t.forward(h, noise),
+                    (None, None) => unreachable!("SkillPolicy: a block is always built"),
+                };
+                let h = match state_token {
+                    None => h,
+                    // The two tokens' outputs side by side: [B, 2W].
+                    Some(_) => Tensor::cat(vec![h.clone().narrow(0, 0, b), h.narrow(0, b, b)], 1),
+                };
+                sa_core::fused::linear(&self.logits, h)
+            }
         };
-        let h = match self.state_token {
-            None => h,
-            // The two tokens' outputs side by side: [B, 2W].
-            Some(_) => Tensor::cat(vec![h.clone().narrow(0, 0, b), h.narrow(0, b, b)], 1),
-        };
-        let logits = sa_core::fused::linear(&self.logits, h); // Eq. 12: skill logits
         SkillPolicyOutput {
             logits,
             attention: attention.narrow(0, 0, b),

@@ -189,15 +189,12 @@ impl OptionNet {
 
     /// `log pi_Omega(. | s)`, `[B, M]`.
     pub fn log_master(&self, obs: Tensor<2>) -> Tensor<2> {
-        sa_core::fused::log_softmax(sa_core::fused::linear(
-            &self.master_out,
-            self.master_body.forward(obs),
-        ))
+        sa_core::fused::log_softmax(self.master_body.forward_head(obs, &self.master_out))
     }
 
     /// `Q_Omega(s, .)`, `[B, M]`.
     pub fn q(&self, obs: Tensor<2>) -> Tensor<2> {
-        sa_core::fused::linear(&self.q_out, self.critic_body.forward(obs))
+        self.critic_body.forward_head(obs, &self.q_out)
     }
 
     /// Option means `[B, M, A]`.

@@ -1,59 +1,26 @@
-//! A hidden layer `act(x W + b)` of an [`Mlp`](crate::nn::Mlp), recorded as one autodiff node
-//! instead of two (burn-autodiff's linear node, then the activation's), with burn-flex's values
-//! and gradients bit for bit.
+//! A layer `act(x W + b)`, recorded as one autodiff node instead of two (burn-autodiff's linear
+//! node, then the activation's), with burn-flex's values and gradients bit for bit, and the
+//! activation inside a fused node ([`Gate`]), which [`super::chain`] and
+//! [`super::stacked_linear`] share.
 //!
-//! The forward runs burn-flex's `linear` and then the activation's kernels ([`super::tanh`]'s
-//! for tanh, burn-flex's `relu`). The backward runs the activation's backward (the tanh's chain,
-//! or burn-flex's `relu_backward` on the layer's pre-activation, which is what burn-autodiff's
-//! relu keeps) and then burn-autodiff's linear backward: `linear_x_backward`,
-//! `linear_weight_backward` and `linear_bias_backward`, registered in that order, as its node
-//! does.
+//! A gate's forward is the activation's kernels ([`super::tanh`]'s for tanh, burn-flex's `relu`);
+//! its backward is the activation's backward (the tanh's chain, or burn-flex's `relu_backward` on
+//! the layer's pre-activation, which is what burn-autodiff's relu keeps).
 
-use super::{AdFloat, default_autodiff, record, tanh_backward, tanh_kernels};
+use super::{tanh_backward, tanh_kernels};
 use crate::nn::Activation;
-use burn::backend::autodiff::checkpoint::base::Checkpointer;
-use burn::backend::autodiff::grads::Gradients;
-use burn::backend::autodiff::ops::{Backward, Ops};
-use burn::backend::ops::{ActivationOps, ModuleOps};
+use burn::backend::Flex;
+use burn::backend::ops::ActivationOps;
 use burn::backend::tensor::FloatTensor;
-use burn::backend::{Autodiff, Flex};
 use burn::nn::Linear;
 use burn::tensor::Tensor;
 
 /// `activation.apply(fused::linear(layer, x))` as one recorded node on the autodiff flex device
-/// for a layer with a bias (`fused_linear_act_equals_the_two_nodes_bit_for_bit`); the two ops
-/// anywhere else.
+/// for a layer with a bias (`fused_linear_act_equals_the_two_nodes_bit_for_bit`): a
+/// [`super::chain`] of one layer. The two ops anywhere else.
 pub fn linear_act(layer: &Linear, x: Tensor<2>, activation: Activation) -> Tensor<2> {
-    if default_autodiff(&x)
-        && let Some(out) = recorded(layer, &x, activation)
-    {
-        return Tensor::from_primitive::<Autodiff<Flex>>(out);
-    }
-    activation.apply(super::linear(layer, x))
+    super::chain(x, &[(layer, Some(activation))])
 }
-
-fn recorded(layer: &Linear, x: &Tensor<2>, activation: Activation) -> Option<AdFloat> {
-    let prim = |t: Tensor<2>| t.try_into_primitive::<Autodiff<Flex>>().ok();
-    let bias = layer.bias.as_ref()?.val();
-    let (x, w, b) = (prim(x.clone())?, prim(layer.weight.val())?, bias);
-    let b = b.try_into_primitive::<Autodiff<Flex>>().ok()?;
-    let (x_tracked, w_tracked) = (x.is_tracked(), w.is_tracked());
-    let ((x, x_node), (w, w_node), (b, b_node)) = (x.into_parts(), w.into_parts(), b.into_parts());
-    // The linear's backward keeps each operand only for the other's gradient, as burn's does.
-    let x_kept = w_tracked.then(|| x.clone());
-    let w_kept = x_tracked.then(|| w.clone());
-    let pre = <Flex as ModuleOps<Flex>>::linear(x, w, Some(b));
-    let (gate, out) = Gate::forward(activation, pre);
-    let state = LinearActState {
-        x: x_kept,
-        w: w_kept,
-        gate,
-    };
-    Some(record(LinearAct, [x_node, w_node, b_node], state, out))
-}
-
-#[derive(Debug)]
-struct LinearAct;
 
 /// An activation inside a fused node: what its backward reads.
 #[derive(Debug, Clone)]
@@ -84,41 +51,6 @@ impl Gate {
         match self {
             Gate::Tanh(s) => tanh_backward(grad, s),
             Gate::Relu(pre) => Flex::relu_backward(pre, grad),
-        }
-    }
-}
-
-#[derive(Debug, Clone)]
-struct LinearActState {
-    /// `x`, where the weight takes a gradient.
-    x: Option<FloatTensor<Flex>>,
-    /// The weight, where `x` takes a gradient.
-    w: Option<FloatTensor<Flex>>,
-    gate: Gate,
-}
-
-impl Backward<Flex, 3> for LinearAct {
-    type State = LinearActState;
-
-    fn backward(self, ops: Ops<Self::State, 3>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let LinearActState { x, w, gate } = ops.state;
-        let grad = grads.consume::<Flex>(&ops.node);
-        // The activation's node, then the linear's.
-        let grad = gate.backward(grad);
-        let [x_parent, w_parent, b_parent] = ops.parents;
-        if let (Some(node), Some(w)) = (x_parent, w) {
-            let g = <Flex as ModuleOps<Flex>>::linear_x_backward(w, grad.clone());
-            grads.register::<Flex>(node.id, g);
-        }
-        if let (Some(node), Some(x)) = (w_parent, x) {
-            let g = <Flex as ModuleOps<Flex>>::linear_weight_backward(x, grad.clone());
-            grads.register::<Flex>(node.id, g);
-        }
-        if let Some(node) = b_parent {
-            grads.register::<Flex>(
-                node.id,
-                <Flex as ModuleOps<Flex>>::linear_bias_backward(grad),
-            );
         }
     }
 }
