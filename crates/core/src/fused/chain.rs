@@ -24,24 +24,31 @@ use burn::nn::Linear;
 use burn::tensor::Tensor;
 
 /// The longest chain recorded as one node (an Mlp of three hidden layers and its head); a
-/// longer one is recorded a layer at a time.
+/// longer one is recorded a layer at a time. `recorded` has an arm per length up to it.
 const MAX_LAYERS: usize = 4;
+const _: () = assert!(
+    MAX_LAYERS == 4,
+    "fused::chain: one `record` arm per chain length"
+);
 
 /// `layers` applied in order to `x`, each followed by its activation (`None`: a head, no
 /// activation): one recorded node on the autodiff flex device when every layer has a bias
-/// (`fused_chain_equals_the_layer_nodes_bit_for_bit`), a node per layer anywhere else.
+/// (`fused_chain_equals_the_layer_nodes_bit_for_bit`). A longer chain, or one with a layer
+/// without a bias, takes a node per layer (that layer: burn's linear node and the activation's);
+/// anywhere else, the separate ops.
 pub fn chain(x: Tensor<2>, layers: &[(&Linear, Option<Activation>)]) -> Tensor<2> {
     if default_autodiff(&x)
         && let Some(out) = recorded(&x, layers)
     {
         return Tensor::from_primitive::<Autodiff<Flex>>(out);
     }
-    layers
-        .iter()
-        .fold(x, |x, &(layer, activation)| match activation {
-            Some(activation) => activation.apply(super::linear(layer, x)),
-            None => super::linear(layer, x),
-        })
+    match *layers {
+        [(layer, Some(activation))] => activation.apply(super::linear(layer, x)),
+        [(layer, None)] => super::linear(layer, x),
+        _ => layers
+            .iter()
+            .fold(x, |x, layer| chain(x, std::slice::from_ref(layer))),
+    }
 }
 
 fn recorded(x: &Tensor<2>, layers: &[(&Linear, Option<Activation>)]) -> Option<AdFloat> {
@@ -93,7 +100,8 @@ fn recorded(x: &Tensor<2>, layers: &[(&Linear, Option<Activation>)]) -> Option<A
         3 => record(Chain, parents::<3>(nodes), steps, h),
         5 => record(Chain, parents::<5>(nodes), steps, h),
         7 => record(Chain, parents::<7>(nodes), steps, h),
-        _ => record(Chain, parents::<9>(nodes), steps, h),
+        9 => record(Chain, parents::<9>(nodes), steps, h),
+        n => unreachable!("fused::chain: {n} parents for at most {MAX_LAYERS} layers"),
     })
 }
 
@@ -139,15 +147,14 @@ impl<const N: usize> Backward<Flex, N> for Chain {
                 grad = gate.backward(grad);
             }
             let (w_parent, b_parent) = (&params[2 * i], &params[2 * i + 1]);
-            // The per-layer node's order: the input's gradient, the weight's, the bias's.
-            let grad_x = match (input_tracked, w) {
-                (true, Some(w)) => Some(<Flex as ModuleOps<Flex>>::linear_x_backward(
-                    w,
-                    grad.clone(),
-                )),
-                _ => None,
-            };
-            if let (Some(node), Some(x)) = (w_parent, x) {
+            // The per-layer node's order: the input's gradient, the weight's, the bias's. The
+            // forward kept the weight where the input is tracked, the input where the weight is.
+            let grad_x = input_tracked.then(|| {
+                let w = w.expect("fused::chain: the weight is kept where the input is tracked");
+                <Flex as ModuleOps<Flex>>::linear_x_backward(w, grad.clone())
+            });
+            if let Some(node) = w_parent {
+                let x = x.expect("fused::chain: the input is kept where the weight is tracked");
                 let g = <Flex as ModuleOps<Flex>>::linear_weight_backward(x, grad.clone());
                 grads.register::<Flex>(node.id, g);
             }
@@ -176,74 +183,105 @@ mod tests {
     use super::*;
     use crate::nn::{Init, linear};
     use crate::rng::{seeded, standard_normal};
+    use burn::module::Module;
     use burn::tensor::{Device, TensorData};
 
     /// Guards every MLP and the heads after them (SA's skill FFN, decoder and critic, PPO's and
     /// DAC's bodies): the one node's values and the gradients of the input and of every weight
     /// and bias equal the separate ops' (`fused::linear`, then the activation, per layer) bit
-    /// for bit, for tanh and relu, one to four layers, with and without a head, and with the
-    /// input tracked or not.
+    /// for bit, for tanh and relu, one to five layers (five: a node per layer), a layer without
+    /// a bias, with and without a head, with the input tracked or not, and with frozen layers
+    /// (`no_grad`: none, all, the first, a middle one, the last), whose gradients stay absent.
     #[test]
     fn fused_chain_equals_the_layer_nodes_bit_for_bit() {
         let device = Device::flex().autodiff();
         let mut rng = seeded(23, 0);
-        for (rows, sizes) in [
-            (1, vec![3, 4]),
-            (64, vec![57, 64, 64, 1]),
-            (64, vec![17, 64, 64, 6]),
-            (5, vec![8, 16, 16, 16, 2]),
+        for (rows, sizes, no_bias) in [
+            (1, vec![3, 4], None),
+            (64, vec![57, 64, 64, 1], None),
+            (64, vec![17, 64, 64, 6], Some(1)),
+            (5, vec![8, 16, 16, 16, 2], None),
+            (3, vec![4, 8, 8, 8, 8, 2], None),
         ] {
             let layers: Vec<Linear> = sizes
                 .windows(2)
-                .map(|w| linear(w[0], w[1], Init::TorchDefault, &mut rng, &device))
+                .enumerate()
+                .map(|(i, w)| {
+                    let mut l = linear(w[0], w[1], Init::TorchDefault, &mut rng, &device);
+                    if no_bias == Some(i) {
+                        l.bias = None;
+                    }
+                    l
+                })
                 .collect();
+            let k = layers.len();
             let d_in = sizes[0];
             let mut v: Vec<f32> = (0..rows * d_in)
                 .map(|_| standard_normal(&mut rng) as f32)
                 .collect();
             v[..d_in].iter_mut().for_each(|v| *v = 0.0);
             let x0 = Tensor::<2>::from_data(TensorData::new(v, [rows, d_in]), &device);
+            let frozen_sets = [vec![], (0..k).collect(), vec![0], vec![k / 2], vec![k - 1]];
             for act in [Activation::Tanh, Activation::Relu] {
                 for head in [false, true] {
                     for tracked_input in [true, false] {
-                        let k = layers.len();
-                        let chain_of: Vec<(&Linear, Option<Activation>)> = layers
-                            .iter()
-                            .enumerate()
-                            .map(|(i, l)| (l, (!(head && i + 1 == k)).then_some(act)))
-                            .collect();
-                        let run = |fused: bool| {
-                            let x0 = match tracked_input {
-                                true => x0.clone().require_grad(),
-                                false => x0.clone(),
-                            };
-                            let x = x0.clone().mul_scalar(1.5);
-                            let y = match fused {
-                                true => chain(x, &chain_of),
-                                // A node per layer and one per activation.
-                                false => chain_of.iter().fold(x, |x, &(l, a)| match a {
-                                    Some(a) => a.apply(super::super::linear(l, x)),
-                                    None => super::super::linear(l, x),
-                                }),
-                            };
-                            let grads = (y.clone() * y.clone()).sum().backward();
-                            let grad = |t: Tensor<2>| t.grad(&grads).map(bits);
-                            let params: Vec<_> = layers
+                        for frozen in &frozen_sets {
+                            let live: Vec<Linear> = layers
                                 .iter()
-                                .map(|l| {
-                                    let b = l.bias.as_ref().and_then(|b| b.val().grad(&grads));
-                                    (grad(l.weight.val()), b.map(bits))
+                                .enumerate()
+                                .map(|(i, l)| match frozen.contains(&i) {
+                                    true => l.clone().no_grad(),
+                                    false => l.clone(),
                                 })
                                 .collect();
-                            (bits(y), grad(x0), params)
-                        };
-                        let (fused, unfused) = (run(true), run(false));
-                        let what = format!("{act:?}, head {head}, {rows} x {sizes:?}");
-                        assert_eq!(fused.1.is_some(), tracked_input, "input gradient, {what}");
-                        assert!(fused.2.iter().all(|(w, b)| w.is_some() && b.is_some()));
-                        assert_eq!(fused.0, unfused.0, "values, {what}");
-                        assert_eq!(fused.1, unfused.1, "input gradient, {what}");
-                        assert_eq!(fused.2, unfused.2, "parameter gradients, {what}");
+                            let chain_of: Vec<(&Linear, Option<Activation>)> = live
+                                .iter()
+                                .enumerate()
+                                .map(|(i, l)| (l, (!(head && i + 1 == k)).then_some(act)))
+                                .collect();
+                            let run = |fused: bool| {
+                                let x0 = match tracked_input {
+                                    true => x0.clone().require_grad(),
+                                    false => x0.clone(),
+                                };
+                                let x = x0.clone().mul_scalar(1.5);
+                                let y = match fused {
+                                    true => chain(x, &chain_of),
+                                    // A node per layer and one per activation.
+                                    false => chain_of.iter().fold(x, |x, &(l, a)| match a {
+                                        Some(a) => a.apply(super::super::linear(l, x)),
+                                        None => super::super::linear(l, x),
+                                    }),
+                                };
+                                let tracked = tracked_input || frozen.len() < k;
+                                if !tracked {
+                                    return (bits(y), None, vec![]);
+                                }
+                                let grads = (y.clone() * y.clone()).sum().backward();
+                                let grad = |t: Tensor<2>| t.grad(&grads).map(bits);
+                                let params: Vec<_> = live
+                                    .iter()
+                                    .map(|l| {
+                                        let b = l.bias.as_ref().and_then(|b| b.val().grad(&grads));
+                                        (grad(l.weight.val()), b.map(bits))
+                                    })
+                                    .collect();
+                                (bits(y), grad(x0), params)
+                            };
+                            let (fused, unfused) = (run(true), run(false));
+                            let what = format!(
+                                "{act:?}, head {head}, {rows} x {sizes:?}, frozen {frozen:?}"
+                            );
+                            assert_eq!(fused.1.is_some(), tracked_input, "input gradient, {what}");
+                            for (i, (w, b)) in fused.2.iter().enumerate() {
+                                let live = !frozen.contains(&i);
+                                assert_eq!(w.is_some(), live, "weight {i}, {what}");
+                                assert_eq!(b.is_some(), live && no_bias != Some(i), "bias {i}");
+                            }
+                            assert_eq!(fused.0, unfused.0, "values, {what}");
+                            assert_eq!(fused.1, unfused.1, "input gradient, {what}");
+                            assert_eq!(fused.2, unfused.2, "parameter gradients, {what}");
+                        }
                     }
                 }
             }
