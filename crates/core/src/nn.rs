@@ -128,17 +128,24 @@ impl Mlp {
     /// The layers, one recorded node for all of them on the autodiff flex device
     /// ([`crate::fused::chain`]).
     pub fn forward(&self, x: Tensor<2>) -> Tensor<2> {
-        crate::fused::chain(x, &self.chain(None))
+        crate::fused::chain(x, &self.chain_from(0, None))
     }
 
     /// The layers, then `head` (no activation): `fused::linear(head, self.forward(x))`, as one
     /// recorded node with the layers.
     pub fn forward_head(&self, x: Tensor<2>, head: &Linear) -> Tensor<2> {
-        crate::fused::chain(x, &self.chain(Some(head)))
+        crate::fused::chain(x, &self.chain_from(0, Some(head)))
     }
 
-    fn chain<'a>(&'a self, head: Option<&'a Linear>) -> Vec<(&'a Linear, Option<Activation>)> {
-        let body = self.layers.iter().map(|l| (l, Some(self.activation)));
+    /// The layers from index `first` on, each with the activation, then `head` without one: the
+    /// argument of [`crate::fused::chain`] (the critic's `q_all` computes its first layer apart).
+    pub fn chain_from<'a>(
+        &'a self,
+        first: usize,
+        head: Option<&'a Linear>,
+    ) -> Vec<(&'a Linear, Option<Activation>)> {
+        let body = self.layers.iter().skip(first);
+        let body = body.map(|l| (l, Some(self.activation)));
         body.chain(head.map(|h| (h, None))).collect()
     }
 }

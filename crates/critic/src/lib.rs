@@ -133,7 +133,7 @@ impl SkillCritic {
             !self.is_vector(),
             "SkillCritic::q_all is the per-skill head's; the vector head's M values come from q_vector"
         );
-        let Some((first, rest)) = self.body.layers.split_first() else {
+        let Some(first) = self.body.layers.first() else {
             // A critic without hidden layers: the head alone, on the concatenated rows.
             return self.q_all_concatenated(obs, w_s);
         };
@@ -151,13 +151,8 @@ impl SkillCritic {
         }
         let pre = per_sample.reshape([b, 1, h]) + per_skill.reshape([1, m, h]);
         let x = self.body.activation.apply(pre).reshape([b * m, h]);
-        let act = Some(self.body.activation);
-        let layers: Vec<_> = rest
-            .iter()
-            .map(|l| (l, act))
-            .chain([(&self.head, None)])
-            .collect();
-        sa_core::fused::chain(x, &layers).reshape([b, m])
+        let rest = self.body.chain_from(1, Some(&self.head)); // the other layers, the head
+        sa_core::fused::chain(x, &rest).reshape([b, m])
     }
 
     /// [`Self::q_all`] as Eq. 15 writes it: [`Self::forward`] on the `B M` concatenated rows
