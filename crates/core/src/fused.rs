@@ -34,6 +34,7 @@ use burn::backend::{
 use burn::nn::Linear;
 use burn::tensor::{Shape, Tensor, TensorData};
 
+mod attention;
 mod chain;
 mod gaussian;
 mod grouped;
@@ -42,6 +43,7 @@ mod linear_act;
 mod log_softmax;
 mod softplus;
 mod stacked;
+pub use attention::attention;
 pub use chain::chain;
 pub use gaussian::{gaussian_entropy, gaussian_log_prob, gaussian_log_prob_per_group};
 pub use grouped::{Groups, grouped_linear, grouped_linear_formula};
@@ -350,6 +352,26 @@ fn values(t: FloatTensor<Flex>) -> Vec<f32> {
 fn sum_kept_column(v: Vec<f32>) -> Vec<f32> {
     let rows = v.len();
     values(Flex::float_sum_dim(f32_tensor(v, Shape::new([rows, 1])), 1))
+}
+
+/// The backward of a row-wise quotient `x / d` (`x [B, K]`, one `d` per row) from its
+/// gradient `g`, as burn-autodiff's division runs it: `g (1 / d)` into `x`, and
+/// `g (-x / (d d))` summed over each row (burn-flex's kernel) into `d`.
+fn row_quotient_backward(g: Vec<f32>, x: &[f32], d: &[f32], shape: &Shape) -> (Vec<f32>, Vec<f32>) {
+    let k = shape[1];
+    let mut g_x = g.clone();
+    let mut g_d_full = g;
+    for (i, d) in d.iter().enumerate() {
+        let (recip, d2) = (1.0 / d, d * d);
+        let rows = i * k..(i + 1) * k;
+        g_x[rows.clone()].iter_mut().for_each(|g| *g *= recip);
+        g_d_full[rows.clone()]
+            .iter_mut()
+            .zip(&x[rows])
+            .for_each(|(g, x)| *g *= -x / d2);
+    }
+    let g_d = values(Flex::float_sum_dim(f32_tensor(g_d_full, shape.clone()), 1));
+    (g_x, g_d)
 }
 
 /// A contiguous burn-flex tensor of `values`.

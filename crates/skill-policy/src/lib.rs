@@ -180,7 +180,8 @@ impl StartFfn {
 pub struct SkillPolicyOutput {
     /// `[B, M]` unnormalised log-probabilities of the next skill.
     pub logits: Tensor<2>,
-    /// `[B, M]` attention weights of the (first) query token over the skills.
+    /// `[B, M]` attention weights of the (first) query token over the skills (for analysis: a
+    /// constant, without a gradient, where the attention is one recorded node).
     pub attention: Tensor<2>,
 }
 
@@ -336,15 +337,28 @@ impl SkillPolicy {
         let w_s = self.w_s_val();
         let k = sa_core::fused::linear(&self.attn_k, w_s.clone());
         let v = sa_core::fused::linear(&self.attn_v, w_s);
-        let q = sa_core::fused::linear(&self.attn_q, q_in.clone());
-        let attention = sa_core::fused::softmax(q.matmul(k.transpose()).div_scalar(e.sqrt()));
-        let weights = dropout(attention.clone(), p, noise.as_deref_mut());
-        let d = dropout(
-            sa_core::fused::linear(&self.attn_out, weights.matmul(v)),
-            p,
-            noise.as_deref_mut(),
-        );
-        let h = block::layer_norm(&self.norm, q_in + d);
+        // Without dropout, the query, the attention, the output and the residual are one
+        // recorded node on the autodiff device (the same bits).
+        let fused = match (p > 0.0, &noise) {
+            (true, Some(_)) => None,
+            _ => sa_core::fused::attention(&q_in, &k, &v, &self.attn_q, &self.attn_out, e.sqrt()),
+        };
+        let (residual, attention) = match fused {
+            Some(fused) => fused,
+            None => {
+                let q = sa_core::fused::linear(&self.attn_q, q_in.clone());
+                let attention =
+                    sa_core::fused::softmax(q.matmul(k.transpose()).div_scalar(e.sqrt()));
+                let weights = dropout(attention.clone(), p, noise.as_deref_mut());
+                let d = dropout(
+                    sa_core::fused::linear(&self.attn_out, weights.matmul(v)),
+                    p,
+                    noise.as_deref_mut(),
+                );
+                (q_in + d, attention)
+            }
+        };
+        let h = block::layer_norm(&self.norm, residual);
         // Eq. 12: the skill logits, after the FFN (one recorded node with it for one token).
         let logits = match (&self.ffn, &self.transformer, &self.state_token) {
             (Some(ffn), _, None) => ffn.forward_head(h, &self.logits),

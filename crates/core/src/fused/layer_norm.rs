@@ -20,7 +20,9 @@
 //! So the output and the gradients into `x`, `gamma` and `beta` are the unfused formula's bit
 //! for bit (`fused_layer_norm_equals_burn_layer_norm_bit_for_bit`).
 
-use super::{AdFloat, default_autodiff, f32_tensor, record, sum_kept_column, values};
+use super::{
+    AdFloat, default_autodiff, f32_tensor, record, row_quotient_backward, sum_kept_column, values,
+};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, Ops};
@@ -145,21 +147,7 @@ impl Backward<Flex, 3> for LayerNormNode {
         let g_gamma = Flex::float_sum_dim(f32_tensor(g_gamma_full, shape.clone()), 0);
         // The quotient `c / sigma`: `g (1 / sigma)` into `c`, `g (-c / (sigma sigma))` into
         // `sigma`, summed over the row.
-        let mut g_c = g_n.clone();
-        let mut g_sigma_full = g_n;
-        for (i, s) in sigma.iter().enumerate() {
-            let (recip, s2) = (1.0 / s, s * s);
-            let rows = i * e..(i + 1) * e;
-            g_c[rows.clone()].iter_mut().for_each(|g| *g *= recip);
-            g_sigma_full[rows.clone()]
-                .iter_mut()
-                .zip(&c[rows])
-                .for_each(|(g, c)| *g *= -c / s2);
-        }
-        let g_sigma = values(Flex::float_sum_dim(
-            f32_tensor(g_sigma_full, shape.clone()),
-            1,
-        ));
+        let (mut g_c, g_sigma) = row_quotient_backward(g_n, &c, &sigma, &shape);
         // The square root: `g (v^-1/2 / 2)`, burn-flex's `powf` with the exponent at run time;
         // `+ eps` passes it on.
         let minus_half = std::hint::black_box(-0.5f32);

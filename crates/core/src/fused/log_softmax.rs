@@ -12,11 +12,14 @@
 //! (`s + g / sum`), then `exp`'s `g e`. So values and gradients are the unfused formulas' bit for
 //! bit (`fused_log_softmax_equals_burns_bit_for_bit`, `fused_softmax_equals_burns_bit_for_bit`).
 
-use super::{AdFloat, default_autodiff, f32_tensor, record, sum_kept_column, values};
+use super::{
+    AdFloat, default_autodiff, f32_tensor, record, row_quotient_backward, sum_kept_column, values,
+};
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::grads::Gradients;
 use burn::backend::autodiff::ops::{Backward, NodeGuard, Ops, unary};
 use burn::backend::ops::FloatTensorOps;
+use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Flex};
 use burn::tensor::{Shape, Tensor};
 
@@ -48,17 +51,27 @@ fn shifted_exp(x: &Tensor<2>) -> Option<(NodeGuard, Vec<f32>, LogSoftmaxState)> 
     if !default_autodiff(x) {
         return None;
     }
-    let [b, k] = x.dims();
-    if b == 0 || k == 0 {
-        return None;
-    }
     let (x_p, node) = x
         .clone()
         .try_into_primitive::<Autodiff<Flex>>()
         .ok()?
         .into_parts();
+    let (shifted, state) = shifted_exp_values(x_p)?;
+    Some((node, shifted, state))
+}
+
+/// [`shifted_exp`]'s values on a burn-flex tensor `[B, K]`: the shift, its `exp` and their row
+/// sums. `None` for an empty `x` or one not `f32`.
+fn shifted_exp_values(x_p: FloatTensor<Flex>) -> Option<(Vec<f32>, LogSoftmaxState)> {
+    let shape = x_p.layout().shape().clone();
+    if shape.num_dims() != 2 || shape[0] == 0 || shape[1] == 0 {
+        return None;
+    }
+    let (b, k) = (shape[0], shape[1]);
     let mut shifted = x_p.as_slice::<f32>()?.to_vec();
-    let shape = Shape::new([b, k]);
+    if shifted.len() != b * k {
+        return None;
+    }
     let max = values(Flex::float_max_dim(x_p, 1));
     for (row, m) in shifted.chunks_exact_mut(k).zip(&max) {
         row.iter_mut().for_each(|x| *x -= m);
@@ -66,11 +79,11 @@ fn shifted_exp(x: &Tensor<2>) -> Option<(NodeGuard, Vec<f32>, LogSoftmaxState)> 
     let mut e = shifted.clone();
     crate::expf::exp_in_place(&mut e); // f32::exp's values, on vector lanes
     let sums = values(Flex::float_sum_dim(f32_tensor(e.clone(), shape.clone()), 1));
-    Some((node, shifted, LogSoftmaxState { e, sums, shape }))
+    Some((shifted, LogSoftmaxState { e, sums, shape }))
 }
 
 #[derive(Debug, Clone)]
-struct LogSoftmaxState {
+pub(super) struct LogSoftmaxState {
     /// `exp(x - max)`, `[B, K]`, and its row sums.
     e: Vec<f32>,
     sums: Vec<f32>,
@@ -123,13 +136,27 @@ pub fn softmax(x: Tensor<2>) -> Tensor<2> {
 
 fn softmax_recorded(x: &Tensor<2>) -> Option<AdFloat> {
     let (node, _, state) = shifted_exp(x)?;
+    let out = softmax_values(&state);
+    Some(record(Softmax, [node], state, out))
+}
+
+/// Softmax over the rows of a burn-flex tensor `[B, K]`: its values and what
+/// [`softmax_backward`] reads (for ops that run a softmax inside their own node).
+pub(super) fn softmax_forward(
+    x: FloatTensor<Flex>,
+) -> Option<(FloatTensor<Flex>, LogSoftmaxState)> {
+    let (_, state) = shifted_exp_values(x)?;
+    Some((softmax_values(&state), state))
+}
+
+/// `e / sum`, row by row.
+fn softmax_values(state: &LogSoftmaxState) -> FloatTensor<Flex> {
     let k = state.shape[1];
     let mut out = state.e.clone();
     for (row, s) in out.chunks_exact_mut(k).zip(&state.sums) {
         row.iter_mut().for_each(|e| *e /= s);
     }
-    let out = f32_tensor(out, state.shape.clone());
-    Some(record(Softmax, [node], state, out))
+    f32_tensor(out, state.shape.clone())
 }
 
 #[derive(Debug)]
@@ -140,38 +167,33 @@ impl Backward<Flex, 1> for Softmax {
     type State = LogSoftmaxState;
 
     fn backward(self, ops: Ops<Self::State, 1>, grads: &mut Gradients, _: &mut Checkpointer) {
-        let LogSoftmaxState { e, sums, shape } = ops.state;
-        let k = shape[1];
+        let state = ops.state;
         unary::<Flex, _>(ops.parents, ops.node, grads, |grad| {
-            let g = values(grad);
-            // The quotient `e / sum`: `g (1 / sum)` into `e` (registered first), and
-            // `g (-e / (sum sum))` summed over the row into the sum.
-            let mut g_e = g.clone();
-            let mut g_sum_full = g;
-            for (i, s) in sums.iter().enumerate() {
-                let (recip, s2) = (1.0 / s, s * s);
-                let rows = i * k..(i + 1) * k;
-                g_e[rows.clone()].iter_mut().for_each(|g| *g *= recip);
-                g_sum_full[rows.clone()]
-                    .iter_mut()
-                    .zip(&e[rows])
-                    .for_each(|(g, e)| *g *= -e / s2);
-            }
-            let g_sum = values(Flex::float_sum_dim(
-                f32_tensor(g_sum_full, shape.clone()),
-                1,
-            ));
-            // The sum's backward: `ones * sum_dim(g)` over the kept column, added to `e`'s first
-            // gradient; then `exp`'s `g e`, and the shift passes it to `x`.
-            let g_sum = sum_kept_column(g_sum);
-            for ((row, e_row), s) in g_e.chunks_exact_mut(k).zip(e.chunks_exact(k)).zip(&g_sum) {
-                for (g, e) in row.iter_mut().zip(e_row) {
-                    *g = (s + *g) * e;
-                }
-            }
-            f32_tensor(g_e, shape)
+            softmax_backward(state, grad)
         });
     }
+}
+
+/// The softmax's gradient from `grad` (see the module: the unfused chain's, in its order).
+pub(super) fn softmax_backward(
+    state: LogSoftmaxState,
+    grad: FloatTensor<Flex>,
+) -> FloatTensor<Flex> {
+    let LogSoftmaxState { e, sums, shape } = state;
+    let k = shape[1];
+    let g = values(grad);
+    // The quotient `e / sum`: `g (1 / sum)` into `e` (registered first), and
+    // `g (-e / (sum sum))` summed over the row into the sum.
+    let (mut g_e, g_sum) = row_quotient_backward(g, &e, &sums, &shape);
+    // The sum's backward: `ones * sum_dim(g)` over the kept column, added to `e`'s first
+    // gradient; then `exp`'s `g e`, and the shift passes it to `x`.
+    let g_sum = sum_kept_column(g_sum);
+    for ((row, e_row), s) in g_e.chunks_exact_mut(k).zip(e.chunks_exact(k)).zip(&g_sum) {
+        for (g, e) in row.iter_mut().zip(e_row) {
+            *g = (s + *g) * e;
+        }
+    }
+    f32_tensor(g_e, shape)
 }
 
 /// The entropy `-sum_k p_k ln p_k` of each row of normalised log-probabilities `[B, K]`
