@@ -59,13 +59,19 @@ pub fn layer_norm(norm: &LayerNorm, x: Tensor<2>) -> Tensor<2> {
     sa_core::fused::layer_norm(norm, x, LayerNormConfig::new(e).epsilon)
 }
 
+/// Whether [`dropout`] with rate `p` draws a mask (and so changes its input): only with a
+/// generator (`has_noise`, an update) and `p > 0`. Where it does not, the skill policy may take
+/// its attention as one node (`sa_core::fused::attention`).
+pub fn dropout_active(p: f64, has_noise: bool) -> bool {
+    has_noise && p > 0.0
+}
+
 /// Inverted dropout with rate `p` on `x`, the mask drawn from `noise` (no-op when `None` or
 /// `p == 0`): kept entries are scaled by `1 / (1 - p)`, as `torch.nn.Dropout` in training mode.
 pub fn dropout(x: Tensor<2>, p: f64, noise: Option<&mut Rng>) -> Tensor<2> {
-    let Some(rng) = noise else { return x };
-    if p <= 0.0 {
+    let Some(rng) = noise.filter(|_| dropout_active(p, true)) else {
         return x;
-    }
+    };
     let [b, c] = x.dims();
     let scale = (1.0 / (1.0 - p)) as f32;
     let mask: Vec<f32> = (0..b * c)

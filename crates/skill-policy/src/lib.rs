@@ -180,8 +180,8 @@ impl StartFfn {
 pub struct SkillPolicyOutput {
     /// `[B, M]` unnormalised log-probabilities of the next skill.
     pub logits: Tensor<2>,
-    /// `[B, M]` attention weights of the (first) query token over the skills (for analysis: a
-    /// constant, without a gradient, where the attention is one recorded node).
+    /// `[B, M]` attention weights of the (first) query token over the skills, for analysis (a
+    /// constant: no gradient reaches the skill policy through them).
     pub attention: Tensor<2>,
 }
 
@@ -339,9 +339,11 @@ impl SkillPolicy {
         let v = sa_core::fused::linear(&self.attn_v, w_s);
         // Without dropout, the query, the attention, the output and the residual are one
         // recorded node on the autodiff device (the same bits).
-        let fused = match (p > 0.0, &noise) {
-            (true, Some(_)) => None,
-            _ => sa_core::fused::attention(&q_in, &k, &v, &self.attn_q, &self.attn_out, e.sqrt()),
+        let fused = match block::dropout_active(p, noise.is_some()) {
+            true => None,
+            false => {
+                sa_core::fused::attention(&q_in, &k, &v, &self.attn_q, &self.attn_out, e.sqrt())
+            }
         };
         let (residual, attention) = match fused {
             Some(fused) => fused,
@@ -378,7 +380,7 @@ impl SkillPolicy {
         };
         SkillPolicyOutput {
             logits,
-            attention: attention.narrow(0, 0, b),
+            attention: constant(attention.narrow(0, 0, b)),
         }
     }
 

@@ -3,8 +3,8 @@
 //!
 //! `x + out(softmax((x W_q + b_q) K^T / c) V)`
 //!
-//! (SA's skill policy, Eq. 11: the query tokens `x [B, E]` attend over the key and value
-//! projections `K, V [M, E]` of the skill context matrix `W_S`.) burn records the query's
+//! (SA's skill policy, Eq. 11, with `c = sqrt(E)`: the query tokens `x [B, E]` attend over the
+//! key and value projections `K, V [M, E]` of the skill context matrix `W_S`.) burn records the query's
 //! linear node, the transpose of `K`, the product, the division by `c`, the softmax, the
 //! product with `V`, the output's linear node and the residual sum. Here the forward runs the
 //! same burn-flex kernels on the same operands ([`super::softmax`]'s values for the softmax),
@@ -19,11 +19,14 @@
 //!   `K`;
 //! - the query's linear backward, its input's gradient registered second into `x`.
 //!
-//! Every intermediate has one consumer. `x` takes two gradients, and `x`, `K` and `V` are
-//! inputs of this node only once each, so the sums burn forms are the same sums: an addition
-//! of two gradients is commutative in IEEE arithmetic, whatever order the graph runs them in.
-//! Values and gradients are the separate ops' bit for bit
-//! (`fused_attention_equals_the_separate_ops_bit_for_bit`).
+//! Every intermediate has one consumer, and `x` takes its two gradients in the separate ops'
+//! order (the residual's, then the query's). Values and gradients are the separate ops' bit for
+//! bit (`fused_attention_equals_the_separate_ops_bit_for_bit`) on one condition: that no tensor
+//! outside the node sums three or more gradients from consumers on both sides of it. burn runs
+//! the backward by depth, and one node instead of eight makes everything after it shallower,
+//! so such a sum could be taken in another order (an ULP apart). In SA's skill policy the
+//! query tokens `x` have no other consumer, and `W_S`'s three consumers (the key and value
+//! projections, and the context table) all come before the node.
 
 use super::log_softmax::{LogSoftmaxState, softmax_backward, softmax_forward};
 use super::{default_autodiff, record, values};
@@ -39,8 +42,9 @@ use burn::tensor::{Tensor, TensorData};
 
 /// `x + out(softmax(query(x) k^T / scale) v)` for `x [B, E]`, `k, v [M, E]`, and the attention
 /// weights `softmax(...)` `[B, M]` as a constant (they take no gradient): one recorded node on
-/// the autodiff flex device (see the module). `None` where it does not apply (another device,
-/// a layer without a bias, data not `f32`); the caller then runs the separate ops.
+/// the autodiff flex device, bit for bit the separate ops where `x` has no other consumer (see
+/// the module). `None` where it does not apply (another device, a layer without a bias, data
+/// not `f32`); the caller then runs the separate ops.
 pub fn attention(
     x: &Tensor<2>,
     k: &Tensor<2>,
@@ -126,28 +130,45 @@ impl Backward<Flex, 7> for Attention {
         };
         // The residual sum: `g` into `x` and into the output projection.
         register(x_p, g.clone());
+        // Whether anything before the softmax takes a gradient, and anything before the
+        // output projection (that, or `V`).
+        let before_softmax = [x_p, k_p, w_q_p, b_q_p].iter().any(Option::is_some);
+        let before_out = before_softmax || v_p.is_some();
         // The output's linear node: input, weight, bias.
-        let g_u = <Flex as ModuleOps<Flex>>::linear_x_backward(s.w_o, g.clone());
-        let g_w_o = <Flex as ModuleOps<Flex>>::linear_weight_backward(s.u, g.clone());
-        register(w_o_p, g_w_o);
+        let g_u =
+            before_out.then(|| <Flex as ModuleOps<Flex>>::linear_x_backward(s.w_o, g.clone()));
+        if w_o_p.is_some() {
+            let g_w_o = <Flex as ModuleOps<Flex>>::linear_weight_backward(s.u, g.clone());
+            register(w_o_p, g_w_o);
+        }
         register(b_o_p, <Flex as ModuleOps<Flex>>::linear_bias_backward(g));
+        let Some(g_u) = g_u else { return };
         // `u = A V`.
-        let g_a = Flex::float_matmul(g_u.clone(), Flex::float_transpose(s.v));
-        let g_v = Flex::float_matmul(Flex::float_transpose(s.a), g_u);
-        register(v_p, g_v);
+        let g_a =
+            before_softmax.then(|| Flex::float_matmul(g_u.clone(), Flex::float_transpose(s.v)));
+        if v_p.is_some() {
+            register(v_p, Flex::float_matmul(Flex::float_transpose(s.a), g_u));
+        }
+        let Some(g_a) = g_a else { return };
         // The softmax, then the division by the scale.
         let g_scores = softmax_backward(s.softmax, g_a);
         let recip = 1.0 / s.scale.elem::<f32>();
         let g_s = Flex::float_mul_scalar(g_scores, recip.into());
         // `Q K^T`, then the transpose back into `K`.
         let g_q = Flex::float_matmul(g_s.clone(), Flex::float_transpose(s.k_t));
-        let g_k_t = Flex::float_matmul(Flex::float_transpose(s.q), g_s);
-        register(k_p, Flex::float_swap_dims(g_k_t, 1, 0));
+        if k_p.is_some() {
+            let g_k_t = Flex::float_matmul(Flex::float_transpose(s.q), g_s);
+            register(k_p, Flex::float_swap_dims(g_k_t, 1, 0));
+        }
         // The query's linear node: input (into `x`, second), weight, bias.
-        let g_x = <Flex as ModuleOps<Flex>>::linear_x_backward(s.w_q, g_q.clone());
-        let g_w_q = <Flex as ModuleOps<Flex>>::linear_weight_backward(s.x, g_q.clone());
-        register(x_p, g_x);
-        register(w_q_p, g_w_q);
+        if x_p.is_some() {
+            let g_x = <Flex as ModuleOps<Flex>>::linear_x_backward(s.w_q, g_q.clone());
+            register(x_p, g_x);
+        }
+        if w_q_p.is_some() {
+            let g_w_q = <Flex as ModuleOps<Flex>>::linear_weight_backward(s.x, g_q.clone());
+            register(w_q_p, g_w_q);
+        }
         register(b_q_p, <Flex as ModuleOps<Flex>>::linear_bias_backward(g_q));
     }
 }
@@ -178,19 +199,23 @@ mod tests {
     /// Guards SA's skill policy (Eq. 11): the node's output, its attention weights, and the
     /// gradients of the queries, the keys, the values and both layers' weights and biases equal
     /// the separate ops' bit for bit, at one and at 64 rows, with 4 and 64 keys, with the keys
-    /// and values from one tracked matrix (as `W_S` feeds both), with them untracked, and with
-    /// the layers frozen (their gradients stay absent).
+    /// and values from one tracked matrix (as `W_S` feeds both), with the keys or the values
+    /// untracked, and with the layers frozen (their gradients stay absent).
     #[test]
     fn fused_attention_equals_the_separate_ops_bit_for_bit() {
         let device = Device::flex().autodiff();
         let mut rng = seeded(29, 0);
-        for (rows, m, e, kv_tracked, layers_tracked) in [
-            (1, 4, 40, true, true),
-            (64, 4, 40, true, true),
-            (64, 64, 40, true, true),
-            (7, 5, 6, false, true),
-            (7, 5, 6, true, false),
-            (3, 2, 5, false, false),
+        // (rows, M, E, W tracked, the keys tracked, the query and output layers tracked)
+        for (rows, m, e, w_tracked, key_tracked, layers_tracked) in [
+            (1, 4, 40, true, true, true),
+            (64, 4, 40, true, true, true),
+            (64, 64, 40, true, true, true),
+            // The values tracked, the keys not.
+            (7, 5, 6, true, false, true),
+            // The keys tracked (through their layer), the values not.
+            (7, 5, 6, false, true, true),
+            (7, 5, 6, true, true, false),
+            (3, 2, 5, false, false, false),
         ] {
             let mut randn = |n: usize, shape: [usize; 2]| {
                 let v: Vec<f32> = (0..n).map(|_| standard_normal(&mut rng) as f32).collect();
@@ -203,7 +228,10 @@ mod tests {
             let mut layer_rng = seeded(seed, 1);
             let mut query = linear(e, e, init, &mut layer_rng, &device);
             let mut out = linear(e, e, init, &mut layer_rng, &device);
-            let key = linear(e, e, init, &mut layer_rng, &device);
+            let mut key = linear(e, e, init, &mut layer_rng, &device);
+            if !key_tracked {
+                key = key.no_grad();
+            }
             // Non-zero biases, so that a bias taken for another would show.
             let bias = |n: usize, s: f32| {
                 let v: Vec<f32> = (0..n).map(|i| s * (i as f32 - 2.5)).collect();
@@ -220,9 +248,13 @@ mod tests {
             for fused in [false, true] {
                 let x = Tensor::<2>::from_data(x_data.clone(), &device).require_grad();
                 let w = Tensor::<2>::from_data(w_data.clone(), &device);
-                let w = if kv_tracked { w.require_grad() } else { w };
-                // `W` feeds both the keys and the values, as `W_S` does.
-                let k = super::super::linear(&key, w.clone());
+                let w = if w_tracked { w.require_grad() } else { w };
+                // `W` feeds both the keys and the values, as `W_S` does; untracked keys take
+                // a frozen layer of a detached `W`.
+                let k = match key_tracked {
+                    true => super::super::linear(&key, w.clone()),
+                    false => super::super::linear(&key, w.clone().detach()),
+                };
                 let v = w.clone().mul_scalar(-1.5);
                 let (y, weights) = match fused {
                     true => attention(&x, &k, &v, &query, &out, c).expect("applies here"),
@@ -230,44 +262,44 @@ mod tests {
                 };
                 // A loss that weighs every element differently.
                 let n = (rows * e) as f32;
-                let weight: Vec<f32> = (0..rows * e).map(|i| (i as f32 / n).sin()).collect();
-                let weight = Tensor::<2>::from_data(TensorData::new(weight, [rows, e]), &device);
-                let grads = (y.clone() * weight).sum().backward();
+                let loss_weight: Vec<f32> = (0..rows * e).map(|i| (i as f32 / n).sin()).collect();
+                let loss_weight =
+                    Tensor::<2>::from_data(TensorData::new(loss_weight, [rows, e]), &device);
+                let grads = (y.clone() * loss_weight).sum().backward();
                 let grad = |t: Option<Tensor<2>>| t.map(bits);
                 let grad1 = |t: Option<Tensor<1>>| t.map(bits);
-                results.push((
-                    bits(y),
-                    bits(weights),
-                    grad(x.grad(&grads)),
-                    grad(w.grad(&grads)),
-                    grad(query.weight.val().grad(&grads)),
-                    grad1(query.bias.as_ref().expect("a bias").val().grad(&grads)),
-                    grad(out.weight.val().grad(&grads)),
-                    grad1(out.bias.as_ref().expect("a bias").val().grad(&grads)),
-                ));
+                let weight = |layer: &Linear| grad(layer.weight.val().grad(&grads));
+                let bias = |layer: &Linear| grad1(layer.bias.as_ref()?.val().grad(&grads));
+                // Each compared value by name, with whether it must be present.
+                results.push([
+                    ("output", Some(bits(y)), true),
+                    ("attention weights", Some(bits(weights)), true),
+                    ("gradient of x", grad(x.grad(&grads)), true),
+                    ("gradient of W", grad(w.grad(&grads)), w_tracked),
+                    (
+                        "gradient of the query weight",
+                        weight(&query),
+                        layers_tracked,
+                    ),
+                    ("gradient of the query bias", bias(&query), layers_tracked),
+                    (
+                        "gradient of the output weight",
+                        weight(&out),
+                        layers_tracked,
+                    ),
+                    ("gradient of the output bias", bias(&out), layers_tracked),
+                    ("gradient of the key weight", weight(&key), key_tracked),
+                    ("gradient of the key bias", bias(&key), key_tracked),
+                ]);
             }
-            let case =
-                format!("rows {rows}, M {m}, E {e}, kv {kv_tracked}, layers {layers_tracked}");
-            let (a, b) = (&results[0], &results[1]);
-            assert_eq!(a.0, b.0, "{case}: output");
-            assert_eq!(a.1, b.1, "{case}: attention weights");
-            assert!(a.2.is_some(), "{case}: x takes a gradient");
-            assert_eq!(a.2, b.2, "{case}: gradient of x");
-            assert_eq!(
-                a.3.is_some(),
-                kv_tracked,
-                "{case}: W's gradient present iff tracked"
+            let case = format!(
+                "rows {rows}, M {m}, E {e}, W {w_tracked}, key {key_tracked}, \
+                 layers {layers_tracked}"
             );
-            assert_eq!(a.3, b.3, "{case}: gradient of W (keys and values)");
-            assert_eq!(
-                a.4.is_some(),
-                layers_tracked,
-                "{case}: layers' gradients iff tracked"
-            );
-            assert_eq!(a.4, b.4, "{case}: gradient of the query weight");
-            assert_eq!(a.5, b.5, "{case}: gradient of the query bias");
-            assert_eq!(a.6, b.6, "{case}: gradient of the output weight");
-            assert_eq!(a.7, b.7, "{case}: gradient of the output bias");
+            for ((name, separate, present), (_, fused, _)) in results[0].iter().zip(&results[1]) {
+                assert_eq!(separate.is_some(), *present, "{case}: {name}: present");
+                assert_eq!(separate, fused, "{case}: {name}");
+            }
         }
     }
 }

@@ -67,11 +67,8 @@ fn shifted_exp_values(x_p: FloatTensor<Flex>) -> Option<(Vec<f32>, LogSoftmaxSta
     if shape.num_dims() != 2 || shape[0] == 0 || shape[1] == 0 {
         return None;
     }
-    let (b, k) = (shape[0], shape[1]);
+    let k = shape[1];
     let mut shifted = x_p.as_slice::<f32>()?.to_vec();
-    if shifted.len() != b * k {
-        return None;
-    }
     let max = values(Flex::float_max_dim(x_p, 1));
     for (row, m) in shifted.chunks_exact_mut(k).zip(&max) {
         row.iter_mut().for_each(|x| *x -= m);
