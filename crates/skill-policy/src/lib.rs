@@ -339,12 +339,11 @@ impl SkillPolicy {
         let v = sa_core::fused::linear(&self.attn_v, w_s);
         // Without dropout, the query, the attention, the output and the residual are one
         // recorded node on the autodiff device (the same bits).
-        let fused = match block::dropout_active(p, noise.is_some()) {
-            true => None,
-            false => {
+        let fused = (!block::dropout_active(p, noise.is_some()))
+            .then(|| {
                 sa_core::fused::attention(&q_in, &k, &v, &self.attn_q, &self.attn_out, e.sqrt())
-            }
-        };
+            })
+            .flatten();
         let (residual, attention) = match fused {
             Some(fused) => fused,
             None => {

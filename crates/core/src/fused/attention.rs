@@ -29,7 +29,7 @@
 //! projections, and the context table) all come before the node.
 
 use super::log_softmax::{LogSoftmaxState, softmax_backward, softmax_forward};
-use super::{default_autodiff, record, values};
+use super::{default_autodiff, record};
 use burn::backend::autodiff::NodeId;
 use burn::backend::autodiff::checkpoint::base::Checkpointer;
 use burn::backend::autodiff::grads::Gradients;
@@ -38,7 +38,7 @@ use burn::backend::ops::{FloatTensorOps, ModuleOps};
 use burn::backend::tensor::FloatTensor;
 use burn::backend::{Autodiff, Flex, Scalar};
 use burn::nn::Linear;
-use burn::tensor::{Tensor, TensorData};
+use burn::tensor::Tensor;
 
 /// `x + out(softmax(query(x) k^T / scale) v)` for `x [B, E]`, `k, v [M, E]`, and the attention
 /// weights `softmax(...)` `[B, M]` as a constant (they take no gradient): one recorded node on
@@ -56,7 +56,6 @@ pub fn attention(
     if !default_autodiff(x) {
         return None;
     }
-    let device = x.device();
     let prim = |t: Tensor<2>| t.try_into_primitive::<Autodiff<Flex>>().ok();
     let prim1 = |t: Tensor<1>| t.try_into_primitive::<Autodiff<Flex>>().ok();
     let (x, k, v) = (prim(x.clone())?, prim(k.clone())?, prim(v.clone())?);
@@ -77,8 +76,8 @@ pub fn attention(
     let u = Flex::float_matmul(a.clone(), v.clone());
     let o = <Flex as ModuleOps<Flex>>::linear(u.clone(), w_o.clone(), Some(b_o));
     let y = Flex::float_add(x.clone(), o);
-    let [rows, m] = [a.layout().shape()[0], a.layout().shape()[1]];
-    let weights = Tensor::<2>::from_data(TensorData::new(values(a.clone()), [rows, m]), &device);
+    // The weights on the autodiff device without a node: the same buffer, no copy.
+    let weights = Tensor::from_inner(Tensor::<2>::from_primitive::<Flex>(a.clone()));
     let state = AttentionState {
         x,
         w_q,
@@ -180,7 +179,7 @@ mod tests {
     use crate::nn::{Init, linear};
     use crate::rng::{seeded, standard_normal};
     use burn::module::Module;
-    use burn::tensor::Device;
+    use burn::tensor::{Device, TensorData};
 
     /// The separate ops, as SA's skill policy recorded them before this node: the output and
     /// the attention weights.
