@@ -103,10 +103,33 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         .algos
         .as_deref()
         .map_or_else(|| preset.algos.clone(), presets::parse_list);
+    if args.envs.is_none() && preset.envs(args.suite).is_empty() {
+        bail!(
+            "the {} preset has no runs on the {} suite; it runs on --suite {} (xtask/presets.toml)",
+            args.scale,
+            args.suite.name(),
+            presets::suites_of(&preset).join(" or --suite ")
+        );
+    }
     let envs = args
         .envs
         .as_deref()
         .map_or_else(|| preset.envs(args.suite).to_vec(), presets::parse_list);
+    if !preset.then.is_empty() {
+        if let Some(env) = envs.iter().find(|e| !preset.then.contains_key(*e)) {
+            let pairs: Vec<String> = preset
+                .then
+                .iter()
+                .map(|(a, b)| format!("{a} -> {b}"))
+                .collect();
+            bail!(
+                "the {} preset switches tasks, and {env} has no second task in it; give --envs \
+                 from its pairs: {}",
+                args.scale,
+                pairs.join(", ")
+            );
+        }
+    }
     let seeds = args.seeds.unwrap_or(preset.seeds);
     let steps = args.steps.unwrap_or(preset.steps);
     let preset_sets = preset.sets.clone();

@@ -167,6 +167,15 @@ impl Preset {
     }
 }
 
+/// The suites on which `preset` has runs, by name.
+pub fn suites_of(preset: &Preset) -> Vec<&'static str> {
+    [Suite::Rapier, Suite::Mujoco, Suite::Dmc]
+        .into_iter()
+        .filter(|s| !preset.envs(*s).is_empty())
+        .map(Suite::name)
+        .collect()
+}
+
 /// All presets, by name.
 pub fn all() -> Result<BTreeMap<String, Preset>> {
     toml::from_str(PRESETS_TOML).context("xtask/presets.toml is not a valid preset file")
@@ -396,6 +405,64 @@ mod tests {
             }
         }
         assert!(p.sets.iter().any(|s| s == "options.activation=\"relu\""));
+    }
+
+    #[test]
+    fn transfer_ablation_runs_each_candidate_on_the_cheetah_pair_sharing_the_transfer_runs() {
+        let p = get("transfer-ablation").unwrap();
+        assert_eq!(suites_of(&p), ["rapier", "dmc"]);
+        let envs = p.envs(Suite::Dmc).to_vec();
+        assert_eq!(envs, ["dmc/cheetah-run"]);
+        let mut runs = grid_runs(&p.algos, &envs, p.seeds, None, &p.variants);
+        add_transfer(&mut runs, &p.then, p.switch_at.unwrap_or(p.steps / 2));
+        let groups = groups(&runs);
+        assert_eq!(
+            groups,
+            [
+                "sa",
+                "sa-state_std",
+                "sa-freeze_policy",
+                "sa-transformer",
+                "sa-rollout_dropout",
+                "sa-action_redraw",
+                "sa-action_entropy",
+                "sa-released",
+                "ppo",
+                "ppo-entropy"
+            ]
+        );
+        assert_eq!(runs.len(), 10 * 3);
+        // Each candidate is the paper's form with one switch more (two for the rollout's dropout,
+        // which needs the transformer block); every run switches at 1M to cheetah-backward.
+        let sets = |label: &str| {
+            let r = runs.iter().find(|r| r.spec.group() == label).unwrap();
+            r.sets.clone()
+        };
+        assert!(sets("sa-rollout_dropout").contains(&"sa.rollout_dropout_bug=true".to_string()));
+        assert!(
+            sets("sa-rollout_dropout").contains(&"sa.attention_block=\"transformer\"".to_string())
+        );
+        assert!(sets("sa-action_redraw").contains(&"sa.action_redraw_bug=true".to_string()));
+        for r in &runs {
+            assert!(
+                r.sets
+                    .contains(&"then_env=\"dmc/cheetah-backward\"".to_string())
+            );
+            assert!(r.sets.contains(&"switch_at=1000000".to_string()));
+        }
+        // The paper's form and PPO are the `transfer` grid's runs: same names, same settings.
+        let t = get("transfer").unwrap();
+        let mut theirs = grid_runs(&t.algos, &envs, 3, Some(3), &t.variants);
+        add_transfer(&mut theirs, &t.then, t.switch_at.unwrap_or(t.steps / 2));
+        for group in ["sa", "ppo"] {
+            let mine: Vec<_> = runs.iter().filter(|r| r.spec.group() == group).collect();
+            let same: Vec<_> = theirs.iter().filter(|r| r.spec.group() == group).collect();
+            assert_eq!(mine.len(), 3);
+            for (a, b) in mine.iter().zip(&same) {
+                assert_eq!((a.spec.name(), &a.sets), (b.spec.name(), &b.sets));
+            }
+        }
+        assert_eq!((p.sets.clone(), p.steps), (t.sets.clone(), t.steps));
     }
 
     #[test]

@@ -104,6 +104,14 @@ impl ActionDist {
             ActionDist::Categorical(c) => c.entropy(),
         }
     }
+
+    /// The Gaussian's mean std over rows and action dimensions; `None` for discrete actions.
+    pub fn mean_std(&self) -> Option<f64> {
+        match self {
+            ActionDist::Gaussian(g) => Some(g.mean_std()),
+            ActionDist::Categorical(_) => None,
+        }
+    }
 }
 
 impl ActionDecoderConfig {

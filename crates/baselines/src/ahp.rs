@@ -176,6 +176,7 @@ impl Agent for AhpAgent {
             prev,
             option,
         } = std::mem::take(&mut self.core.buf);
+        let action_std = self.core.acted_std(&option);
         let st = std::mem::take(&mut self.stored);
         let (s, m) = (self.core.obs_dim, self.core.m());
         let n = self.core.track.prev.len();
@@ -232,9 +233,12 @@ impl Agent for AhpAgent {
             let value = value_loss(v, mb.take(&ret_t));
             Loss::actor_critic(pg, value, ppo.value_coef, PPO_NAMES)
         })?;
-        Ok(self
-            .core
-            .finish_update(phase.metrics, &phase.grad_norms, &prev, &option))
+        Ok(self.core.finish_update(
+            phase.metrics,
+            &phase.grad_norms,
+            (&prev, &option),
+            action_std,
+        ))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

@@ -12,8 +12,8 @@
 
 use crate::options::{
     Core, OptionNet, OptionRollout, OptionsConfig, continuation, continuation_at,
-    continuation_dac_code_update, delegate_to_core, groups_at, pick, prev_or_zero, sample_actions,
-    sample_options, stored_log,
+    continuation_dac_code_update, delegate_to_core, groups_at, mean_entropy, pick, prev_or_zero,
+    sample_actions, sample_options, stored_log,
 };
 use burn::tensor::{Device, Tensor};
 use sa_core::Space;
@@ -24,6 +24,7 @@ use sa_ppo::{
     Agent, Epochs, Loss, Metrics, PpoConfig, UpdateError, advantages_and_returns,
     clipped_surrogate, next_values, normalize, value_loss,
 };
+use sa_run::metrics::SKILL_ENTROPY;
 
 /// Advantages and value targets of both augmented MDPs.
 #[derive(Debug, Clone, PartialEq)]
@@ -217,8 +218,10 @@ impl Agent for DacAgent {
             prev,
             option,
         } = std::mem::take(&mut self.core.buf);
+        let action_std = self.core.acted_std(&option);
         let st = std::mem::take(&mut self.stored);
         let (s, m) = (self.core.obs_dim, self.core.m());
+        let skill_entropy = mean_entropy(&st.pi_hat, m);
         let n = self.core.track.prev.len();
         let len = buf.len();
         let aw = buf.action.len() / len.max(1);
@@ -350,9 +353,10 @@ impl Agent for DacAgent {
         ];
         metrics.extend(mh.into_iter().filter(|(k, _)| k != "losses/loss"));
         metrics.extend(ml.into_iter().filter(|(k, _)| k != "losses/loss"));
+        metrics.push((SKILL_ENTROPY.into(), skill_entropy));
         Ok(self
             .core
-            .finish_update(metrics, &grad_norms, &prev, &option))
+            .finish_update(metrics, &grad_norms, (&prev, &option), action_std))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

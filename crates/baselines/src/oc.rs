@@ -171,6 +171,7 @@ impl Agent for OcAgent {
             prev,
             option,
         } = std::mem::take(&mut self.core.buf);
+        let action_std = self.core.acted_std(&option);
         let (s, m) = (self.core.obs_dim, self.core.m());
         let n = self.core.track.prev.len();
         let len = buf.len();
@@ -247,9 +248,12 @@ impl Agent for OcAgent {
                 .part("losses/entropy", policy_entropy)
                 .part("losses/termination_loss", termination)
         })?;
-        Ok(self
-            .core
-            .finish_update(phase.metrics, &phase.grad_norms, &prev, &option))
+        Ok(self.core.finish_update(
+            phase.metrics,
+            &phase.grad_norms,
+            (&prev, &option),
+            action_std,
+        ))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

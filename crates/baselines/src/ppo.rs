@@ -18,6 +18,7 @@ use sa_ppo::{
     Rollout, UpdateError, advantages_and_returns, clipped_surrogate, env_actions, mean_grad_norm,
     next_values, value_loss,
 };
+use sa_run::metrics::ACTION_STD;
 use serde::{Deserialize, Serialize};
 
 /// Flat PPO's own settings (the shared ones are in [`PpoConfig`]).
@@ -71,6 +72,12 @@ impl Dist {
         match self {
             Dist::Gaussian(g) => g.entropy(),
             Dist::Categorical(c) => c.entropy(),
+        }
+    }
+    fn mean_std(&self) -> Option<f64> {
+        match self {
+            Dist::Gaussian(g) => Some(g.mean_std()),
+            Dist::Categorical(_) => None,
         }
     }
 }
@@ -225,11 +232,9 @@ impl Agent for PpoAgent {
         // V(s_t) and log pi_old(a_t | s_t), one batched pass over the rollout.
         let obs_all = float2(buf.obs.clone(), s, &dev);
         let values = to_vec(actor.value(obs_all.clone()));
-        let old_logp = to_vec(
-            actor
-                .dist(obs_all)
-                .log_prob(float2(buf.action.clone(), aw, &dev)),
-        );
+        let acted = actor.dist(obs_all);
+        let old_logp = to_vec(acted.log_prob(float2(buf.action.clone(), aw, &dev)));
+        let action_std = acted.mean_std();
         // V of truncated episodes' final observations and of the observations after the rollout.
         let (boot_obs, boot_at) = buf.bootstrap_states(next_obs, n, s);
         let boot = if boot_at.is_empty() {
@@ -272,6 +277,7 @@ impl Agent for PpoAgent {
         })?;
         let mut metrics = phase.metrics;
         metrics.push(("losses/grad_norm".into(), mean_grad_norm(&phase.grad_norms)));
+        metrics.extend(action_std.map(|v| (ACTION_STD.to_string(), v)));
         self.updates += 1;
         Ok(metrics)
     }

@@ -5,8 +5,8 @@
 //! policy gradient with an entropy bonus.
 
 use crate::options::{
-    Core, OptionNet, OptionRollout, OptionsConfig, continuation, delegate_to_core, groups_at, pick,
-    prev_or_zero, sample_actions, sample_options, stored_log,
+    Core, OptionNet, OptionRollout, OptionsConfig, continuation, delegate_to_core, groups_at,
+    mean_entropy, pick, prev_or_zero, sample_actions, sample_options, stored_log,
 };
 use burn::tensor::Device;
 use sa_core::Space;
@@ -17,6 +17,7 @@ use sa_ppo::{
     Agent, Epochs, Loss, Metrics, PpoConfig, UpdateError, advantages_and_returns,
     clipped_surrogate, next_values, value_loss,
 };
+use sa_run::metrics::SKILL_ENTROPY;
 
 /// What PPOC stores per step besides the shared rollout.
 #[derive(Default)]
@@ -25,6 +26,8 @@ struct Stored {
     log_pi: Vec<f32>,
     /// `Q_Omega(s_t, o_t)`.
     q_o: Vec<f32>,
+    /// The entropy of each step's option distribution (`policy/skill_entropy`).
+    skill_entropy: Vec<f64>,
 }
 
 /// The PPOC agent.
@@ -58,7 +61,7 @@ impl PpocAgent {
         obs: &[f32],
         rng: &mut Rng,
         deterministic: bool,
-    ) -> (Vec<usize>, Vec<f32>, Vec<f32>, Vec<f32>) {
+    ) -> (Vec<usize>, Vec<f32>, Vec<f32>, Vec<f32>, f64) {
         let (s, m) = (self.core.obs_dim, self.core.m());
         let n = obs.len() / s;
         self.core.track.ensure(m, n);
@@ -67,7 +70,9 @@ impl PpocAgent {
         let out = self.core.acting(obs);
         let dev = out.device();
         let pi_hat = out.continuation(out.log_master().exp(), &prev, compat);
-        let options = sample_options(&to_vec(pi_hat), m, rng, deterministic);
+        let pi_hat = to_vec(pi_hat);
+        let entropy = mean_entropy(&pi_hat, m);
+        let options = sample_options(&pi_hat, m, rng, deterministic);
         let mean = out.mean_at(&options);
         let std = to_vec(out.std());
         let raw = sample_actions(&to_vec(mean.clone()), &std, &options, rng, deterministic);
@@ -75,7 +80,7 @@ impl PpocAgent {
         let log_pi = to_vec(out.log_pi_at(float2(raw.clone(), aw, &dev), &options, mean));
         let o_t = int1(options.iter().map(|o| *o as i64).collect(), &dev);
         let q_o = to_vec(pick(out.q(), o_t));
-        (options, raw, log_pi, q_o)
+        (options, raw, log_pi, q_o, entropy)
     }
 }
 
@@ -84,7 +89,8 @@ impl Agent for PpocAgent {
 
     fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f64> {
         let compat = self.core.opt.dac_compat;
-        let (options, raw, log_pi, q_o) = self.policy_step(obs, rng, false);
+        let (options, raw, log_pi, q_o, entropy) = self.policy_step(obs, rng, false);
+        self.stored.skill_entropy.push(entropy);
         self.stored
             .log_pi
             .extend(log_pi.into_iter().map(|l| stored_log(l, compat)));
@@ -98,6 +104,7 @@ impl Agent for PpocAgent {
             prev,
             option,
         } = std::mem::take(&mut self.core.buf);
+        let action_std = self.core.acted_std(&option);
         let st = std::mem::take(&mut self.stored);
         let (s, m) = (self.core.obs_dim, self.core.m());
         let n = self.core.track.prev.len();
@@ -186,9 +193,15 @@ impl Agent for PpocAgent {
                 .part("losses/approx_kl", pg.approx_kl)
                 .part("losses/clipfrac", pg.clipfrac)
         })?;
+        let mut metrics = phase.metrics;
+        let steps = st.skill_entropy.len().max(1) as f64;
+        metrics.push((
+            SKILL_ENTROPY.into(),
+            st.skill_entropy.iter().sum::<f64>() / steps,
+        ));
         Ok(self
             .core
-            .finish_update(phase.metrics, &phase.grad_norms, &prev, &option))
+            .finish_update(metrics, &phase.grad_norms, (&prev, &option), action_std))
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {

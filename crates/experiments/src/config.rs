@@ -445,6 +445,19 @@ impl TrainConfig {
             )
             .into());
         }
+        for (key, on) in [
+            ("sa.rollout_dropout_bug", self.sa.rollout_dropout_bug),
+            ("sa.action_redraw_bug", self.sa.action_redraw_bug),
+        ] {
+            if on && self.algo != Algo::Sa {
+                return Err(ConfigError::new(
+                    key,
+                    true,
+                    &format!("is a bug of the SA authors' code, which {} does not have; use --algo sa or leave it out", self.algo),
+                )
+                .into());
+            }
+        }
         if let Err(why) = sa_run::config::check_label(&self.label) {
             return Err(ConfigError::new("label", &self.label, why).into());
         }

@@ -134,7 +134,7 @@ fn tensorboard_reads_every_metric_of_a_killed_and_resumed_run_once() {
     for tag in [
         "charts/episodic_return",
         "losses/value_loss",
-        "skill/entropy",
+        "policy/skill_entropy",
     ] {
         assert!(
             scalars.contains_key(tag),

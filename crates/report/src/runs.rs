@@ -209,14 +209,19 @@ pub fn read_metric_rows(metrics_csv: &Path) -> Result<Vec<MetricRow>> {
 /// Episode returns of a run as `(global_step, return)`, sorted by step.
 /// Non-finite returns are dropped.
 pub fn read_episode_returns(metrics_csv: &Path) -> Result<Vec<(f64, f64)>> {
-    let mut episodes: Vec<(f64, f64)> = read_metric_rows(metrics_csv)?
-        .into_iter()
+    Ok(episode_returns(&read_metric_rows(metrics_csv)?))
+}
+
+/// [`read_episode_returns`] of rows already read.
+pub fn episode_returns(rows: &[MetricRow]) -> Vec<(f64, f64)> {
+    let mut episodes: Vec<(f64, f64)> = rows
+        .iter()
         .filter(|r| r.metric == EPISODIC_RETURN && r.value.is_finite() && r.global_step.is_finite())
         .map(|r| (r.global_step, r.value))
         .collect();
     // Stable: episodes finishing at the same step keep their logged order.
     episodes.sort_by(|a, b| a.0.total_cmp(&b.0));
-    Ok(episodes)
+    episodes
 }
 
 /// Largest `global_step` in a `metrics.csv`, if it can be read (best effort).

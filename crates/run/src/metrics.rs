@@ -21,6 +21,15 @@ pub const ITERATION: &str = "charts/iteration";
 pub const ROLLOUT_SECONDS: &str = "perf/rollout_seconds";
 /// Seconds of the iteration's update (timing).
 pub const UPDATE_SECONDS: &str = "perf/update_seconds";
+/// The mean std of the Gaussians the rollout's actions were drawn from, over its steps and
+/// action dimensions, logged at every iteration by every algorithm with a Gaussian policy: a
+/// policy whose std has collapsed stops exploring (the test of a failed transfer).
+pub const ACTION_STD: &str = "policy/action_std";
+/// The mean entropy (nats) of the skill policy (SA) or the option policy (DAC+PPO's `pi_hat`)
+/// at the rollout's states, as it chose, logged at every iteration.
+pub const SKILL_ENTROPY: &str = "policy/skill_entropy";
+/// The prefix of the per-iteration policy diagnostics ([`ACTION_STD`], [`SKILL_ENTROPY`]).
+pub const POLICY_PREFIX: &str = "policy/";
 /// Per skill `K`: the mean length of its runs in the rollout (`skill/duration_K`).
 pub const SKILL_DURATION_PREFIX: &str = "skill/duration_";
 /// Per skill `K`: the fraction of the rollout's steps it was chosen (`skill/usage_K`).

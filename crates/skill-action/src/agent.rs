@@ -17,7 +17,7 @@ use sa_ppo::{
     Agent, AgentState, Derived, Epochs, Learner, Loss, Metrics, Minibatch, Outcome, PpoConfig,
     Rollout, UpdateError, env_actions, mean_grad_norm, next_values, param_ids,
 };
-use sa_run::metrics::{skill_duration, skill_usage};
+use sa_run::metrics::{ACTION_STD, SKILL_ENTROPY, skill_duration, skill_usage};
 use sa_skill_policy::plain::PlainSkillPolicy;
 use sa_skill_policy::{AttentionBlock, TransferFreeze};
 use serde::{Deserialize, Serialize};
@@ -30,6 +30,9 @@ struct SaRollout {
     prev_skill: Vec<i64>,
     /// `o_t`.
     skill: Vec<i64>,
+    /// `log P(o_t | s_t, o_hat_{t-1})` as the rollout chose it, through its dropout mask
+    /// (`sa.rollout_dropout_bug` only; empty otherwise).
+    acted_logp_skill: Vec<f32>,
 }
 
 /// Per-env bookkeeping that survives across rollouts (and checkpoints).
@@ -116,13 +119,16 @@ impl SaAgent {
         }
     }
 
-    /// Sample (or pick the mode of) a skill and an action for every env.
+    /// Sample (or pick the mode of) a skill and an action for every env. `masks`: the
+    /// generator of the skill policy's dropout masks (`sa.rollout_dropout_bug`), which also
+    /// returns each chosen skill's log-probability; `None` acts without dropout.
     fn policy_step(
         &mut self,
         obs: &[f32],
         rng: &mut Rng,
         deterministic: bool,
-    ) -> (Vec<usize>, Vec<f32>) {
+        mut masks: Option<&mut Rng>,
+    ) -> (Vec<usize>, Vec<f32>, Vec<f32>) {
         let (s, e, m) = (self.obs_dim, self.sa.embed_dim, self.sa.num_skills);
         let n = obs.len() / s;
         self.ensure_envs(n);
@@ -131,14 +137,14 @@ impl SaAgent {
             let decoder = actor.decoder.plain()?;
             Some(PlainActor { policy, decoder })
         });
-        if let Some(p) = plain {
+        if let Some(p) = plain.filter(|_| masks.is_none()) {
             let logits = p.policy.logits(obs, &self.track.prev);
             let skills = sample_classes(&logits, m, rng, deterministic);
             let input = cat_cols(obs, s, &p.policy.contexts(&skills), e);
             let mean = p.decoder.mean(input, n);
             let a = p.decoder.std.len();
             let raw = sample_gaussian(&mean, &p.decoder.std, a, rng, deterministic);
-            return (skills, raw);
+            return (skills, raw, Vec::new());
         }
         let prev: Vec<i64> = self.track.prev.iter().map(|p| *p as i64).collect();
         let actor = self.actor();
@@ -147,12 +153,17 @@ impl SaAgent {
         let table = actor.skill_policy.context_table();
         let prev = int1(prev, &dev);
         let prev_ctx = table.clone().select(0, prev.clone());
-        let logits = actor
-            .skill_policy
-            .logits_at(obs_t.clone(), prev, prev_ctx, None);
+        let logits =
+            actor
+                .skill_policy
+                .logits_at(obs_t.clone(), prev, prev_ctx, masks.as_deref_mut());
         let logits = to_vec(logits);
         let m = logits.len() / n;
         let skills = sample_classes(&logits, m, rng, deterministic);
+        let acted_logp = match masks {
+            Some(_) => log_prob_of(&logits, m, &skills),
+            None => Vec::new(),
+        };
         let ctx = table.select(0, int1(skills.iter().map(|k| *k as i64).collect(), &dev));
         let raw = match actor.decoder.forward(obs_t, ctx) {
             ActionDist::Gaussian(g) => {
@@ -168,7 +179,7 @@ impl SaAgent {
                     .collect()
             }
         };
-        (skills, raw)
+        (skills, raw, acted_logp)
     }
 
     /// One evaluation step that also returns the chosen skills (for the skill analysis):
@@ -179,7 +190,7 @@ impl SaAgent {
         deterministic: bool,
         rng: &mut Rng,
     ) -> (Vec<usize>, Vec<f64>) {
-        let (skills, raw) = self.policy_step(obs, rng, deterministic);
+        let (skills, raw, _) = self.policy_step(obs, rng, deterministic, None);
         for (i, &k) in skills.iter().enumerate() {
             self.track.prev[i] = k;
         }
@@ -263,7 +274,14 @@ impl Agent for SaAgent {
     }
 
     fn act(&mut self, obs: &[f32], rng: &mut Rng) -> Vec<f64> {
-        let (skills, raw) = self.policy_step(obs, rng, false);
+        // The step's dropout masks from their own generator, seeded from the rollout's (so
+        // that without the switch the rollout draws nothing more).
+        let mut masks = self
+            .sa
+            .rollout_dropout_bug
+            .then(|| seeded((uniform(rng, 0.0, 1.0) * 2f64.powi(53)) as u64, 0xd20a));
+        let (skills, raw, acted_logp) = self.policy_step(obs, rng, false, masks.as_mut());
+        self.buf.acted_logp_skill.extend(acted_logp);
         let m = self.sa.num_skills;
         for (i, &k) in skills.iter().enumerate() {
             let prev = self.track.prev[i];
@@ -299,6 +317,7 @@ impl Agent for SaAgent {
             base: buf,
             prev_skill,
             skill,
+            acted_logp_skill,
         } = std::mem::take(&mut self.buf);
         let n = self.track.prev.len();
         let len = buf.len();
@@ -324,10 +343,16 @@ impl Agent for SaAgent {
         let v_o = to_vec(v_arrival(log_p.clone().exp(), q_all.clone())); // V[s_t, o_hat_{t-1}]
         let skill_idx2 = skill_all.clone().reshape([len, 1]);
         let q_taken = to_vec(q_all.gather(1, skill_idx2.clone()).reshape([len])); // Q_O[s_t, o_hat_t]
-        let old_logp_skill = to_vec(log_p.clone().gather(1, skill_idx2).reshape([len]));
+        let old_logp_skill = if self.sa.rollout_dropout_bug {
+            acted_logp_skill
+        } else {
+            to_vec(log_p.clone().gather(1, skill_idx2).reshape([len]))
+        };
         let skill_entropy = to_vec((log_p.clone().exp() * log_p).sum_dim(1).neg().mean())[0];
         let actions_t = float2(buf.action.clone(), aw, &dev);
-        let old_logp_action = to_vec(actor.decoder.forward(obs_all, taken).log_prob(actions_t));
+        let acted = actor.decoder.forward(obs_all, taken);
+        let old_logp_action = to_vec(acted.log_prob(actions_t));
+        let action_std = acted.mean_std();
 
         // Bootstrap values V[s', o_t] for truncated episodes' final observations and for the
         // observations after the rollout; V[s_{t+1}, o_hat_t] and Q_O[s_{t+1}, o_hat_{t+1}]
@@ -366,10 +391,14 @@ impl Agent for SaAgent {
         // update's, so that the paper's form draws nothing more).
         let mut noise = (sa.attention_block == AttentionBlock::Transformer)
             .then(|| seeded((uniform(rng, 0.0, 1.0) * 2f64.powi(53)) as u64, 0xd209));
+        // `sa.action_redraw_bug`'s skills (and their masks), likewise from their own generator.
+        let mut redraw = sa
+            .action_redraw_bug
+            .then(|| seeded((uniform(rng, 0.0, 1.0) * 2f64.powi(53)) as u64, 0xd20b));
         let (mut metrics, grad_norms) = match sa.update {
             SaUpdate::Joint => {
                 let phase = self.learner.epochs(rng, plan, |net, mb| {
-                    let l = sa_loss(net, all.take(mb), sa, ppo, noise.as_mut());
+                    let l = sa_loss(net, all.take(mb), sa, ppo, noise.as_mut(), redraw.as_mut());
                     Loss::new(l.total)
                         .part("losses/skill_policy_loss", l.skill_policy)
                         .part("losses/action_policy_loss", l.action_policy)
@@ -389,8 +418,9 @@ impl Agent for SaAgent {
                 let mut skill = |net: &SaNet, mb: &Minibatch| {
                     skill_phase_loss(net, all.take(mb), sa, ppo, noise.as_mut())
                 };
-                let mut action =
-                    |net: &SaNet, mb: &Minibatch| action_phase_loss(net, all.take(mb), sa, ppo);
+                let mut action = |net: &SaNet, mb: &Minibatch| {
+                    action_phase_loss(net, all.take(mb), sa, ppo, redraw.as_mut())
+                };
                 let learner = &mut self.learner;
                 // The skill phase's metrics come first whichever phase ran first; the gradient
                 // norms stay in the order the steps were taken.
@@ -425,7 +455,8 @@ impl Agent for SaAgent {
             .map(|(_, v)| v)
             .sum::<f64>();
         metrics.push(("losses/policy_loss".into(), pl));
-        metrics.push(("skill/entropy".into(), skill_entropy as f64));
+        metrics.push((SKILL_ENTROPY.into(), skill_entropy as f64));
+        metrics.extend(action_std.map(|v| (ACTION_STD.to_string(), v)));
         let durations = std::mem::take(&mut self.track.durations);
         if !durations.is_empty() {
             let mean =
@@ -452,7 +483,7 @@ impl Agent for SaAgent {
     }
 
     fn act_eval(&mut self, obs: &[f32], deterministic: bool, rng: &mut Rng) -> Vec<f64> {
-        let (skills, raw) = self.policy_step(obs, rng, deterministic);
+        let (skills, raw, _) = self.policy_step(obs, rng, deterministic, None);
         for (i, k) in skills.into_iter().enumerate() {
             self.track.prev[i] = k;
         }
@@ -503,6 +534,19 @@ impl Agent for SaAgent {
         self.track = track;
         Ok(())
     }
+}
+
+/// `log softmax(logits)[k]` of each row's chosen class `k` (`logits [n, m]`, host-side).
+fn log_prob_of(logits: &[f32], m: usize, chosen: &[usize]) -> Vec<f32> {
+    logits
+        .chunks(m.max(1))
+        .zip(chosen)
+        .map(|(row, &k)| {
+            let max = row.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let sum: f32 = row.iter().map(|l| (l - max).exp()).sum();
+            row[k] - max - sum.ln()
+        })
+        .collect()
 }
 
 /// Rows of the rollout per `q_all` call in the targets.

@@ -48,6 +48,17 @@ pub struct SaConfig {
     /// What a switch to a second task freezes (`--then-env`): `context` (`W_S`, the paper),
     /// `skill_policy` (all of it, the authors' transfer code) or `none`.
     pub transfer_freeze: TransferFreeze,
+    // Two behaviours of the SA authors' code that are bugs, not choices (docs/decisions.md
+    // §0.1), each off by default and in every variant.
+    /// The transformer block's dropout is active when acting, too: its code never calls
+    /// `.eval()`, so the rollout picks skills through a fresh dropout mask at every step, and
+    /// the PPO ratio's old skill probability is the one it acted with.
+    pub rollout_dropout_bug: bool,
+    /// The action term (the action phase with `update = "two_phase"`) decodes, and the critic
+    /// there values, a skill drawn afresh from the current skill policy at every minibatch,
+    /// not the skill that acted (its forward pass samples one): the old log-probability stays
+    /// the acted skill's.
+    pub action_redraw_bug: bool,
 }
 
 /// Every switch at once: `sa.variant = "paper" | "released"`.
@@ -103,6 +114,8 @@ impl Default for SaConfig {
             critic_head: CriticHead::PerSkill,
             episode_start: EpisodeStart::StartVector,
             transfer_freeze: TransferFreeze::Context,
+            rollout_dropout_bug: false,
+            action_redraw_bug: false,
         }
     }
 }
@@ -162,6 +175,20 @@ impl SaConfig {
                 &k("dropout"),
                 self.dropout,
                 "must be in [0, 1)",
+            ));
+        }
+        if self.rollout_dropout_bug
+            && (self.attention_block != AttentionBlock::Transformer || self.dropout == 0.0)
+        {
+            return Err(ConfigError::new(
+                &k("rollout_dropout_bug"),
+                true,
+                &format!(
+                    "keeps the transformer block's dropout active when acting, and this form has \
+                     no dropout; set {p}attention_block = \"transformer\" (or {p}variant = \
+                     \"released\") with {p}dropout > 0, or leave it out",
+                    p = prefix
+                ),
             ));
         }
         for (name, v) in [

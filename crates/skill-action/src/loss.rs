@@ -3,12 +3,14 @@
 
 use crate::config::SaConfig;
 use crate::net::SaNet;
+use burn::module::Module;
 use burn::tensor::{Int, Tensor};
 use sa_action_decoder::ActionDist;
 use sa_core::distributions::CategoricalTensor;
-use sa_core::nn::constant;
+use sa_core::nn::{constant, to_vec};
 use sa_core::rng::Rng;
 use sa_critic::v_arrival;
+use sa_ppo::util::{int1, sample_classes};
 use sa_ppo::{
     Loss, Minibatch, PpoConfig, Sign, Surrogate, clipped_surrogate, plus_scaled, value_loss,
 };
@@ -66,25 +68,32 @@ pub struct SaLoss {
 }
 
 /// `noise`: the dropout masks' generator (`sa.attention_block = "transformer"`), else `None`.
+/// `redraw`: the generator of `sa.action_redraw_bug`'s skills, else `None`.
 pub fn sa_loss(
     net: &SaNet,
     mb: Batch,
     sa: &SaConfig,
     ppo: &PpoConfig,
     noise: Option<&mut Rng>,
+    redraw: Option<&mut Rng>,
 ) -> SaLoss {
     let table = net.skill_policy.context_table(); // [W_S; o_hat_start], [M + 1, E]
     let o_hat_prev = table.clone().select(0, mb.prev_skill.clone());
-    let o_hat = context_rows(&table, mb.skill.clone(), sa); // W_S^T o_t
+    // The skill the decoder and the critic see: o_t (or, with the bug, one drawn afresh).
+    let decoded = match redraw {
+        Some(rng) => redraw_skills(net, &mb.obs, &mb.prev_skill, rng),
+        None => mb.skill.clone(),
+    };
+    let o_hat = context_rows(&table, decoded.clone(), sa); // W_S^T o_t
 
     let adv = (mb.old_logp_skill, mb.adv_skill);
     let prev = (mb.prev_skill, o_hat_prev);
-    let (p_skill, skill) = skill_term(net, mb.obs.clone(), prev, mb.skill.clone(), adv, ppo, noise);
+    let (p_skill, skill) = skill_term(net, mb.obs.clone(), prev, mb.skill, adv, ppo, noise);
     let adv = (mb.old_logp_action, mb.adv_action);
     let (p_action, action) = action_term(net, mb.obs.clone(), o_hat.clone(), mb.action, adv, ppo);
 
     // Critic Q_O(s_t, o_hat_t) (Eq. 15), 1/2 (Q_O - R)^2.
-    let q_o = net.q_taken(mb.obs, o_hat, mb.skill);
+    let q_o = net.q_taken(mb.obs, o_hat, decoded);
     let value = value_loss(q_o, mb.returns);
 
     let skill_entropy = p_skill.entropy().mean();
@@ -139,6 +148,27 @@ fn action_term(
     let p_action = net.decoder.forward(obs, o_hat);
     let surrogate = clipped_surrogate(p_action.log_prob(action), old, adv, ppo.clip_ratio);
     (p_action, surrogate)
+}
+
+/// `sa.action_redraw_bug`: one skill per row drawn from the current skill policy
+/// `P(. | s_t, o_hat_{t-1})`, its dropout masks (transformer block) and the draw from `rng`, as
+/// the SA authors' forward pass samples one in every minibatch. Computed on the policy's
+/// values (`valid()`), so that nothing is recorded against its parameters; the index carries
+/// no gradient.
+fn redraw_skills(
+    net: &SaNet,
+    obs: &Tensor<2>,
+    prev: &Tensor<1, Int>,
+    rng: &mut Rng,
+) -> Tensor<1, Int> {
+    let policy = net.skill_policy.valid();
+    let prev_v = prev.clone().inner();
+    let prev_context = policy.context_table().select(0, prev_v.clone());
+    let logits = policy.logits_at(obs.clone().inner(), prev_v, prev_context, Some(rng));
+    let m = policy.num_skills();
+    let drawn = sample_classes(&to_vec(logits), m, rng, false);
+    let drawn = drawn.into_iter().map(|k| k as i64).collect();
+    int1(drawn, &obs.device())
 }
 
 /// The context the action decoder and the critic see: `W_S^T o_t` (or `W_S` itself) with
@@ -207,12 +237,23 @@ pub fn skill_phase_loss(
 }
 
 /// The released code's action phase: action PPO-clip with `A^A` at the stored skill,
-/// `1/2 (Q_O - R^A)^2`, minus the action entropy bonus.
-pub fn action_phase_loss(net: &SaNet, mb: Batch, sa: &SaConfig, ppo: &PpoConfig) -> Loss {
-    let o_hat = context_rows(&net.skill_policy.context_table(), mb.skill.clone(), sa);
+/// `1/2 (Q_O - R^A)^2`, minus the action entropy bonus. `redraw`: `sa.action_redraw_bug`'s
+/// generator (the skill decoded and valued is drawn afresh), else `None`.
+pub fn action_phase_loss(
+    net: &SaNet,
+    mb: Batch,
+    sa: &SaConfig,
+    ppo: &PpoConfig,
+    redraw: Option<&mut Rng>,
+) -> Loss {
+    let decoded = match redraw {
+        Some(rng) => redraw_skills(net, &mb.obs, &mb.prev_skill, rng),
+        None => mb.skill,
+    };
+    let o_hat = context_rows(&net.skill_policy.context_table(), decoded.clone(), sa);
     let adv = (mb.old_logp_action, mb.adv_action);
     let (p_action, action) = action_term(net, mb.obs.clone(), o_hat.clone(), mb.action, adv, ppo);
-    let value = value_loss(net.q_taken(mb.obs, o_hat, mb.skill), mb.returns);
+    let value = value_loss(net.q_taken(mb.obs, o_hat, decoded), mb.returns);
     let entropy = p_action.entropy().mean();
     Loss::actor_critic(action, value, ppo.value_coef, ACTION_PHASE).minus_bonus(
         "losses/entropy",

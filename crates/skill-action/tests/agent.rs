@@ -48,7 +48,10 @@ fn ratios_are_one_in_the_first_update_step() {
     let usage: f64 = (0..4).map(|k| get(&m, &format!("skill/usage_{k}"))).sum();
     assert!((usage - 1.0).abs() < 1e-9);
     assert!(get(&m, "skill/mean_duration") >= 1.0);
-    assert!(get(&m, "skill/entropy") > 0.0 && get(&m, "skill/entropy") <= 4f64.ln() + 1e-6);
+    assert!(
+        get(&m, "policy/skill_entropy") > 0.0
+            && get(&m, "policy/skill_entropy") <= 4f64.ln() + 1e-6
+    );
 }
 
 #[test]

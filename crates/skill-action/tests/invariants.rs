@@ -55,6 +55,7 @@ fn gradients_reach_every_parameter_w_s_included() {
             &SaConfig::default(),
             &PpoConfig::default(),
             None,
+            None,
         );
         let grads = GradientsParams::from_grads(loss.total.backward(), &n);
         let (missing, count) = gradients_missing(&grads, &n);
@@ -97,17 +98,17 @@ fn detach_context_stops_the_decoder_and_critic_gradients_into_w_s() {
         let n = net(&d, &space);
         // The action policy's and the critic's terms alone: W_S learns from them only when the
         // context is not detached (the paper).
-        let l = sa_loss(&n, minibatch(&d, &space), &sa, &ppo, None);
+        let l = sa_loss(&n, minibatch(&d, &space), &sa, &ppo, None, None);
         assert_eq!(
             reaches_w_s(&n, l.action_policy + l.value),
             !detach,
             "detach {detach}"
         );
         // The skill policy's term reaches W_S either way (its keys and values are W_S).
-        let l = sa_loss(&n, minibatch(&d, &space), &sa, &ppo, None);
+        let l = sa_loss(&n, minibatch(&d, &space), &sa, &ppo, None, None);
         assert!(reaches_w_s(&n, l.skill_policy), "detach {detach}");
         // The action phase of the two-phase update (decoder and critic only) likewise.
-        let l = action_phase_loss(&n, minibatch(&d, &space), &sa, &ppo);
+        let l = action_phase_loss(&n, minibatch(&d, &space), &sa, &ppo, None);
         assert_eq!(
             reaches_w_s(&n, l.total),
             !detach,
@@ -145,7 +146,14 @@ fn state_dependent_std_is_a_function_of_the_state_and_starts_at_softplus_std_ini
     let paper = net(&d, &space);
     assert!(paper.decoder.std_param.is_some() && paper.decoder.std_out.is_none());
     // The std layer learns: the action loss reaches it.
-    let l = sa_loss(&n, minibatch(&d, &space), &sa, &PpoConfig::default(), None);
+    let l = sa_loss(
+        &n,
+        minibatch(&d, &space),
+        &sa,
+        &PpoConfig::default(),
+        None,
+        None,
+    );
     let grads = GradientsParams::from_grads(l.action_policy.backward(), &n);
     let std_out = n.decoder.std_out.as_ref().unwrap();
     assert!(grads.get::<2>(std_out.weight.id).is_some());

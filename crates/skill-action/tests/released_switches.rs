@@ -183,7 +183,7 @@ fn vector_critic_head_reads_m_values_from_one_pass_at_the_sampled_skill() {
     };
     let ppo = PpoConfig::default();
     let n = net_with(&sa, &d);
-    let l = sa_loss(&n, minibatch(&d, &box2()), &sa, &ppo, None);
+    let l = sa_loss(&n, minibatch(&d, &box2()), &sa, &ppo, None, None);
     assert!(!reaches_w_s(&n, l.value));
 }
 
@@ -220,7 +220,7 @@ fn released_variant_sets_every_switch_and_paper_resets_them() {
         &ppo,
         Some(&mut seeded(1, 0)),
     );
-    let action = skill_action::loss::action_phase_loss(&n, minibatch(&d, &box2()), &r, &ppo);
+    let action = skill_action::loss::action_phase_loss(&n, minibatch(&d, &box2()), &r, &ppo, None);
     let grads = GradientsParams::from_grads((skill.total + action.total).backward(), &n);
     let (missing, _) = gradients_missing(&grads, &n);
     assert_eq!(missing, vec!["skill_policy.start".to_string()]);

@@ -8,11 +8,12 @@ use super::{
 };
 use burn::tensor::Device;
 use sa_core::Space;
-use sa_core::nn::tensor2;
+use sa_core::nn::{tensor2, to_vec};
 use sa_core::rng::Rng;
 use sa_ppo::{
     AgentState, Derived, Learner, Metrics, Outcome, PpoConfig, env_actions, mean_grad_norm,
 };
+use sa_run::metrics::ACTION_STD;
 
 pub struct Core {
     pub learner: Learner<OptionNet>,
@@ -108,16 +109,31 @@ impl Core {
         self.buf.base.steps >= self.ppo.rollout_length
     }
 
-    /// The end of a successful update: the mean gradient norm and the option usage join the
-    /// loss metrics, the update is counted.
+    /// The mean std of the Gaussians the rollout's actions were drawn from (each step's option's
+    /// `softplus(std_param)` row, over steps and action dimensions): call it before the update
+    /// steps the network.
+    pub fn acted_std(&self, option: &[i64]) -> f64 {
+        let std = to_vec(self.net().std());
+        let a = std.len() / self.m().max(1);
+        let sum: f64 = option
+            .iter()
+            .map(|&o| o as usize * a)
+            .map(|at| std[at..at + a].iter().map(|v| f64::from(*v)).sum::<f64>())
+            .sum();
+        sum / (option.len() * a).max(1) as f64
+    }
+
+    /// The end of a successful update: the mean gradient norm, the option usage and the
+    /// rollout's action std ([`Core::acted_std`]) join the loss metrics, the update is counted.
     pub fn finish_update(
         &mut self,
         mut metrics: Metrics,
         grad_norms: &[f64],
-        prev: &[i64],
-        option: &[i64],
+        (prev, option): (&[i64], &[i64]),
+        action_std: f64,
     ) -> Metrics {
         metrics.push(("losses/grad_norm".into(), mean_grad_norm(grad_norms)));
+        metrics.push((ACTION_STD.into(), action_std));
         metrics.extend(option_metrics(prev, option, self.m()));
         self.track.updates += 1;
         metrics

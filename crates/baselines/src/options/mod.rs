@@ -215,6 +215,17 @@ pub fn sample_actions(
     out
 }
 
+/// The mean entropy (nats) of the rows of `probs` (`[B, M]` option distributions).
+pub fn mean_entropy(probs: &[f32], m: usize) -> f64 {
+    let rows = probs.len() / m.max(1);
+    let h: f64 = probs
+        .iter()
+        .filter(|p| **p > 0.0)
+        .map(|&p| -f64::from(p) * f64::from(p).ln())
+        .sum();
+    h / rows.max(1) as f64
+}
+
 /// Option usage and switching over a rollout: `options/usage_k` (share of steps in option k)
 /// and `options/switch_rate` (share of non-start steps whose option differs from the previous).
 pub fn option_metrics(prev: &[i64], option: &[i64], m: usize) -> Vec<(String, f64)> {

@@ -71,6 +71,12 @@ impl DiagGaussianTensor {
             .unwrap_or_else(|| log_prob_formula(self.mean.clone(), self.std.clone(), actions))
     }
 
+    /// The mean of the std over the rows and the action dimensions (a `[1, A]` std counts
+    /// as every row's).
+    pub fn mean_std(&self) -> f64 {
+        f64::from(crate::nn::to_vec(self.std.clone().mean())[0])
+    }
+
     /// Entropy per row: `[B]`.
     pub fn entropy(&self) -> burn::Tensor<1> {
         let [b, _] = self.mean.dims();

@@ -183,6 +183,16 @@ fn write_transfer_run(runs_dir: &Path, spec: &RunSpec, switch_at: u64, before: f
             "{step},{},{value}\n",
             sa_run::metrics::EPISODIC_RETURN
         ));
+        // The policy diagnostics every 1000 steps: the std falls by 0.01 per 1000 steps, SA's
+        // skill entropy is 1.5 - that.
+        if step % 1000 == 0 {
+            let std = 0.7 - step as f64 * 1e-5;
+            csv.push_str(&format!("{step},{},{std}\n", sa_run::metrics::ACTION_STD));
+            if spec.algo == "sa" {
+                let h = 1.5 - std;
+                csv.push_str(&format!("{step},{},{h}\n", sa_run::metrics::SKILL_ENTROPY));
+            }
+        }
     }
     fs::write(dir.join("metrics.csv"), csv).unwrap();
     fs::write(dir.join("status.json"), r#"{"state":"finished"}"#).unwrap();
@@ -260,8 +270,29 @@ fn transfer_runs_get_both_tasks_finals_ranks_and_the_authors_numbers() {
     // The curve holds both tasks' grid points, task 2's after the switch.
     assert!(sa.curve.xs.iter().any(|&x| x <= 4000.0) && sa.curve.xs.iter().any(|&x| x > 4000.0));
 
+    // Each run's diagnostics at the switch (the last logged at or before 4000) beside its
+    // task-2 return; PPO has no skill policy.
+    let at = &sa.at_switch[1];
+    assert_eq!(at.name, specs[1].name());
+    assert_eq!(at.action_std_at_switch, Some(0.7 - 4000.0 * 1e-5));
+    assert_eq!(at.action_std_at_end, Some(0.7 - 8000.0 * 1e-5));
+    assert_eq!(
+        at.skill_entropy_at_switch,
+        Some(1.5 - (0.7 - 4000.0 * 1e-5))
+    );
+    assert_eq!(at.task2, Some(550.5));
+    assert_eq!(ppo.at_switch[0].skill_entropy_at_switch, None);
+
     let md = fs::read_to_string(root.join("report.md")).unwrap();
     assert!(md.contains("## Transfer"), "{md}");
+    assert!(
+        md.contains("| sa | sa__dmc-cheetah-run__s2 | 0.660 | 0.620 | 0.840 | 550.5 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| ppo | ppo__dmc-cheetah-run__s1 | 0.660 | 0.620 | – | 80.5 |"),
+        "{md}"
+    );
     assert!(
         md.contains("### dmc/cheetah-run → dmc/cheetah-backward (switch at 4k)"),
         "{md}"

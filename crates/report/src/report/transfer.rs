@@ -16,6 +16,7 @@ use std::path::Path;
 
 use anyhow::{Context, Result};
 use sa_run::RunPaths;
+use sa_run::metrics::{ACTION_STD, SKILL_ENTROPY};
 use serde::Serialize;
 
 use super::compare::{BOOTSTRAP_SEED, figure_series, group_colour, published_once};
@@ -46,11 +47,27 @@ pub struct TaskFinal {
     pub authors: Option<PaperNumber>,
 }
 
+/// One run of a pair: its policy diagnostics at the switch beside its final return on task 2
+/// (a policy whose action std collapsed during task 1 explores little on task 2).
+#[derive(Debug, Clone, Serialize)]
+pub struct RunAtSwitch {
+    pub name: String,
+    /// `policy/action_std` at the last iteration at or before the switch, and at the end.
+    pub action_std_at_switch: Option<f64>,
+    pub action_std_at_end: Option<f64>,
+    /// `policy/skill_entropy` at the last iteration at or before the switch.
+    pub skill_entropy_at_switch: Option<f64>,
+    /// The run's final return on task 2 (as [`TaskFinal::per_run`]).
+    pub task2: Option<f64>,
+}
+
 #[derive(Debug, Serialize)]
 pub struct PairAlgo {
     pub algo: String,
     pub n_runs: usize,
     pub runs: Vec<String>,
+    /// Each run's diagnostics at the switch, in `runs`' order.
+    pub at_switch: Vec<RunAtSwitch>,
     pub task1: TaskFinal,
     pub task2: TaskFinal,
     /// Place by mean final return on task 2 (1 = best) among this pair's algorithms.
@@ -126,10 +143,24 @@ pub(super) fn summarise_pairs(
                 curve.xs.extend(after.xs);
                 curve.mean.extend(after.mean);
                 curve.stderr.extend(after.stderr);
+                let at_switch = runs
+                    .iter()
+                    .map(|r| RunAtSwitch {
+                        name: r.name.clone(),
+                        action_std_at_switch: last_at_or_before(&r.action_std, switch_at as f64),
+                        action_std_at_end: r.action_std.last().map(|(_, v)| *v),
+                        skill_entropy_at_switch: last_at_or_before(
+                            &r.skill_entropy,
+                            switch_at as f64,
+                        ),
+                        task2: at_or_before(&r.task2, end),
+                    })
+                    .collect();
                 PairAlgo {
                     algo: algo.to_owned(),
                     n_runs: runs.len(),
                     runs: runs.iter().map(|r| r.name.clone()).collect(),
+                    at_switch,
                     task1,
                     task2,
                     rank_task2: 0,
@@ -165,19 +196,27 @@ pub(super) fn summarise_pairs(
     Ok((out, source))
 }
 
-/// One run's smoothed curves of its two tasks.
+/// One run's smoothed curves of its two tasks, and its policy diagnostics `(step, value)`.
 struct Phases {
     name: String,
     task1: Curve,
     task2: Curve,
+    action_std: Vec<(f64, f64)>,
+    skill_entropy: Vec<(f64, f64)>,
 }
 
 fn read_phases(runs: &[&RunSpec], runs_dir: &Path, switch_at: u64) -> Result<Vec<Phases>> {
     let mut out = Vec::new();
     for run in runs {
         let name = run.name();
-        let episodes =
-            runs::read_episode_returns(&RunPaths::new(runs_dir.join(&name)).metrics_csv())?;
+        let rows = runs::read_metric_rows(&RunPaths::new(runs_dir.join(&name)).metrics_csv())?;
+        let episodes = runs::episode_returns(&rows);
+        let series = |metric: &str| -> Vec<(f64, f64)> {
+            rows.iter()
+                .filter(|r| r.metric == metric && r.value.is_finite())
+                .map(|r| (r.global_step, r.value))
+                .collect()
+        };
         let split = episodes.partition_point(|&(step, _)| step <= switch_at as f64);
         let (first, second) = episodes.split_at(split);
         if first.is_empty() || second.is_empty() {
@@ -191,6 +230,8 @@ fn read_phases(runs: &[&RunSpec], runs_dir: &Path, switch_at: u64) -> Result<Vec
             name,
             task1: stats::smoothed_curve(first, WINDOW),
             task2: stats::smoothed_curve(second, WINDOW),
+            action_std: series(ACTION_STD),
+            skill_entropy: series(SKILL_ENTROPY),
         });
     }
     Ok(out)
@@ -201,6 +242,15 @@ fn read_phases(runs: &[&RunSpec], runs_dir: &Path, switch_at: u64) -> Result<Vec
 fn at_or_before(curve: &Curve, step: f64) -> Option<f64> {
     let n = curve.xs.partition_point(|&x| x <= step);
     n.checked_sub(1).map(|i| curve.ys[i])
+}
+
+/// The value of the last `(step, value)` at or before `step` (rows in logged order).
+fn last_at_or_before(series: &[(f64, f64)], step: f64) -> Option<f64> {
+    series
+        .iter()
+        .rev()
+        .find(|(x, _)| *x <= step)
+        .map(|(_, v)| *v)
 }
 
 fn task_final<'a>(
@@ -352,6 +402,7 @@ pub(super) fn markdown(pairs: &[PairSummary], source: &str) -> String {
             );
         }
         md.push('\n');
+        diagnostics_table(&mut md, p);
         if let Some(r) = p.sa_rank_task2 {
             let theirs = match p.authors_sa_rank_task2 {
                 Some(t) => format!("; among the same algorithms in the authors' runs: {t}"),
@@ -370,6 +421,39 @@ pub(super) fn markdown(pairs: &[PairSummary], source: &str) -> String {
         );
     }
     md
+}
+
+/// Per run: the action std and the skill entropy at the switch beside the task-2 return.
+fn diagnostics_table(md: &mut String, p: &PairSummary) {
+    let rows: Vec<(&str, &RunAtSwitch)> = p
+        .algos
+        .iter()
+        .flat_map(|a| a.at_switch.iter().map(move |r| (a.algo.as_str(), r)))
+        .collect();
+    if rows.iter().all(|(_, r)| r.action_std_at_switch.is_none()) {
+        return; // runs that logged no diagnostics (trained before they were logged)
+    }
+    let opt = |v: Option<f64>| v.map_or("–".into(), |v| format!("{v:.3}"));
+    let _ = writeln!(
+        md,
+        "Each run at the switch: the mean std of the Gaussians its last task-1 rollout acted \
+         with (`policy/action_std`) and the entropy of its skill (or option) policy there \
+         (`policy/skill_entropy`, nats; – where the algorithm has none), beside its final \
+         return on task 2.\n\n| algorithm | run | action std at the switch | at the end | \
+         skill entropy at the switch | task 2 return |\n|---|---|---|---|---|---|"
+    );
+    for (algo, r) in rows {
+        let _ = writeln!(
+            md,
+            "| {algo} | {} | {} | {} | {} | {} |",
+            r.name,
+            opt(r.action_std_at_switch),
+            opt(r.action_std_at_end),
+            opt(r.skill_entropy_at_switch),
+            r.task2.map_or("n/a".into(), fmt),
+        );
+    }
+    md.push('\n');
 }
 
 #[cfg(test)]
