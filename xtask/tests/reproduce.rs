@@ -345,8 +345,30 @@ fn transfer_smoke_switches_task_in_every_run_on_rapier_and_on_dmc() {
 
 #[test]
 fn bad_arguments_are_refused_with_a_clear_message() {
-    let cases: [(&[&str], &str); 4] = [
+    let cases: [(&[&str], &str); 6] = [
         (&["reproduce-paper", "--scale", "huge"], "available scales"),
+        (
+            &[
+                "reproduce-paper",
+                "--scale",
+                "transfer-ablation",
+                "--suite",
+                "mujoco",
+            ],
+            "no runs on the mujoco suite; it runs on --suite rapier or --suite dmc",
+        ),
+        (
+            &[
+                "reproduce-paper",
+                "--scale",
+                "transfer-ablation",
+                "--suite",
+                "dmc",
+                "--envs",
+                "dmc/walker-walk",
+            ],
+            "dmc/walker-walk has no second task in it; give --envs from its pairs: dmc/cheetah-run -> dmc/cheetah-backward",
+        ),
         (&["reproduce-paper", "--suite", "gazebo"], "rapier"),
         (
             &["reproduce-paper", "--seeds", "0"],

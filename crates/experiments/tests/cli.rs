@@ -147,6 +147,24 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
             &["options.dac_pi_hat_row0_bug", "--algo dac"],
         ),
         (
+            vec!["train", "--set", "sa.rollout_dropout_bug=true"],
+            &[
+                "sa.rollout_dropout_bug",
+                "sa.attention_block = \"transformer\"",
+                "sa.dropout > 0",
+            ],
+        ),
+        (
+            vec![
+                "train",
+                "--algo",
+                "ppo",
+                "--set",
+                "sa.action_redraw_bug=true",
+            ],
+            &["sa.action_redraw_bug", "--algo sa"],
+        ),
+        (
             vec!["train", "--set", "sa.attention_block=bogus"],
             &["`sa.attention_block`", "`paper` or `transformer`"],
         ),

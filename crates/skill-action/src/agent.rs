@@ -570,3 +570,7 @@ fn q_all_in_chunks(actor: &SaNet, obs: Tensor<2>, w_s: Tensor<2>, taken: Tensor<
         .collect();
     Tensor::cat(chunks, 0)
 }
+
+#[cfg(test)]
+#[path = "agent_tests.rs"]
+mod tests;
