@@ -227,3 +227,47 @@ fn eval_and_analyze_of_a_checkpoint_after_the_switch_run_on_the_second_task() {
         serde_json::from_str(&std::fs::read_to_string(dir.join("skills.json")).unwrap()).unwrap();
     assert_eq!(skills["env"], "rapier/HalfCheetahBackward-v0");
 }
+
+/// The released form with its whole skill policy frozen (what the SA authors' transfer code
+/// froze) trains after the switch at the speed of any run (its frozen policy computes on
+/// values), so the first SIGTERM stops it cleanly with a checkpoint, as it stops every run.
+#[test]
+fn the_released_form_with_its_skill_policy_frozen_stops_at_the_first_sigterm() {
+    use std::time::{Duration, Instant};
+    let tmp = Tmp::new("transfer-sigterm");
+    let out = tmp.join("run");
+    let mut a = args(out.to_str().unwrap(), "1000000");
+    a.extend([
+        "--set",
+        "sa.variant=\"released\"",
+        "--set",
+        "sa.transfer_freeze=\"skill_policy\"",
+    ]);
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_sa"))
+        .args(&a)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for two iterations after the switch (at 512; 256 steps each).
+    let t = Instant::now();
+    while std::fs::read_to_string(out.join("metrics.csv"))
+        .map_or(0, |t| t.matches("charts/iteration").count())
+        < 4
+    {
+        assert!(t.elapsed() < Duration::from_secs(300), "no progress");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let ok = std::process::Command::new("kill")
+        .args(["-s", "TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok);
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(143), "{}", stderr(&o));
+    let status: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("status.json")).unwrap()).unwrap();
+    assert_eq!(status["state"], "interrupted", "{status}");
+    assert!(status["global_step"].as_u64().unwrap() > 512, "{status}");
+}
