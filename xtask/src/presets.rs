@@ -408,6 +408,74 @@ mod tests {
     }
 
     #[test]
+    fn paper_table_adds_the_rest_of_the_table_to_paper_infinite_with_the_authors_settings() {
+        let p = get("paper-table").unwrap();
+        let inf = get("paper-infinite").unwrap();
+        assert_eq!(
+            (p.steps, p.seeds, &p.sets),
+            (inf.steps, inf.seeds, &inf.sets)
+        );
+        let envs = p.envs(Suite::Mujoco).to_vec();
+        assert_eq!(envs.len(), 10);
+        assert_eq!(&envs[..3], ["HumanoidStandup-v5", "Humanoid-v5", "Ant-v5"]);
+        let runs = grid_runs(&p.algos, &envs, p.seeds, None, &p.variants);
+        // 4 infinite-horizon tasks x 7 groups (SA twice, PPO, DAC+PPO, AHP+PPO, PPOC, OC) and
+        // 6 finite-horizon tasks x 4 groups, 3 seeds each.
+        assert_eq!(runs.len(), (4 * 7 + 6 * 4) * 3);
+        // paper-infinite's 48 runs are among them, with the same names and settings.
+        for suite in [Suite::Mujoco, Suite::Rapier] {
+            let theirs = grid_runs(&inf.algos, inf.envs(suite), inf.seeds, None, &inf.variants);
+            let mine = grid_runs(&p.algos, p.envs(suite), p.seeds, None, &p.variants);
+            assert_eq!(theirs.len(), 48);
+            for r in &theirs {
+                assert!(
+                    mine.contains(r),
+                    "{suite:?}: {} differs or is missing",
+                    r.spec.name()
+                );
+            }
+        }
+        let sets_of = |group: &str, env: &str| {
+            let r = runs
+                .iter()
+                .find(|r| r.spec.group() == group && r.spec.env == env);
+            r.map(|r| r.sets.clone())
+        };
+        let has = |group: &str, env: &str, set: &str| {
+            sets_of(group, env).is_some_and(|s| s.iter().any(|x| x == set))
+        };
+        // The authors' (128, 128) baselines on the September tasks, DAC's (64, 64) on the July ones.
+        for env in [
+            "Ant-v5",
+            "Humanoid-v5",
+            "InvertedPendulum-v5",
+            "InvertedDoublePendulum-v5",
+        ] {
+            assert!(has("ppo", env, "flat_ppo.hidden=[128, 128]"), "{env}");
+            assert!(has("dac-exact", env, "options.hidden=[128, 128]"), "{env}");
+        }
+        for env in ["HumanoidStandup-v5", "Reacher-v5"] {
+            for g in ["ahp", "ppoc", "oc"] {
+                assert!(has(g, env, "options.hidden=[128, 128]"), "{g} {env}");
+            }
+        }
+        for env in ["Hopper-v5", "Walker2d-v5"] {
+            assert_eq!(sets_of("ppo", env), Some(vec![]), "{env}");
+        }
+        assert_eq!(sets_of("ahp", "HalfCheetah-v5"), Some(vec![]));
+        // The authors' SA envs: 4 on Humanoid and InvertedPendulum.
+        for env in ["Humanoid-v5", "InvertedPendulum-v5"] {
+            assert!(
+                has("sa-paper", env, "ppo.num_envs=4")
+                    && has("sa-start_ffn", env, "ppo.num_envs=4")
+            );
+        }
+        assert!(!has("sa-paper", "Hopper-v5", "ppo.num_envs=4"));
+        // No option baseline beyond DAC+PPO on the finite-horizon tasks.
+        assert!(sets_of("oc", "Hopper-v5").is_none() && sets_of("ahp", "Ant-v5").is_none());
+    }
+
+    #[test]
     fn transfer_ablation_runs_each_candidate_on_the_cheetah_pair_sharing_the_transfer_runs() {
         let p = get("transfer-ablation").unwrap();
         assert_eq!(suites_of(&p), ["rapier", "dmc"]);
