@@ -82,8 +82,8 @@ impl GridConfig<'_> {
 #[derive(Debug)]
 pub struct GridOutcome {
     pub wall_time: Duration,
-    /// Environment steps run by this invocation: `steps` per successful run,
-    /// less what a resumed run had already logged.
+    /// Environment steps this invocation trained: each run's progress up to its last
+    /// checkpoint, less what it had before.
     pub env_steps: u64,
     /// Runs that were finished before this invocation.
     pub skipped: usize,
@@ -95,8 +95,9 @@ pub struct GridOutcome {
     pub total: GridTiming,
 }
 
-/// `DIR/timing.json`: the grid's wall time and env steps summed over the invocations that ran
-/// something (a grid interrupted and resumed counts both parts), updated as runs finish.
+/// `DIR/timing.json`: the grid's wall time and the env steps its invocations trained, summed over
+/// the invocations that ran something (a grid interrupted and resumed counts both parts, each
+/// step once), updated as runs reach checkpoints.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct GridTiming {
     pub wall_time_s: f64,
@@ -310,7 +311,16 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
         env_steps: before.env_steps + env_steps,
         invocations: before.invocations + 1,
     };
-    let mut env_steps = 0u64;
+    // What this invocation trained: each run's progress from where it started, up to its last
+    // checkpoint (a run stopped by a signal counts what its checkpoint holds; the invocation
+    // that resumes it counts the rest, so every step is counted once).
+    let trained = |entries: &[ManifestEntry]| -> u64 {
+        entries
+            .iter()
+            .zip(&start_steps)
+            .map(|(e, &s0)| e.global_step.saturating_sub(s0))
+            .sum()
+    };
     let mut failed = Vec::new();
     let mut manifest_error: Option<anyhow::Error> = None;
     let mut last_line = Instant::now();
@@ -383,7 +393,6 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                         Ok(RunEnd::Finished(steps)) => {
                             entries[i].state = RunState::Finished;
                             entries[i].global_step = cfg.steps.max(entries[i].global_step);
-                            env_steps += steps;
                             let rate = steps as f64 / took.as_secs_f64().max(1e-9);
                             progress.line(&format!(
                                 "[{done}/{total}] finished {name} in {:.1} s ({rate:.0} env-steps/s)",
@@ -406,7 +415,7 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
                     }
                     progress.inc();
                     if let Err(e) = write_manifest(&manifest_path, cfg, &entries)
-                        .and_then(|()| write_timing(cfg.out_dir, &timing_now(env_steps)))
+                        .and_then(|()| write_timing(cfg.out_dir, &timing_now(trained(&entries))))
                     {
                         manifest_error.get_or_insert(e);
                     }
@@ -426,16 +435,11 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
             }
             if moved
                 && let Err(e) = write_manifest(&manifest_path, cfg, &entries)
-                    .and_then(|()| write_timing(cfg.out_dir, &timing_now(env_steps)))
+                    .and_then(|()| write_timing(cfg.out_dir, &timing_now(trained(&entries))))
             {
                 manifest_error.get_or_insert(e);
             }
-            let steps_now: u64 = entries
-                .iter()
-                .zip(&start_steps)
-                .filter(|(e, _)| e.state != RunState::Pending)
-                .map(|(e, &s0)| e.global_step.saturating_sub(s0))
-                .sum();
+            let steps_now = trained(&entries);
             let running: Vec<&str> = entries
                 .iter()
                 .filter(|e| e.state == RunState::Running)
@@ -453,6 +457,7 @@ pub fn run_grid(cfg: &GridConfig, specs: &[RunSpec]) -> Result<GridOutcome> {
     if let Some(e) = manifest_error {
         return Err(e);
     }
+    let env_steps = trained(&entries);
     if stopping {
         write_manifest(&manifest_path, cfg, &entries)?;
         write_timing(cfg.out_dir, &timing_now(env_steps))?;

@@ -99,6 +99,9 @@ fn killed_grid_resumes_to_identical_results() {
         json(&part.join("summary.json")),
     );
     assert_eq!(a["envs"], b["envs"], "the reports' results differ");
+    // Each run's steps count once, whichever invocation trained them.
+    assert_eq!(a["env_steps"], 2 * 30720, "{a}");
+    assert_eq!(b["env_steps"], a["env_steps"], "{b}");
     // The wall time adds up both invocations.
     let timing = json(&part.join("timing.json"));
     assert_eq!(timing["invocations"], 2, "{timing}");
@@ -166,4 +169,17 @@ fn sigterm_to_the_grid_alone_stops_its_run_at_a_checkpoint_and_the_grid_resumes(
     let o = pendulum_grid(&out, "20480").output().unwrap();
     assert!(o.status.success(), "{}", text(&o));
     assert_both_finished(&out, 20480);
+    // The stopped invocation counts what its run's checkpoint holds, the second the rest: the
+    // two trained both runs' steps once, and the report says so.
+    let timing = json(&out.join("timing.json"));
+    assert_eq!(timing["invocations"], 2, "{timing}");
+    assert_eq!(timing["env_steps"], 2 * 20480, "{timing}");
+    let summary = json(&out.join("summary.json"));
+    assert_eq!(summary["env_steps"], 2 * 20480, "{summary}");
+    assert_eq!(summary["env_steps_trained"], 2 * 20480, "{summary}");
+    let md = read(&out.join("report.md"));
+    assert!(
+        md.contains("- env steps: 40960 in the reported runs"),
+        "{md}"
+    );
 }

@@ -276,12 +276,17 @@ pub(super) fn markdown(s: &Summary) -> String {
             );
         }
     }
-    match (s.env_steps, s.env_steps_per_s) {
+    let _ = writeln!(
+        md,
+        "- env steps: {} in the reported runs (each run's once)",
+        s.env_steps
+    );
+    match (s.env_steps_trained, s.env_steps_per_s) {
         (Some(steps), Some(rate)) => {
             let _ = writeln!(
                 md,
-                "- grid throughput: {steps} env steps in total, {rate:.0} env-steps/s \
-                 (all runs together, over the wall time of the grid)"
+                "- grid throughput: {rate:.0} env-steps/s, the {steps} env steps its invocations \
+                 trained (all runs together) over their wall time"
             );
         }
         (Some(_), None) => {

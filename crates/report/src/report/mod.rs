@@ -52,7 +52,8 @@ pub struct Settings {
 pub struct Timing {
     /// Wall time of the grid, summed over the invocations that ran part of it.
     pub wall_time_s: f64,
-    /// Environment steps executed (all runs together, all invocations).
+    /// Environment steps the invocations trained (all runs together; a run resumed by a later
+    /// invocation counts in each for what each trained).
     pub env_steps: u64,
     /// Invocations the grid took (more than 1 when it was interrupted and resumed).
     pub invocations: u64,
@@ -176,7 +177,12 @@ pub struct Summary {
     pub skill_analyses: Vec<SkillSection>,
     pub wall_time_s: Option<f64>,
     pub invocations: Option<u64>,
-    pub env_steps: Option<u64>,
+    /// The env steps of the reported runs, each run's once (from its `status.json`), whichever
+    /// invocation trained them.
+    pub env_steps: u64,
+    /// The env steps the grid's invocations trained (`timing.json`), and their rate over the
+    /// invocations' wall time.
+    pub env_steps_trained: Option<u64>,
     pub env_steps_per_s: Option<f64>,
     pub machine: Machine,
     pub failed_runs: Vec<String>,
@@ -255,7 +261,13 @@ pub fn write_report(req: &Request) -> Result<Summary> {
         },
         invocations: req.timing.map(|t| t.invocations),
         wall_time_s: req.timing.map(|t| t.wall_time_s),
-        env_steps: req.timing.map(|t| t.env_steps),
+        env_steps: req
+            .runs
+            .iter()
+            .filter_map(|r| sa_run::Status::of_run(&req.runs_dir.join(r.name())))
+            .map(|s| s.global_step)
+            .sum(),
+        env_steps_trained: req.timing.map(|t| t.env_steps),
         env_steps_per_s: req
             .timing
             .filter(|t| t.wall_time_s > 0.0 && t.env_steps > 0)
