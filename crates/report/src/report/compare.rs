@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use sa_run::metrics::EPISODIC_RETURN;
 use sa_run::{Algo, RunPaths};
 
-use super::{AggregateIqm, AlgoSummary, EnvSummary, Request, ordered};
+use super::{AggregateIqm, AlgoSummary, EnvSummary, Horizon, HorizonIqm, Request, ordered};
 use crate::plot::{self, Series};
 use crate::reference;
 use crate::runs::{self, RunSpec, algo_of, file_safe};
@@ -256,13 +256,50 @@ pub(super) fn group_colour(groups: &[String], algo: &str) -> usize {
 /// Per algorithm: IQM over all envs' runs of final returns min-max normalised per env (0 = the
 /// worst run of any algorithm on that env, 1 = the best), with a stratified bootstrap over envs.
 pub(super) fn aggregate_iqm(envs: &[EnvSummary], order: &[String]) -> Vec<AggregateIqm> {
+    pooled_iqm(envs.iter().map(finals), order)
+}
+
+/// Each algorithm's per-run final returns on `env`.
+fn finals(env: &EnvSummary) -> Vec<(&str, &[f64])> {
+    env.algos
+        .iter()
+        .map(|a| (a.algo.as_str(), a.final_per_run.as_slice()))
+        .collect()
+}
+
+/// [`aggregate_iqm`] over each class of the paper's MuJoCo tasks ([`Horizon`]), when `envs`
+/// hold tasks of both; empty otherwise.
+pub(super) fn horizon_iqm(envs: &[EnvSummary], order: &[String]) -> Vec<HorizonIqm> {
+    let class = |h: Horizon| -> Vec<&EnvSummary> {
+        envs.iter()
+            .filter(|e| Horizon::of(&e.env) == Some(h) && e.algos.len() >= 2)
+            .collect()
+    };
+    let (inf, fin) = (class(Horizon::Infinite), class(Horizon::Finite));
+    if inf.is_empty() || fin.is_empty() {
+        return Vec::new();
+    }
+    [(Horizon::Infinite, inf), (Horizon::Finite, fin)]
+        .into_iter()
+        .map(|(horizon, envs)| HorizonIqm {
+            horizon,
+            envs: envs.iter().map(|e| e.env.clone()).collect(),
+            algos: pooled_iqm(envs.iter().copied().map(finals), order),
+        })
+        .collect()
+}
+
+/// Per algorithm: IQM over the runs of every task of `tasks` (each task: each algorithm's
+/// per-run finals), min-max normalised per task (0 = the worst run of any algorithm on that
+/// task, 1 = the best), with a stratified bootstrap over tasks. Tasks where fewer than two
+/// algorithms ran say nothing about their order, and are left out.
+pub(super) fn pooled_iqm<'a>(
+    tasks: impl IntoIterator<Item = Vec<(&'a str, &'a [f64])>>,
+    order: &[String],
+) -> Vec<AggregateIqm> {
     let mut per_algo: BTreeMap<&str, Vec<Vec<f64>>> = BTreeMap::new();
-    // Envs where fewer than two algorithms ran say nothing about their order: left out.
-    for env in envs.iter().filter(|e| e.algos.len() >= 2) {
-        let all = env
-            .algos
-            .iter()
-            .flat_map(|a| a.final_per_run.iter().copied());
+    for task in tasks.into_iter().filter(|t| t.len() >= 2) {
+        let all = task.iter().flat_map(|(_, runs)| runs.iter().copied());
         let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
             (l.min(v), h.max(v))
         });
@@ -270,13 +307,9 @@ pub(super) fn aggregate_iqm(envs: &[EnvSummary], order: &[String]) -> Vec<Aggreg
         if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
             continue;
         }
-        for a in &env.algos {
-            let normalised = a
-                .final_per_run
-                .iter()
-                .map(|v| (v - lo) / (hi - lo))
-                .collect();
-            per_algo.entry(&a.algo).or_default().push(normalised);
+        for (algo, runs) in &task {
+            let normalised = runs.iter().map(|v| (v - lo) / (hi - lo)).collect();
+            per_algo.entry(algo).or_default().push(normalised);
         }
     }
     let names = ordered(per_algo.keys().copied(), order);

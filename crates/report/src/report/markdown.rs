@@ -208,10 +208,32 @@ pub(super) fn markdown(s: &Summary) -> String {
             );
         }
         md.push('\n');
+        for h in &s.horizon_iqm {
+            let _ = writeln!(
+                md,
+                "### The same over {} ({})\n\n| algorithm | envs | normalised IQM [95% CI] |\n|---|---|---|",
+                h.horizon.title(),
+                h.envs.join(", ")
+            );
+            for a in &h.algos {
+                let _ = writeln!(
+                    md,
+                    "| {} | {} | {} |",
+                    a.algo,
+                    a.n_envs,
+                    fmt_interval(&a.iqm)
+                );
+            }
+            md.push('\n');
+        }
     }
 
     if let Some(source) = &s.transfer_source {
-        md.push_str(&super::transfer::markdown(&s.transfer, source));
+        md.push_str(&super::transfer::markdown(
+            &s.transfer,
+            &s.transfer_iqm,
+            source,
+        ));
     }
 
     if !s.skill_analyses.is_empty() {

@@ -22,7 +22,7 @@ use crate::runs::{RunSpec, algo_of};
 use crate::stats::{self, Band, Interval, WINDOW};
 
 pub use compare::algo_rank;
-use compare::{aggregate_iqm, compare, draw_env, summarise_algo};
+use compare::{aggregate_iqm, compare, draw_env, horizon_iqm, summarise_algo};
 pub use existing::report_existing;
 pub use markdown::format_duration;
 use markdown::markdown;
@@ -133,6 +133,52 @@ pub struct EnvSummary {
     pub algos: Vec<AlgoSummary>,
 }
 
+/// The normalised IQM over one of the paper's two classes of MuJoCo tasks (§4.1): the four
+/// infinite-horizon tasks (no early termination), where the paper says SA leads by a large
+/// margin, and the six finite-horizon ones, where it says SA is comparable to the best baseline.
+#[derive(Debug, Serialize)]
+pub struct HorizonIqm {
+    pub horizon: Horizon,
+    pub envs: Vec<String>,
+    pub algos: Vec<AggregateIqm>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Horizon {
+    /// HalfCheetah, Swimmer, Reacher, HumanoidStandup: episodes end at the time limit only.
+    Infinite,
+    /// Hopper, Walker2d, Ant, Humanoid, InvertedPendulum, InvertedDoublePendulum: episodes
+    /// also end when the body falls.
+    Finite,
+}
+
+impl Horizon {
+    /// The class of one of the paper's MuJoCo tasks (a Gymnasium id or its rapier version);
+    /// `None` for any other env.
+    pub fn of(env: &str) -> Option<Horizon> {
+        let name = env.strip_prefix("rapier/").unwrap_or(env);
+        let base = name.rsplit_once("-v").map_or(name, |(b, _)| b);
+        match base {
+            "HalfCheetah" | "Swimmer" | "Reacher" | "HumanoidStandup" => Some(Horizon::Infinite),
+            "Hopper"
+            | "Walker2d"
+            | "Ant"
+            | "Humanoid"
+            | "InvertedPendulum"
+            | "InvertedDoublePendulum" => Some(Horizon::Finite),
+            _ => None,
+        }
+    }
+
+    pub fn title(self) -> &'static str {
+        match self {
+            Horizon::Infinite => "the infinite-horizon tasks",
+            Horizon::Finite => "the finite-horizon tasks",
+        }
+    }
+}
+
 #[derive(Debug, Serialize)]
 pub struct AggregateIqm {
     pub algo: String,
@@ -170,6 +216,9 @@ pub struct Summary {
     /// Per algorithm over all envs: IQM of min-max normalised final returns, stratified
     /// bootstrap over envs.
     pub aggregate_iqm: Vec<AggregateIqm>,
+    /// [`Summary::aggregate_iqm`] per class of task, when the grid has tasks of both classes.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub horizon_iqm: Vec<HorizonIqm>,
     pub reference_curves: Option<String>,
     pub paper_source: String,
     /// Per algorithm: the resolved `config.toml` of its first run (every hyperparameter).
@@ -190,6 +239,9 @@ pub struct Summary {
     /// Transfer pairs (runs that switch task), each with both tasks' results.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub transfer: Vec<PairSummary>,
+    /// Per algorithm: the IQM of the task-2 finals over every pair, normalised per pair.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub transfer_iqm: Vec<AggregateIqm>,
     /// Where the authors' transfer numbers came from (with `transfer`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub transfer_source: Option<String>,
@@ -244,6 +296,7 @@ pub fn write_report(req: &Request) -> Result<Summary> {
         envs.push(env_summary);
     }
     let aggregate_iqm = aggregate_iqm(&envs, &req.settings.algos);
+    let horizon_iqm = horizon_iqm(&envs, &req.settings.algos);
     let (transfer, transfer_source) = if switching.is_empty() {
         (Vec::new(), None)
     } else {
@@ -275,11 +328,13 @@ pub fn write_report(req: &Request) -> Result<Summary> {
         machine: machine(),
         failed_runs: req.failed.to_vec(),
         aggregate_iqm,
+        horizon_iqm,
         reference_curves: req.reference.map(|r| r.source.clone()),
         paper_source: req.paper_source.clone(),
         skill_analyses: req.skills.to_vec(),
         hyperparameters: hyperparameters(req),
         envs,
+        transfer_iqm: transfer::pooled_task2(&transfer, &req.settings.algos),
         transfer,
         transfer_source,
     };

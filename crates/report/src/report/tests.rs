@@ -169,6 +169,23 @@ fn sa_steps_to_dac_use_the_default_forms_of_both_variants() {
 
 /// A transfer run: episodes every 200 steps, returns `before` on task 1 and `after + ep` on task 2.
 fn write_transfer_run(runs_dir: &Path, spec: &RunSpec, switch_at: u64, before: f64, after: f64) {
+    write_pair_run(
+        runs_dir,
+        spec,
+        "dmc/cheetah-backward",
+        switch_at,
+        (before, after),
+    );
+}
+
+/// [`write_transfer_run`] of any pair.
+fn write_pair_run(
+    runs_dir: &Path,
+    spec: &RunSpec,
+    then_env: &str,
+    switch_at: u64,
+    (before, after): (f64, f64),
+) {
     let dir = runs_dir.join(spec.name());
     fs::create_dir_all(&dir).unwrap();
     let mut csv = String::from("global_step,metric,value\n");
@@ -199,7 +216,7 @@ fn write_transfer_run(runs_dir: &Path, spec: &RunSpec, switch_at: u64, before: f
     fs::write(
         dir.join("config.toml"),
         format!(
-            "algo = \"{}\"\nenv = \"{}\"\nseed = {}\nthen_env = \"dmc/cheetah-backward\"\nswitch_at = {switch_at}\n",
+            "algo = \"{}\"\nenv = \"{}\"\nseed = {}\nthen_env = \"{then_env}\"\nswitch_at = {switch_at}\n",
             spec.algo, spec.env, spec.seed
         ),
     )
@@ -312,5 +329,122 @@ fn transfer_runs_get_both_tasks_finals_ranks_and_the_authors_numbers() {
         json["transfer"][0]["algos"][0]["task2"]["per_run"][1],
         550.5
     );
+    let _ = fs::remove_dir_all(&root);
+}
+
+#[test]
+fn the_paper_s_two_classes_of_task_get_a_pooled_iqm_each() {
+    assert_eq!(
+        Horizon::of("rapier/HalfCheetah-v0"),
+        Some(Horizon::Infinite)
+    );
+    assert_eq!(Horizon::of("HumanoidStandup-v5"), Some(Horizon::Infinite));
+    assert_eq!(Horizon::of("Humanoid-v5"), Some(Horizon::Finite));
+    assert_eq!(
+        Horizon::of("InvertedDoublePendulum-v5"),
+        Some(Horizon::Finite)
+    );
+    assert_eq!(Horizon::of("Pendulum-v1"), None);
+    assert_eq!(Horizon::of("dmc/cheetah-run"), None);
+
+    let root = std::env::temp_dir().join(format!("sa-report-horizon-{}", std::process::id()));
+    let runs_dir = root.join("runs");
+    let envs = ["HalfCheetah-v5", "Swimmer-v5", "Hopper-v5"];
+    let mut specs = Vec::new();
+    for env in envs {
+        for (algo, seed) in [("sa", 1), ("sa", 2), ("ppo", 1), ("ppo", 2)] {
+            let spec = RunSpec::new(algo, env, seed);
+            // SA ahead on the infinite-horizon tasks, PPO on the finite-horizon one.
+            let ahead = (algo == "sa") == (Horizon::of(env) == Some(Horizon::Infinite));
+            write_run(&runs_dir, &spec, if ahead { 100.0 } else { 0.0 });
+            specs.push(spec);
+        }
+    }
+    let settings = Settings {
+        scale: "test".into(),
+        suite: Some("mujoco".into()),
+        algos: vec!["sa".into(), "ppo".into()],
+        envs: envs.iter().map(|e| e.to_string()).collect(),
+        seeds: vec![1, 2],
+        steps: 6000,
+        jobs: None,
+        runs_dir: runs_dir.display().to_string(),
+        sets: Vec::new(),
+    };
+    let summary = untimed_report(&settings, &runs_dir, &specs, &root);
+    let [inf, fin] = &summary.horizon_iqm[..] else {
+        panic!("{:?}", summary.horizon_iqm)
+    };
+    assert_eq!(
+        (inf.horizon, fin.horizon),
+        (Horizon::Infinite, Horizon::Finite)
+    );
+    assert_eq!(inf.envs, ["HalfCheetah-v5", "Swimmer-v5"]);
+    assert_eq!(fin.envs, ["Hopper-v5"]);
+    let est = |h: &HorizonIqm, algo: &str| {
+        let a = h.algos.iter().find(|a| a.algo == algo).unwrap();
+        (a.n_envs, a.iqm.estimate)
+    };
+    assert!(est(inf, "sa").1 > est(inf, "ppo").1 && est(inf, "sa").0 == 2);
+    assert!(est(fin, "ppo").1 > est(fin, "sa").1 && est(fin, "ppo").0 == 1);
+    let md = fs::read_to_string(root.join("report.md")).unwrap();
+    assert!(
+        md.contains("### The same over the infinite-horizon tasks (HalfCheetah-v5, Swimmer-v5)"),
+        "{md}"
+    );
+    assert!(
+        md.contains("### The same over the finite-horizon tasks (Hopper-v5)"),
+        "{md}"
+    );
+    let _ = fs::remove_dir_all(&root);
+}
+
+#[test]
+fn transfer_pairs_get_a_pooled_normalised_iqm_on_task_2() {
+    let root = std::env::temp_dir().join(format!("sa-report-pooled-{}", std::process::id()));
+    let runs_dir = root.join("runs");
+    let pairs = [
+        ("dmc/cheetah-run", "dmc/cheetah-backward"),
+        ("dmc/cartpole-balance", "dmc/cartpole-balance_sparse"),
+    ];
+    let mut specs = Vec::new();
+    for (env, then_env) in pairs {
+        for (algo, seed) in [("sa", 1), ("sa", 2), ("ppo", 1), ("ppo", 2)] {
+            let spec = RunSpec::new(algo, env, seed);
+            // SA ahead on task 2 of both pairs, by more on the cheetah's.
+            let after = match (algo, env) {
+                ("sa", "dmc/cheetah-run") => 600.0,
+                ("sa", _) => 300.0,
+                _ => 100.0,
+            } + seed as f64;
+            write_pair_run(&runs_dir, &spec, then_env, 4000, (200.0, after));
+            specs.push(spec);
+        }
+    }
+    let settings = Settings {
+        scale: "test".into(),
+        suite: Some("dmc".into()),
+        algos: vec!["sa".into(), "ppo".into()],
+        envs: pairs.iter().map(|p| p.0.to_string()).collect(),
+        seeds: vec![1, 2],
+        steps: 8000,
+        jobs: None,
+        runs_dir: runs_dir.display().to_string(),
+        sets: Vec::new(),
+    };
+    let summary = untimed_report(&settings, &runs_dir, &specs, &root);
+    assert_eq!(summary.transfer.len(), 2);
+    let [sa, ppo] = &summary.transfer_iqm[..] else {
+        panic!("{:?}", summary.transfer_iqm)
+    };
+    assert_eq!((sa.algo.as_str(), sa.n_envs, ppo.n_envs), ("sa", 2, 2));
+    // Normalised per pair: SA's runs are the best on both (near 1), PPO's the worst (near 0),
+    // whatever the pairs' scales.
+    assert!(
+        sa.iqm.estimate > 0.9 && ppo.iqm.estimate < 0.1,
+        "{sa:?} {ppo:?}"
+    );
+    let md = fs::read_to_string(root.join("report.md")).unwrap();
+    assert!(md.contains("### All pairs together: task 2"), "{md}");
     let _ = fs::remove_dir_all(&root);
 }

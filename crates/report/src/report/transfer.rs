@@ -19,8 +19,8 @@ use sa_run::RunPaths;
 use sa_run::metrics::{ACTION_STD, SKILL_ENTROPY};
 use serde::Serialize;
 
-use super::compare::{BOOTSTRAP_SEED, figure_series, group_colour, published_once};
-use super::{Request, ordered};
+use super::compare::{BOOTSTRAP_SEED, figure_series, group_colour, pooled_iqm, published_once};
+use super::{AggregateIqm, Request, ordered};
 use crate::plot;
 use crate::reference::transfer::{TASK_ENDS, lookup_at, pair_key, transfer_numbers};
 use crate::reference::{PaperNumber, paper_label};
@@ -196,6 +196,21 @@ pub(super) fn summarise_pairs(
     Ok((out, source))
 }
 
+/// Per algorithm: the IQM of the task-2 finals over every pair, normalised per pair (0 = the
+/// worst run of any algorithm on that pair's second task, 1 = the best; bootstrap over pairs).
+pub(super) fn pooled_task2(pairs: &[PairSummary], order: &[String]) -> Vec<AggregateIqm> {
+    if pairs.len() < 2 {
+        return Vec::new();
+    }
+    let tasks = pairs.iter().map(|p| {
+        p.algos
+            .iter()
+            .map(|a| (a.algo.as_str(), a.task2.per_run.as_slice()))
+            .collect()
+    });
+    pooled_iqm(tasks, order)
+}
+
 /// One run's smoothed curves of its two tasks, and its policy diagnostics `(step, value)`.
 struct Phases {
     name: String,
@@ -343,7 +358,7 @@ fn fmt_iqm(i: &Interval) -> String {
 }
 
 /// The report's transfer section.
-pub(super) fn markdown(pairs: &[PairSummary], source: &str) -> String {
+pub(super) fn markdown(pairs: &[PairSummary], pooled: &[AggregateIqm], source: &str) -> String {
     let mut md = String::new();
     if pairs.is_empty() {
         return md;
@@ -419,6 +434,19 @@ pub(super) fn markdown(pairs: &[PairSummary], source: &str) -> String {
             "![{} -> {}]({})\n\nFigure: [PNG]({}) · [SVG]({})\n",
             p.env, p.then_env, p.figure_png, p.figure_png, p.figure_svg
         );
+    }
+    if !pooled.is_empty() {
+        let _ = writeln!(
+            md,
+            "### All pairs together: task 2\n\nIQM of the task-2 finals normalised per pair (0 = \
+             the worst run of any algorithm on that pair's second task, 1 = the best), 95% \
+             stratified-bootstrap interval (resampling runs within each pair).\n\n| algorithm | \
+             pairs | normalised IQM on task 2 [95% CI] |\n|---|---|---|"
+        );
+        for a in pooled {
+            let _ = writeln!(md, "| {} | {} | {} |", a.algo, a.n_envs, fmt_iqm(&a.iqm));
+        }
+        md.push('\n');
     }
     md
 }
