@@ -31,7 +31,8 @@ pub(crate) enum RunEnd {
     Stopped,
 }
 
-/// SIGINT or SIGTERM received by the grid (the first one; a second one is the default action:
+/// SIGINT, SIGTERM or SIGHUP (a closed terminal or ssh connection) received by the grid (the
+/// first one; a second one is the default action:
 /// the grid exits at once and its children get SIGTERM from the kernel, see above).
 pub struct Stop {
     flag: Arc<AtomicBool>,
@@ -41,7 +42,12 @@ impl Stop {
     /// Install the handlers.
     pub fn install() -> Result<Stop> {
         let flag = Arc::new(AtomicBool::new(false));
-        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        let signals = [
+            signal_hook::consts::SIGINT,
+            signal_hook::consts::SIGTERM,
+            signal_hook::consts::SIGHUP,
+        ];
+        for sig in signals {
             signal_hook::flag::register_conditional_default(sig, Arc::clone(&flag))
                 .context("installing the grid's signal handlers")?;
             signal_hook::flag::register(sig, Arc::clone(&flag))

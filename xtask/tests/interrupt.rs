@@ -128,7 +128,14 @@ fn killed_grid_resumes_to_identical_results() {
 #[cfg(unix)]
 #[test]
 fn sigterm_to_the_grid_alone_stops_its_run_at_a_checkpoint_and_the_grid_resumes() {
-    let out = tmp("sigterm-grid");
+    for sig in ["TERM", "HUP"] {
+        stopped_by(sig);
+    }
+}
+
+/// The grid stopped by `sig` (SIGHUP: its terminal or ssh connection closed) as by SIGTERM.
+fn stopped_by(sig: &str) {
+    let out = tmp(&format!("sig{sig}-grid"));
     let mut grid = pendulum_grid(&out, "20480")
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -138,7 +145,7 @@ fn sigterm_to_the_grid_alone_stops_its_run_at_a_checkpoint_and_the_grid_resumes(
     wait_for_first_checkpoint(&mut grid, &first);
     // The grid's own pid, not its process group.
     let term = Command::new("kill")
-        .args(["-TERM", &grid.id().to_string()])
+        .args([&format!("-{sig}"), &grid.id().to_string()])
         .status()
         .unwrap();
     assert!(term.success());

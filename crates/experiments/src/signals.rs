@@ -1,5 +1,6 @@
-//! A clean stop on SIGINT and SIGTERM: the first signal asks the training loop to finish its
-//! iteration, checkpoint and exit; a second one exits at once.
+//! A clean stop on SIGINT, SIGTERM and SIGHUP (a closed terminal or ssh connection): the first
+//! signal asks the training loop to finish its iteration, checkpoint and exit; a second one exits
+//! at once.
 
 use std::sync::Arc;
 use std::sync::OnceLock;
@@ -25,9 +26,17 @@ pub fn name(signal: i32) -> &'static str {
     match signal {
         signal_hook::consts::SIGINT => "SIGINT",
         signal_hook::consts::SIGTERM => "SIGTERM",
+        signal_hook::consts::SIGHUP => "SIGHUP",
         _ => "a signal",
     }
 }
+
+/// The signals that stop a run cleanly.
+pub const STOPPING: [i32; 3] = [
+    signal_hook::consts::SIGINT,
+    signal_hook::consts::SIGTERM,
+    signal_hook::consts::SIGHUP,
+];
 
 /// Install the handlers (once per process) and return the request they set.
 pub fn install() -> Result<&'static StopRequest, String> {
@@ -40,7 +49,7 @@ pub fn install() -> Result<&'static StopRequest, String> {
 fn register() -> std::io::Result<StopRequest> {
     let flag = Arc::new(AtomicBool::new(false));
     let signal = Arc::new(AtomicI32::new(0));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    for sig in STOPPING {
         // Registered first, so it sees the flag as the earlier signal left it: a second
         // signal exits at once with the shell's code for it.
         signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, Arc::clone(&flag))?;

@@ -79,7 +79,7 @@ fn switch_task(cfg: &TrainConfig, t: &mut RunTrainer) -> Result<()> {
     Ok(())
 }
 
-/// A run stopped by SIGINT or SIGTERM after writing its checkpoint (`sa` exits with
+/// A run stopped by SIGINT, SIGTERM or SIGHUP after writing its checkpoint (`sa` exits with
 /// 128 + the signal's number).
 #[derive(Debug, thiserror::Error)]
 #[error(
@@ -147,7 +147,7 @@ fn has_metric_rows(dir: &Path) -> bool {
 
 /// Train `cfg` into `dir`; with `resume`, continue from `dir`'s checkpoint (falling back to
 /// an older one if the latest is missing or corrupt). Takes `dir`'s lock for the whole run;
-/// SIGINT or SIGTERM end it cleanly with a checkpoint ([`Interrupted`]); any other error
+/// SIGINT, SIGTERM and SIGHUP end it cleanly with a checkpoint ([`Interrupted`]); any other error
 /// leaves `status.json` `failed` with the message.
 pub fn train(cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
     let run = RunDir::lock(dir)?;

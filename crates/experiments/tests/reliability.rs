@@ -249,9 +249,10 @@ fn resume_refuses_changed_settings_and_a_smaller_step_count() {
 }
 
 #[test]
-fn sigint_and_sigterm_stop_cleanly_with_a_checkpoint_that_resumes_exactly() {
+fn sigint_sigterm_and_sighup_stop_cleanly_with_a_checkpoint_that_resumes_exactly() {
     let tmp = Tmp::new("signals");
-    for (sig, code) in [("INT", 130), ("TERM", 143)] {
+    // SIGHUP: a closed terminal or ssh connection.
+    for (sig, code) in [("INT", 130), ("TERM", 143), ("HUP", 129)] {
         let out = tmp.join(sig);
         let child = sa_cmd(&out, 1_000_000, &[]).spawn().unwrap();
         // Let it train a few iterations, then signal it in the middle of whatever it does.
