@@ -477,6 +477,20 @@ impl TrainConfig {
             self.sa.validate("sa.", &self.ppo)?;
         }
         crate::memory::check(self, env.observation_space().dim(), env.action_space())?;
+        let iteration = self.ppo.batch_size() as u64;
+        if self.total_steps < iteration {
+            return Err(ConfigError::new(
+                "total_steps",
+                self.total_steps,
+                &format!(
+                    "is less than one iteration (ppo.num_envs x ppo.rollout_length = {} x {} = \
+                     {iteration} env steps), and a run trains whole iterations; give at least \
+                     {iteration}, or fewer envs or a shorter rollout",
+                    self.ppo.num_envs, self.ppo.rollout_length
+                ),
+            )
+            .into());
+        }
         if self.flat_ppo.hidden.iter().any(|h| *h == 0) || !(self.flat_ppo.entropy_coef >= 0.0) {
             return Err(ConfigError::new(
                 "flat_ppo",

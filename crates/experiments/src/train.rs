@@ -370,6 +370,16 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
         format!("{header}{}", cfg.to_toml()).as_bytes(),
     )?;
     let mut t = start(&cfg, dir, resumed)?;
+    let iteration = cfg.ppo.batch_size() as u64;
+    let past = cfg.total_steps.div_ceil(iteration) * iteration - cfg.total_steps;
+    if past > 0 {
+        tracing::info!(
+            "a run trains whole iterations of {iteration} env steps: this one ends at step {}, \
+             {past} past total_steps = {}",
+            cfg.total_steps + past,
+            cfg.total_steps
+        );
+    }
     if t.iteration == 0 {
         save(&cfg, run, &t, None)?; // the initial state is the first "last good" checkpoint
     }

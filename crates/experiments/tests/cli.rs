@@ -147,6 +147,14 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
             &["options.dac_pi_hat_row0_bug", "--algo dac"],
         ),
         (
+            vec!["train", "--steps", "2048", "--set", "ppo.num_envs=1000"],
+            &["total_steps", "1000 x 2048 = 2048000", "at least 2048000"],
+        ),
+        (
+            vec!["train", "--steps", "100"],
+            &["total_steps", "1 x 2048 = 2048", "at least 2048"],
+        ),
+        (
             vec!["train", "--set", "sa.rollout_dropout_bug=true"],
             &[
                 "sa.rollout_dropout_bug",
