@@ -99,7 +99,7 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
         ),
         (
             vec!["train", "--set", "ppo.lr=-0.001"],
-            &["ppo.lr", "positive"],
+            &["ppo.lr", "must be in (0, 1]"],
         ),
         (
             vec!["train", "--set", "ppo.epochs=ten"],
@@ -202,6 +202,10 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
             &["ppo.max_grad_norm", "finite"],
         ),
         (vec!["train", "--set", "ppo.lr=nan"], &["ppo.lr", "finite"]),
+        (
+            vec!["train", "--set", "ppo.lr=1e300"],
+            &["`ppo.lr` = 1e300", "must be in (0, 1]"],
+        ),
         // Sizes that cannot fit in memory, refused with the number before anything runs.
         (
             vec!["train", "--set", "sa.num_skills=100000"],
@@ -309,7 +313,8 @@ fn a_non_finite_loss_stops_the_run_and_keeps_the_last_good_checkpoint() {
         "sa",
         "4096",
         &run,
-        &["--set", "ppo.lr=1e30", "--set", "ppo.max_grad_norm=0"],
+        // std = softplus(-200) underflows to 0: every log-density is -inf.
+        &["--set", "sa.std_init=-200"],
     );
     let e = stderr(&o);
     assert!(!o.status.success() && !e.contains("panicked"), "{e}");

@@ -24,7 +24,7 @@ pub type Metrics = Vec<(String, f64)>;
 #[derive(Debug, thiserror::Error)]
 pub enum UpdateError {
     #[error(
-        "the loss became {value} (not finite) in update {update}, epoch {epoch}; lower the learning rate or check the rewards/observations for extreme values"
+        "the loss became {value} (not finite) in update {update}, epoch {epoch}; check the rewards and observations for extreme values, or start a new run (another --out: `--resume` keeps a run's settings) with a lower ppo.lr or a larger sa.std_init"
     )]
     NonFinite {
         update: u64,

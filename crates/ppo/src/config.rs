@@ -137,11 +137,12 @@ impl PpoConfig {
                 return Err(ConfigError::new(&k(name), v, "must be in [0, 1]"));
             }
         }
-        if !(self.lr > 0.0 && self.lr.is_finite()) {
+        if !(self.lr > 0.0 && self.lr <= 1.0) {
             return Err(ConfigError::new(
                 &k("lr"),
-                self.lr,
-                "must be a positive number",
+                format!("{:?}", self.lr),
+                "must be in (0, 1] (Adam moves each parameter by about lr per step: above 1 \
+                 the networks diverge at their first update; the paper's is 3e-4)",
             ));
         }
         if !(self.adam_eps > 0.0) {
