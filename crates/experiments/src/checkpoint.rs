@@ -17,11 +17,8 @@ const MAGIC: &[u8; 8] = b"SACKPT01";
 /// Why a checkpoint cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    #[error("cannot read checkpoint {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error("cannot read checkpoint {path}: {error}")]
+    Io { path: String, error: std::io::Error },
     #[error("{path} is not a skill-action checkpoint (bad magic bytes)")]
     NotACheckpoint { path: String },
     #[error(
@@ -204,9 +201,9 @@ impl Checkpoint {
     }
 
     pub fn load(path: &Path) -> Result<Self, CheckpointError> {
-        let bytes = std::fs::read(path).map_err(|source| CheckpointError::Io {
+        let bytes = std::fs::read(path).map_err(|error| CheckpointError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
         Self::from_bytes(&bytes, &path.display().to_string())
     }

@@ -173,11 +173,8 @@ impl Default for TrainConfig {
 pub enum ConfigLoadError {
     #[error("unknown config key `{key}`{hint}")]
     UnknownKey { key: String, hint: String },
-    #[error("cannot read config file {path}: {source}")]
-    Read {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error("cannot read config file {path}: {error}")]
+    Read { path: String, error: std::io::Error },
     #[error("config file {path} is not valid TOML: {message}")]
     Parse { path: String, message: String },
     #[error("`--set {0}` is not of the form key=value (e.g. --set ppo.lr=1e-4)")]
@@ -210,9 +207,9 @@ impl ConfigRequest {
         let Some(path) = &self.file else {
             return Ok(None);
         };
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigLoadError::Read {
+        let text = std::fs::read_to_string(path).map_err(|error| ConfigLoadError::Read {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
         toml::from_str::<toml::Table>(&text)
             .map(|t| Some(toml::Value::Table(t)))

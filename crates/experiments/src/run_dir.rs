@@ -47,8 +47,21 @@ impl RunDir {
     /// is an error naming that process. The lock goes with the process, even on `kill -9`.
     pub fn lock(dir: &Path) -> Result<Self> {
         let paths = RunPaths::new(dir);
-        std::fs::create_dir_all(paths.checkpoints())
-            .with_context(|| format!("creating run directory {}", dir.display()))?;
+        if let Err(e) = std::fs::create_dir_all(paths.checkpoints()) {
+            // A file where the run needs a directory: name it, not the run directory.
+            let checkpoints = paths.checkpoints();
+            let blocking = [dir, checkpoints.as_path()]
+                .into_iter()
+                .find(|p| p.exists() && !p.is_dir());
+            return Err(match blocking {
+                Some(p) => anyhow::anyhow!(
+                    "{} is a file where the run needs a directory: move it away, or pick another --out",
+                    p.display()
+                ),
+                None => anyhow::Error::new(e)
+                    .context(format!("creating run directory {}", dir.display())),
+            });
+        }
         let path = paths.lock();
         let mut file = File::options()
             .read(true)

@@ -150,6 +150,13 @@ fn has_metric_rows(dir: &Path) -> bool {
 /// SIGINT, SIGTERM and SIGHUP end it cleanly with a checkpoint ([`Interrupted`]); any other error
 /// leaves `status.json` `failed` with the message.
 pub fn train(cfg: TrainConfig, dir: &Path, resume: bool) -> Result<()> {
+    if !cfg.init_from.is_empty() && !resume {
+        // Its networks must fit this run's before anything is created: loaded once into a
+        // throwaway agent.
+        let mut envs = VecNormalize::new(make_envs_of(&cfg, &cfg.env)?);
+        let (obs_dim, space) = (envs.obs_dim(), envs.action_space().clone());
+        init_from(&cfg, &mut *make_agent(&cfg, obs_dim, &space), &mut envs)?;
+    }
     let run = RunDir::lock(dir)?;
     let stop = signals::install().map_err(anyhow::Error::msg)?;
     let result = std::panic::catch_unwind(AssertUnwindSafe(|| run_loop(cfg, &run, resume, stop)))

@@ -334,3 +334,20 @@ fn list_envs_shows_sizes() {
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(s.contains("Pendulum-v1") && s.contains("Box(1)") && s.contains("Discrete(2)"));
 }
+
+#[test]
+fn a_file_in_the_way_and_a_missing_checkpoint_are_named_once() {
+    let t = tmp("file-in-the-way");
+    let run = t.join("run");
+    std::fs::create_dir_all(&run).unwrap();
+    std::fs::write(run.join("checkpoints"), "not a directory").unwrap();
+    let e = stderr(&train("ppo", "2048", &run, &[]));
+    assert!(
+        e.contains("checkpoints is a file where the run needs a directory"),
+        "{e}"
+    );
+    let o = sa(&["eval", "--checkpoint", "/nonexistent/latest.ckpt"]);
+    let e = stderr(&o);
+    assert!(!o.status.success());
+    assert_eq!(e.matches("No such file or directory").count(), 1, "{e}");
+}

@@ -173,6 +173,12 @@ fn init_from_starts_from_another_runs_networks_with_w_s_frozen() {
     assert!(!ppo.join("metrics.csv").exists());
     let o = train(&tmp.join("none"), &["--init-from", "/nonexistent.ckpt"]);
     assert!(stderr(&o).contains("init_from") && stderr(&o).contains("no such checkpoint"));
+    // Networks of other sizes are refused before the run directory exists.
+    let small = tmp.join("small");
+    let o = train(&small, &["--init-from", ck, "--set", "sa.hidden=[32]"]);
+    assert!(!o.status.success());
+    assert!(stderr(&o).contains("parameter tensors"), "{}", stderr(&o));
+    assert!(!small.exists(), "{small:?} was created");
 }
 
 /// A checkpoint taken after the switch is one of the second task: `sa eval` and `sa analyze`

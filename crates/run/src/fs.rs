@@ -6,18 +6,17 @@ use std::path::{Path, PathBuf};
 
 /// A file that could not be written (the message names the file).
 #[derive(Debug, thiserror::Error)]
-#[error("cannot {what}: {source}")]
+#[error("cannot {what}: {error}")]
 pub struct WriteError {
     /// What failed: `write PATH` or `rename TMP to PATH`.
     pub what: String,
-    #[source]
-    pub source: std::io::Error,
+    pub error: std::io::Error,
 }
 
 impl WriteError {
     /// The error's kind (a full disk, a missing directory, ...).
     pub fn kind(&self) -> std::io::ErrorKind {
-        self.source.kind()
+        self.error.kind()
     }
 }
 
@@ -41,11 +40,11 @@ pub fn write_durable(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
         f.write_all(bytes)?;
         f.sync_all()
     })();
-    result.map_err(|source| {
+    result.map_err(|error| {
         let _ = std::fs::remove_file(path);
         WriteError {
             what: format!("write {}", path.display()),
-            source,
+            error,
         }
     })
 }
@@ -55,11 +54,11 @@ pub fn write_durable(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), WriteError> {
     let tmp = tmp_path(path);
     write_durable(&tmp, bytes)?;
-    std::fs::rename(&tmp, path).map_err(|source| {
+    std::fs::rename(&tmp, path).map_err(|error| {
         let _ = std::fs::remove_file(&tmp);
         WriteError {
             what: format!("rename {} to {}", tmp.display(), path.display()),
-            source,
+            error,
         }
     })
 }

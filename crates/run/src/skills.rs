@@ -57,15 +57,12 @@ pub struct SkillAnalysis {
 /// Why a `skills.json` cannot be used.
 #[derive(Debug, thiserror::Error)]
 pub enum SkillsError {
-    #[error("cannot read {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("{path} is not a skill analysis written by `sa analyze`: {source}")]
+    #[error("cannot read {path}: {error}")]
+    Io { path: String, error: std::io::Error },
+    #[error("{path} is not a skill analysis written by `sa analyze`: {error}")]
     Malformed {
         path: String,
-        source: serde_json::Error,
+        error: serde_json::Error,
     },
     #[error(
         "{path} is inconsistent (its arrays do not match num_skills, embed_dim, action_dim); \
@@ -100,14 +97,14 @@ impl SkillAnalysis {
     /// Reads and checks a `skills.json`.
     pub fn read(path: &Path) -> Result<SkillAnalysis, SkillsError> {
         let shown = || path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| SkillsError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| SkillsError::Io {
             path: shown(),
-            source,
+            error,
         })?;
         let data: SkillAnalysis =
-            serde_json::from_str(&text).map_err(|source| SkillsError::Malformed {
+            serde_json::from_str(&text).map_err(|error| SkillsError::Malformed {
                 path: shown(),
-                source,
+                error,
             })?;
         if !data.is_consistent() {
             return Err(SkillsError::Inconsistent { path: shown() });

@@ -60,15 +60,12 @@ pub struct Status {
 /// Why a `status.json` cannot be read.
 #[derive(Debug, thiserror::Error)]
 pub enum StatusError {
-    #[error("cannot read {path}: {source}")]
-    Io {
-        path: String,
-        source: std::io::Error,
-    },
-    #[error("{path} is not a run's status file: {source}")]
+    #[error("cannot read {path}: {error}")]
+    Io { path: String, error: std::io::Error },
+    #[error("{path} is not a run's status file: {error}")]
     Malformed {
         path: String,
-        source: serde_json::Error,
+        error: serde_json::Error,
     },
 }
 
@@ -81,13 +78,13 @@ impl Status {
 
     /// Reads `path` (a run's `status.json`).
     pub fn read(path: &Path) -> Result<Status, StatusError> {
-        let text = std::fs::read_to_string(path).map_err(|source| StatusError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| StatusError::Io {
             path: path.display().to_string(),
-            source,
+            error,
         })?;
-        serde_json::from_str(&text).map_err(|source| StatusError::Malformed {
+        serde_json::from_str(&text).map_err(|error| StatusError::Malformed {
             path: path.display().to_string(),
-            source,
+            error,
         })
     }
 
