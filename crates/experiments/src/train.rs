@@ -110,14 +110,44 @@ fn resume_config(stored: &TrainConfig, asked: &TrainConfig, dir: &Path, step: u6
         .into_iter()
         .partition(|(k, _, _)| CHANGEABLE_ON_RESUME.contains(&k.as_str()));
     if !fixed.is_empty() {
-        let list: Vec<String> = fixed
-            .iter()
-            .map(|(k, run, new)| format!("`{k}` = {new} (the run has {run})"))
-            .collect();
+        // A difference the run's own config.toml holds too came from that file (edited by
+        // hand, or a checkpoint of another run put in its place), not from a flag.
+        let written = dir.join(CONFIG_TOML);
+        let on_disk: Option<TrainConfig> = std::fs::read_to_string(&written)
+            .ok()
+            .and_then(|t| toml::from_str(&t).ok());
+        let from_file: Vec<&String> = on_disk.as_ref().map_or(Vec::new(), |c| {
+            let edited = stored.differences(c);
+            fixed
+                .iter()
+                .filter(|(k, _, new)| edited.iter().any(|(e, _, v)| e == k && v == new))
+                .map(|(k, _, _)| k)
+                .collect()
+        });
+        let list = |file: bool| -> Vec<String> {
+            fixed
+                .iter()
+                .filter(|(k, _, _)| from_file.contains(&k) == file)
+                .map(|(k, run, new)| format!("`{k}` = {new} (the checkpoint's run has {run})"))
+                .collect()
+        };
+        let (in_file, flags) = (list(true), list(false));
+        if !in_file.is_empty() {
+            bail!(
+                "--resume: {} holds {}, and the checkpoint in {} was trained with other \
+                 settings: config.toml was edited, or the checkpoint is another run's. A resumed \
+                 run keeps its settings (only {} can change): put those values back in \
+                 config.toml, or start a new run with another --out",
+                written.display(),
+                in_file.join(", "),
+                dir.join("checkpoints").display(),
+                CHANGEABLE_ON_RESUME.join(", ")
+            );
+        }
         bail!(
             "--resume: {} asks for {}; a resumed run keeps its settings, only {} can change. Drop those flags, or start a new run with another --out",
             dir.display(),
-            list.join(", "),
+            flags.join(", "),
             CHANGEABLE_ON_RESUME.join(", ")
         );
     }

@@ -240,6 +240,36 @@ fn resume_refuses_changed_settings_and_a_smaller_step_count() {
     }
     let o = run(&out, 128, &["--resume"]);
     assert!(stderr(&o).contains("already at step 256"), "{}", stderr(&o));
+    // A bare --resume after config.toml was edited by hand names the file and the key, not
+    // flags that were never given; so does a checkpoint of another run put in its place.
+    let toml_path = out.join("config.toml");
+    let written = std::fs::read_to_string(&toml_path).unwrap();
+    assert!(written.contains("\nlr = 0.0003\n"), "{written}");
+    std::fs::write(
+        &toml_path,
+        written.replace("\nlr = 0.0003\n", "\nlr = 0.0001\n"),
+    )
+    .unwrap();
+    let bare = ["train", "--resume", "--out", out.to_str().unwrap()];
+    let e = stderr(&common::sa(&bare));
+    assert!(e.contains("config.toml holds `ppo.lr` = 0.0001"), "{e}");
+    assert!(
+        e.contains("put those values back") && !e.contains("Drop those flags"),
+        "{e}"
+    );
+    std::fs::write(&toml_path, &written).unwrap();
+    let other = tmp.join("other");
+    assert!(run(&other, 256, &["--set", "seed=5"]).status.success());
+    let own = std::fs::read(out.join("checkpoints/latest.ckpt")).unwrap();
+    std::fs::copy(
+        other.join("checkpoints/latest.ckpt"),
+        out.join("checkpoints/latest.ckpt"),
+    )
+    .unwrap();
+    let e = stderr(&common::sa(&bare));
+    assert!(e.contains("`seed` = 3 (the checkpoint's run has 5)"), "{e}");
+    assert!(e.contains("the checkpoint is another run's"), "{e}");
+    std::fs::write(out.join("checkpoints/latest.ckpt"), own).unwrap();
     // Keys that can change are applied and recorded.
     let o = run(&out, 512, &["--resume", "--set", "checkpoint_every=2"]);
     assert!(o.status.success(), "{}", stderr(&o));
