@@ -127,6 +127,11 @@ pub(crate) struct ReproduceArgs {
     /// here (and, with --executor slurm, the array script), then stop.
     #[arg(long)]
     pub(crate) dry_run: bool,
+    /// Train this grid into an --out that holds another grid (another --scale, or fewer
+    /// runs): its runs go beside the others in runs/, and the report, summary and manifest then
+    /// describe this grid alone. Without it that is refused.
+    #[arg(long)]
+    pub(crate) add_to_grid: bool,
     /// First measure each algorithm (or variant) on each env that has no rate measured here
     /// yet: one short run (10,240 steps), `--jobs` at a time, into calibration-<suite>/ beside
     /// the output directory. Its rates order the grid and give --dry-run's estimate.

@@ -203,6 +203,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         }
     }
 
+    grid::check_same_grid(&out, &args.scale, &specs, args.add_to_grid)?;
     if args.executor == Executor::Slurm {
         // Bad Slurm settings are refused before the build and before anything is submitted.
         slurm::check_args(&args.slurm)?;

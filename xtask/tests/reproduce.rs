@@ -413,3 +413,70 @@ fn bad_arguments_are_refused_with_a_clear_message() {
     assert!(text(&o).contains("return_last20_mean"), "{}", text(&o));
     let _ = std::fs::remove_dir_all(&bad_ref);
 }
+
+/// Another preset into an existing grid's --out would replace that grid's report: refused
+/// before anything runs, naming --add-to-grid, which then trains beside it.
+#[test]
+fn another_grid_into_an_existing_out_is_refused_unless_added() {
+    let out = tmp("two-grids");
+    let grid = |scale: &str, env: &str, extra: &[&str]| {
+        xtask()
+            .args([
+                "reproduce-paper",
+                "--scale",
+                scale,
+                "--algos",
+                "ppo",
+                "--envs",
+                env,
+            ])
+            .args([
+                "--seeds",
+                "1",
+                "--steps",
+                "2048",
+                "--jobs",
+                "1",
+                "--no-skill-analysis",
+            ])
+            .args(extra)
+            .arg("--out")
+            .arg(&out)
+            .arg("--sa-bin")
+            .arg(sa_bin())
+            .output()
+            .unwrap()
+    };
+    let o = grid("smoke", "rapier/Reacher-v0", &[]);
+    assert!(o.status.success(), "{}", text(&o));
+    let report = read(&out.join("report.md"));
+    let o = grid("pendulum", "Pendulum-v1", &[]);
+    assert!(!o.status.success());
+    let t = text(&o);
+    assert!(
+        t.contains("holds the grid of --scale smoke (1 runs), and this is --scale pendulum")
+            && t.contains("--add-to-grid"),
+        "{t}"
+    );
+    assert_eq!(
+        read(&out.join("report.md")),
+        report,
+        "the report was touched"
+    );
+    assert!(!out.join("runs/ppo__Pendulum-v1__s1").exists());
+    // The same preset with fewer runs is refused too; with more, it continues the grid.
+    let o = grid("smoke", "rapier/HalfCheetah-v0", &[]);
+    assert!(
+        text(&o).contains("1 of its runs are not in this one"),
+        "{}",
+        text(&o)
+    );
+    let o = grid("pendulum", "Pendulum-v1", &["--add-to-grid"]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(out.join("runs/ppo__Pendulum-v1__s1/status.json").is_file());
+    assert!(
+        out.join("runs/ppo__rapier-Reacher-v0__s1/status.json")
+            .is_file()
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
