@@ -63,7 +63,7 @@ enum Command {
         /// Override one setting, e.g. --set ppo.lr=1e-4 (repeatable).
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
-        /// Run directory (default runs/<algo>-<env>-s<seed>).
+        /// Run directory (default runs/<algo>-<env>-s<seed>, a slash in the env id as `-`).
         #[arg(long)]
         out: Option<PathBuf>,
         /// Continue the run in --out from its last checkpoint, with its own settings (only
@@ -73,6 +73,10 @@ enum Command {
         /// Do not write the TensorBoard event file (the same as --set tensorboard=false).
         #[arg(long)]
         no_tensorboard: bool,
+        /// Print the resolved settings (the config.toml the run would write) and exit, without
+        /// training or creating anything.
+        #[arg(long)]
+        print_config: bool,
     },
     /// Evaluate a checkpoint: mean and std of episode returns.
     Eval {
@@ -227,6 +231,7 @@ fn run(cli: Cli) -> Result<()> {
             out,
             resume,
             no_tensorboard,
+            print_config,
         } => {
             let transfer = (then_env, switch_at.as_deref());
             let request = ConfigRequest {
@@ -255,12 +260,18 @@ fn run(cli: Cli) -> Result<()> {
                 Some(out) => out,
                 None => {
                     let c = request.resolve(None)?;
-                    PathBuf::from(format!("runs/{}-{}-s{}", c.algo, c.env, c.seed))
+                    // One folder, also for an env id with a slash (`rapier/...`, `dmc/...`).
+                    let env = c.env.replace('/', "-");
+                    PathBuf::from(format!("runs/{}-{env}-s{}", c.algo, c.seed))
                 }
             };
             // A resumed run starts from its own settings; the request changes them.
             let stored = if resume { stored_config(&out)? } else { None };
             let cfg = request.resolve(stored.as_ref())?;
+            if print_config {
+                print!("{}", cfg.to_toml());
+                return Ok(());
+            }
             sa_experiments::train::train(cfg, &out, resume)
         }
         Command::Eval {
@@ -417,6 +428,8 @@ fn main() -> ExitCode {
                 .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
         )
         .with_target(false)
+        // No colour codes into a file or a pipe.
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         // Logs and progress go to stderr; stdout carries only results (eval, analyze, list-envs).
         .with_writer(std::io::stderr)
         .init();

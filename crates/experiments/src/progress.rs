@@ -12,7 +12,8 @@ pub struct Progress {
 
 impl Progress {
     pub fn new(total: u64, start: u64) -> Self {
-        let bar = std::io::stdout().is_terminal().then(|| {
+        // The bar is drawn on stderr, so stderr's terminal decides (`2> log` gets log lines).
+        let bar = std::io::stderr().is_terminal().then(|| {
             let b = ProgressBar::new(total);
             b.set_style(
                 ProgressStyle::with_template(

@@ -408,12 +408,12 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
     )?;
     let mut t = start(&cfg, dir, resumed)?;
     let iteration = cfg.ppo.batch_size() as u64;
-    let past = cfg.total_steps.div_ceil(iteration) * iteration - cfg.total_steps;
-    if past > 0 {
+    let end = cfg.total_steps.div_ceil(iteration) * iteration;
+    if end > cfg.total_steps {
         tracing::info!(
-            "a run trains whole iterations of {iteration} env steps: this one ends at step {}, \
-             {past} past total_steps = {}",
-            cfg.total_steps + past,
+            "a run trains whole iterations of {iteration} env steps: this one ends at step \
+             {end}, {} past total_steps = {}",
+            end - cfg.total_steps,
             cfg.total_steps
         );
     }
@@ -425,7 +425,8 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
     let settings = format!("```toml\n{}```", cfg.to_toml());
     metrics.text(t.global_step, "config", &settings);
     run.status(RunState::Running, t.global_step, cfg.total_steps, "")?;
-    let mut progress = Progress::new(cfg.total_steps, t.global_step);
+    // Progress counts to the step the run ends at, never past 100 %.
+    let mut progress = Progress::new(end, t.global_step);
     let mut recent = Recent::default();
     let mut switched = cfg.switched_at(t.global_step);
     while t.global_step < cfg.total_steps {

@@ -351,3 +351,57 @@ fn a_file_in_the_way_and_a_missing_checkpoint_are_named_once() {
     assert!(!o.status.success());
     assert_eq!(e.matches("No such file or directory").count(), 1, "{e}");
 }
+
+/// A new user's first runs: the resolved settings without training, one run folder for an env
+/// id with a slash, and a log file with no colour codes that never reads past 100 %.
+#[test]
+fn print_config_the_default_out_and_a_log_file_read_as_a_user_expects() {
+    let t = tmp("first-runs");
+    let cwd = t.join("cwd");
+    std::fs::create_dir_all(&cwd).unwrap();
+    let sa_in = |args: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_sa"))
+            .args(args)
+            .current_dir(&cwd)
+            .output()
+            .unwrap()
+    };
+    let o = sa_in(&[
+        "train",
+        "--env",
+        "rapier/Reacher-v0",
+        "--print-config",
+        "--set",
+        "ppo.lr=1e-3",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let printed = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(printed.contains("env = \"rapier/Reacher-v0\"") && printed.contains("lr = 0.001"));
+    assert!(!cwd.join("runs").exists(), "--print-config created a run");
+    // 5,000 steps are 2 whole iterations of 2 x 2,048 steps: the run says so and ends at 8,192.
+    let args = [
+        "train",
+        "--env",
+        "rapier/Reacher-v0",
+        "--steps",
+        "5000",
+        "--set",
+        "ppo.num_envs=2",
+    ];
+    let o = sa_in(&args);
+    let log = stderr(&o);
+    assert!(o.status.success(), "{log}");
+    assert!(
+        cwd.join("runs/sa-rapier-Reacher-v0-s1/status.json")
+            .is_file()
+    );
+    assert!(!log.contains('\u{1b}'), "colour codes in a log file: {log}");
+    assert!(
+        log.contains("this one ends at step 8192, 3192 past total_steps = 5000"),
+        "{log}"
+    );
+    assert!(
+        log.contains("step 8192/8192") && !log.contains("/5000 "),
+        "{log}"
+    );
+}
