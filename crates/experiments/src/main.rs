@@ -2,8 +2,10 @@
 
 use anyhow::Context;
 use anyhow::Result;
+use clap::builder::PossibleValuesParser;
 use clap::{Parser, Subcommand};
 use sa_experiments::config::{Backend, ConfigRequest, TrainConfig};
+use sa_run::Algo;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -28,8 +30,8 @@ struct Cli {
 enum Command {
     /// Train an agent; writes a run directory (config, metrics, checkpoints).
     Train {
-        /// Algorithm: sa | ppo | dac | ahp | ppoc | oc [default: sa].
-        #[arg(long)]
+        /// Algorithm [default: sa].
+        #[arg(long, value_parser = PossibleValuesParser::new(Algo::ALL.map(Algo::name)))]
         algo: Option<String>,
         /// Environment id (see `sa list-envs`) [default: Pendulum-v1].
         #[arg(long)]
@@ -40,8 +42,8 @@ enum Command {
         /// [default: 1]
         #[arg(long)]
         seed: Option<u64>,
-        /// flex (default, fastest here) or ndarray.
-        #[arg(long)]
+        /// The CPU backend (flex: the default, fastest here).
+        #[arg(long, value_parser = PossibleValuesParser::new(["flex", "ndarray"]))]
         backend: Option<String>,
         /// A second task: after --switch-at steps, train on this env (same observation and
         /// action sizes), networks, optimiser and normaliser carried over; SA freezes W_S

@@ -83,7 +83,7 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
         ),
         (
             vec!["train", "--algo", "dqn"],
-            &["unknown algorithm", "sa, ppo"],
+            &["'dqn' for '--algo", "sa, ppo, dac, ahp, ppoc, oc"],
         ),
         (
             vec!["train", "--set", "ppo.lrr=0.1"],
