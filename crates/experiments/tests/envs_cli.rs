@@ -18,7 +18,9 @@ fn ok(o: &Output) -> (String, String) {
 
 #[test]
 fn list_envs_shows_every_registered_id_and_why_a_mujoco_one_is_unavailable() {
-    let (out, _) = ok(&sa(&["list-envs"]));
+    let (out, err) = ok(&sa(&["list-envs"]));
+    // MuJoCo's note on the cheetah models' `settotalmass` (theirs, at every load) stays out.
+    assert!(!format!("{out}{err}").contains("deprecated"), "{out}{err}");
     for spec in sa_envs::registry() {
         let line = out
             .lines()

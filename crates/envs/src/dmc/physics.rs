@@ -61,10 +61,7 @@ impl Physics {
     /// construction is not needed: every reset starts with `mj_resetData`.
     pub fn load(domain: &str) -> Result<Self, MujocoError> {
         let path = suite_xml(domain)?;
-        let model = MjModel::from_xml(&path).map_err(|e| MujocoError::Load {
-            path,
-            reason: e.to_string(),
-        })?;
+        let model = crate::mujoco::load_model(path)?;
         Ok(Physics {
             data: MjData::new(Box::new(model)),
         })

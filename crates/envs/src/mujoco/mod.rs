@@ -31,6 +31,33 @@ pub enum MujocoError {
     Load { path: PathBuf, reason: String },
 }
 
+/// Load the MJCF file at `path`. MuJoCo's warnings go to `tracing`, but for one: Gymnasium's and
+/// dm_control's cheetah models set the `settotalmass` compiler attribute, which MuJoCo 3.17 calls
+/// deprecated at every load of them; the models are theirs and load as they always did.
+pub(crate) fn load_model(path: PathBuf) -> Result<MjModel, MujocoError> {
+    static HANDLER: std::sync::Once = std::sync::Once::new();
+    HANDLER.call_once(|| {
+        // SAFETY: set once, before any model is loaded here; MuJoCo calls it with a
+        // NUL-terminated message.
+        unsafe { mujoco_rs::mujoco_c::mju_user_warning = Some(on_warning) };
+    });
+    MjModel::from_xml(&path).map_err(|e| MujocoError::Load {
+        path,
+        reason: e.to_string(),
+    })
+}
+
+unsafe extern "C" fn on_warning(msg: *const std::os::raw::c_char) {
+    if msg.is_null() {
+        return;
+    }
+    // SAFETY: MuJoCo passes a NUL-terminated string that lives for the call.
+    let text = unsafe { std::ffi::CStr::from_ptr(msg) }.to_string_lossy();
+    if !text.contains("'settotalmass' is deprecated") {
+        tracing::warn!("MuJoCo: {text}");
+    }
+}
+
 /// The installation directory: `SA_MUJOCO_DIR`, else this workspace's `.mujoco`.
 pub fn mujoco_dir() -> PathBuf {
     match std::env::var_os("SA_MUJOCO_DIR") {
@@ -98,12 +125,7 @@ pub struct MjEnv<T: MjTask> {
 impl<T: MjTask> MjEnv<T> {
     pub fn new() -> Result<Self, MujocoError> {
         let path = asset(T::XML)?;
-        let model = MjModel::from_xml(&path)
-            .map(Arc::new)
-            .map_err(|e| MujocoError::Load {
-                path,
-                reason: e.to_string(),
-            })?;
+        let model = load_model(path).map(Arc::new)?;
         let data = MjData::new(model.clone());
         let (low, high): (Vec<f64>, Vec<f64>) = model
             .actuator_ctrlrange()
