@@ -478,5 +478,30 @@ fn another_grid_into_an_existing_out_is_refused_unless_added() {
         out.join("runs/ppo__rapier-Reacher-v0__s1/status.json")
             .is_file()
     );
+    // A run directory named as `sa train` names one by default is named by `plot`, with where
+    // it would be read.
+    let hand = out.join("runs/ppo-rapier-Reacher-v0-s1");
+    std::fs::create_dir_all(&hand).unwrap();
+    for f in ["config.toml", "metrics.csv", "status.json"] {
+        std::fs::copy(
+            out.join("runs/ppo__rapier-Reacher-v0__s1").join(f),
+            hand.join(f),
+        )
+        .unwrap();
+    }
+    let o = xtask()
+        .args(["plot", "--runs"])
+        .arg(out.join("runs"))
+        .arg("--out")
+        .arg(out.join("plot"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("ppo-rapier-Reacher-v0-s1 is skipped")
+            && text(&o).contains("says ppo on rapier/Reacher-v0 seed 1"),
+        "{}",
+        text(&o)
+    );
     let _ = std::fs::remove_dir_all(&out);
 }

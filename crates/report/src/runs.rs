@@ -118,6 +118,25 @@ pub fn discover(runs_dir: &Path) -> Result<Vec<RunSpec>> {
             continue;
         };
         let Some(parsed) = RunSpec::parse_name(dir_name) else {
+            // A hand-trained run (`sa train`'s default `runs/ALGO-ENV-sSEED`): say where it
+            // would be read.
+            match spec_from_config(&path) {
+                Some(spec) => eprintln!(
+                    "warning: {} is skipped: the report reads run directories named \
+                     ALGO__ENV__sSEED; its config.toml says {} on {} seed {}: rename it {} \
+                     to include it",
+                    path.display(),
+                    spec.group(),
+                    spec.env,
+                    spec.seed,
+                    runs_dir.join(spec.name()).display()
+                ),
+                None => eprintln!(
+                    "warning: {} is skipped: not a run directory (no readable config.toml, and \
+                     not named ALGO__ENV__sSEED)",
+                    path.display()
+                ),
+            }
             continue;
         };
         // The config has the env id as given (`rapier/HalfCheetah-v0`, not `rapier-...`).
