@@ -388,7 +388,8 @@ mod tests {
         let envs = p.envs(Suite::Dmc).to_vec();
         let mut runs = grid_runs(&p.algos, &envs, p.seeds, None, &p.variants);
         add_transfer(&mut runs, &p.then, p.switch_at.unwrap_or(p.steps / 2));
-        assert_eq!(runs.len(), 6 * 6 * 10);
+        // Six algorithms, SA in two forms (the paper's, `sa`, and the released code's).
+        assert_eq!(runs.len(), 6 * 7 * 10);
         assert_eq!((p.steps, p.switch_at), (2_000_000, Some(1_000_000)));
         for r in &runs {
             assert!(r.sets.contains(&"switch_at=1000000".to_string()));
@@ -401,7 +402,14 @@ mod tests {
                 assert!(
                     r.sets.iter().any(|s| s == e) && r.sets.iter().any(|s| s == "ppo.num_envs=4")
                 );
-                assert!(r.spec.label.is_empty(), "SA's runs keep the plain name");
+                assert!(
+                    ["", "released"].contains(&r.spec.label.as_str()),
+                    "SA's paper-form runs keep the plain name"
+                );
+                assert_eq!(
+                    r.spec.label == "released",
+                    r.sets.iter().any(|s| s == "sa.variant=\"released\"")
+                );
             }
         }
         assert!(p.sets.iter().any(|s| s == "options.activation=\"relu\""));
@@ -518,11 +526,12 @@ mod tests {
             );
             assert!(r.sets.contains(&"switch_at=1000000".to_string()));
         }
-        // The paper's form and PPO are the `transfer` grid's runs: same names, same settings.
+        // The paper's form, the released form and PPO are the `transfer` grid's runs: same names,
+        // same settings.
         let t = get("transfer").unwrap();
         let mut theirs = grid_runs(&t.algos, &envs, 3, Some(3), &t.variants);
         add_transfer(&mut theirs, &t.then, t.switch_at.unwrap_or(t.steps / 2));
-        for group in ["sa", "ppo"] {
+        for group in ["sa", "sa-released", "ppo"] {
             let mine: Vec<_> = runs.iter().filter(|r| r.spec.group() == group).collect();
             let same: Vec<_> = theirs.iter().filter(|r| r.spec.group() == group).collect();
             assert_eq!(mine.len(), 3);
