@@ -198,16 +198,7 @@ pub(super) fn markdown(s: &Summary) -> String {
             md,
             "| algorithm | envs | normalised IQM [95% CI] |\n|---|---|---|"
         );
-        for a in &s.aggregate_iqm {
-            let _ = writeln!(
-                md,
-                "| {} | {} | {} |",
-                a.algo,
-                a.n_envs,
-                fmt_interval(&a.iqm)
-            );
-        }
-        md.push('\n');
+        iqm_rows(&mut md, &s.aggregate_iqm);
         for h in &s.horizon_iqm {
             let _ = writeln!(
                 md,
@@ -215,16 +206,7 @@ pub(super) fn markdown(s: &Summary) -> String {
                 h.horizon.title(),
                 h.envs.join(", ")
             );
-            for a in &h.algos {
-                let _ = writeln!(
-                    md,
-                    "| {} | {} | {} |",
-                    a.algo,
-                    a.n_envs,
-                    fmt_interval(&a.iqm)
-                );
-            }
-            md.push('\n');
+            iqm_rows(&mut md, &h.algos);
         }
     }
 
@@ -334,4 +316,18 @@ mod tests {
         assert_eq!(super::format_duration(75.0), "1m 15s");
         assert_eq!(super::format_duration(3700.0), "1h 01m");
     }
+}
+
+/// One row per algorithm of a pooled IQM table, and the blank line after it.
+fn iqm_rows(md: &mut String, algos: &[super::AggregateIqm]) {
+    for a in algos {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} |",
+            a.algo,
+            a.n_envs,
+            fmt_interval(&a.iqm)
+        );
+    }
+    md.push('\n');
 }
