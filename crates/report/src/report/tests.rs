@@ -19,6 +19,21 @@ fn write_run(runs_dir: &Path, spec: &RunSpec, offset: f64) {
     fs::write(dir.join("status.json"), r#"{"state":"finished"}"#).unwrap();
 }
 
+/// The settings of a grid of SA and PPO, seeds 1 and 2, on `envs` of `suite`.
+fn sa_and_ppo(suite: &str, envs: Vec<String>, steps: u64, runs_dir: &Path) -> Settings {
+    Settings {
+        scale: "test".into(),
+        suite: Some(suite.into()),
+        algos: vec!["sa".into(), "ppo".into()],
+        envs,
+        seeds: vec![1, 2],
+        steps,
+        jobs: None,
+        runs_dir: runs_dir.display().to_string(),
+        sets: Vec::new(),
+    }
+}
+
 /// The report of `specs` with no timing, reference curves or paper numbers.
 fn untimed_report(settings: &Settings, runs_dir: &Path, specs: &[RunSpec], out: &Path) -> Summary {
     write_report(&Request {
@@ -240,17 +255,7 @@ fn transfer_runs_get_both_tasks_finals_ranks_and_the_authors_numbers() {
         };
         write_transfer_run(&runs_dir, spec, switch_at, before, after);
     }
-    let settings = Settings {
-        scale: "test".into(),
-        suite: Some("dmc".into()),
-        algos: vec!["sa".into(), "ppo".into()],
-        envs: vec!["dmc/cheetah-run".into()],
-        seeds: vec![1, 2],
-        steps: 8000,
-        jobs: None,
-        runs_dir: runs_dir.display().to_string(),
-        sets: Vec::new(),
-    };
+    let settings = sa_and_ppo("dmc", vec!["dmc/cheetah-run".into()], 8000, &runs_dir);
     let summary = untimed_report(&settings, &runs_dir, &specs, &root);
     assert!(
         summary.envs.is_empty(),
@@ -360,17 +365,12 @@ fn the_paper_s_two_classes_of_task_get_a_pooled_iqm_each() {
             specs.push(spec);
         }
     }
-    let settings = Settings {
-        scale: "test".into(),
-        suite: Some("mujoco".into()),
-        algos: vec!["sa".into(), "ppo".into()],
-        envs: envs.iter().map(|e| e.to_string()).collect(),
-        seeds: vec![1, 2],
-        steps: 6000,
-        jobs: None,
-        runs_dir: runs_dir.display().to_string(),
-        sets: Vec::new(),
-    };
+    let settings = sa_and_ppo(
+        "mujoco",
+        envs.iter().map(|e| e.to_string()).collect(),
+        6000,
+        &runs_dir,
+    );
     let summary = untimed_report(&settings, &runs_dir, &specs, &root);
     let [inf, fin] = &summary.horizon_iqm[..] else {
         panic!("{:?}", summary.horizon_iqm)
@@ -421,17 +421,12 @@ fn transfer_pairs_get_a_pooled_normalised_iqm_on_task_2() {
             specs.push(spec);
         }
     }
-    let settings = Settings {
-        scale: "test".into(),
-        suite: Some("dmc".into()),
-        algos: vec!["sa".into(), "ppo".into()],
-        envs: pairs.iter().map(|p| p.0.to_string()).collect(),
-        seeds: vec![1, 2],
-        steps: 8000,
-        jobs: None,
-        runs_dir: runs_dir.display().to_string(),
-        sets: Vec::new(),
-    };
+    let settings = sa_and_ppo(
+        "dmc",
+        pairs.iter().map(|p| p.0.to_string()).collect(),
+        8000,
+        &runs_dir,
+    );
     let summary = untimed_report(&settings, &runs_dir, &specs, &root);
     assert_eq!(summary.transfer.len(), 2);
     let [sa, ppo] = &summary.transfer_iqm[..] else {
