@@ -17,6 +17,7 @@ pub const CHANGEABLE_ON_RESUME: &[&str] = &[
     "checkpoint_every",
     "log_every",
     "keep_checkpoints",
+    "allow_metrics_gap",
 ];
 
 /// CPU backends, chosen at run time.
@@ -90,6 +91,10 @@ pub struct TrainConfig {
     /// Also write a TensorBoard event file (`events.out.tfevents.*.sa`) with every metric.
     #[serde(default = "yes")]
     pub tensorboard: bool,
+    /// `--resume` even where a metrics file ends before the checkpoint's step (cut or deleted
+    /// since): the gap is recorded in `status.json`. Without it that is refused.
+    #[serde(default)]
+    pub allow_metrics_gap: bool,
     pub ppo: PpoConfig,
     pub sa: SaConfig,
     pub flat_ppo: FlatPpoConfig,
@@ -160,6 +165,7 @@ impl Default for TrainConfig {
             log_every: 1,
             keep_checkpoints: 1,
             tensorboard: true,
+            allow_metrics_gap: false,
             ppo: PpoConfig::default(),
             sa: SaConfig::default(),
             flat_ppo: FlatPpoConfig::default(),

@@ -79,6 +79,10 @@ enum Command {
         /// training or creating anything.
         #[arg(long)]
         print_config: bool,
+        /// With --resume: go on where a metrics file ends before the checkpoint's step (it was
+        /// cut or deleted), recording the gap in status.json (allow_metrics_gap).
+        #[arg(long)]
+        allow_metrics_gap: bool,
     },
     /// Evaluate a checkpoint: mean and std of episode returns.
     Eval {
@@ -234,6 +238,7 @@ fn run(cli: Cli) -> Result<()> {
             resume,
             no_tensorboard,
             print_config,
+            allow_metrics_gap,
         } => {
             let transfer = (then_env, switch_at.as_deref());
             let request = ConfigRequest {
@@ -248,6 +253,11 @@ fn run(cli: Cli) -> Result<()> {
                 )?
                 .into_iter()
                 .chain(no_tensorboard.then(|| ("tensorboard".into(), false.into())))
+                // One invocation's choice: a later --resume without the flag checks again.
+                .chain(std::iter::once((
+                    "allow_metrics_gap".into(),
+                    allow_metrics_gap.into(),
+                )))
                 .collect(),
                 sets,
             };

@@ -172,6 +172,50 @@ fn jsonl_step(line: &str) -> Option<u64> {
         .as_u64()
 }
 
+/// Each metrics file of `dir` (the event file only with `tensorboard`) and the last step it
+/// holds at or before `global_step` among its whole lines (records); `None` for a file that is
+/// missing or holds none. What `--resume` checks against its checkpoint's step.
+pub fn last_steps(
+    dir: &Path,
+    global_step: u64,
+    tensorboard: bool,
+) -> std::io::Result<Vec<(PathBuf, Option<u64>)>> {
+    let read = |path: &Path| -> std::io::Result<Option<Vec<u8>>> {
+        match std::fs::read(path) {
+            Ok(b) => Ok(Some(b)),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+            Err(e) => Err(named(path, "read", e)),
+        }
+    };
+    let mut out = Vec::new();
+    let files: [(&str, fn(&str) -> Option<u64>); 2] =
+        [("metrics.csv", csv_step), ("metrics.jsonl", jsonl_step)];
+    for (name, step_of) in files {
+        let path = dir.join(name);
+        let last = read(&path)?.and_then(|bytes| {
+            let text = String::from_utf8_lossy(&bytes).into_owned();
+            whole_lines(&text, |_| true)
+                .filter_map(step_of)
+                .filter(|s| *s <= global_step)
+                .max()
+        });
+        out.push((path, last));
+    }
+    if tensorboard {
+        let path = tb::existing(dir).unwrap_or_else(|| dir.join("events.out.tfevents.*.sa"));
+        let last = read(&path)?.and_then(|bytes| {
+            tb::records(&bytes)
+                .into_iter()
+                .filter(|(_, e)| e.file_version.is_none() && !tb::is_text(e))
+                .map(|(_, e)| e.step.max(0) as u64)
+                .filter(|s| *s <= global_step)
+                .max()
+        });
+        out.push((path, last));
+    }
+    Ok(out)
+}
+
 /// Drop every line (event) logged after `global_step` (a resumed run re-does that work), and any
 /// that is not whole. `metrics.csv` always starts with its header afterwards.
 pub fn truncate_after(dir: &Path, global_step: u64) -> std::io::Result<()> {

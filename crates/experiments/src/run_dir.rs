@@ -33,6 +33,8 @@ pub struct RunDir {
     /// Whether this process has started training here (set by the first `running` status):
     /// only then does an error mark the run `failed`.
     started: Cell<bool>,
+    /// [`RunDir::record_metrics_gap`]'s, empty for none.
+    metrics_gap: std::cell::RefCell<String>,
 }
 
 /// The checkpoint a run resumes from, and the files skipped on the way to it.
@@ -102,6 +104,7 @@ impl RunDir {
             _lock: file,
             last: Cell::new((0, 0)),
             started: Cell::new(false),
+            metrics_gap: std::cell::RefCell::new(String::new()),
         })
     }
 
@@ -117,6 +120,12 @@ impl RunDir {
     /// The `k`-th older checkpoint: `previous.ckpt` for 1, `previous-K.ckpt` above.
     pub fn previous(&self, k: u64) -> PathBuf {
         RunPaths::new(&self.root).previous(k)
+    }
+
+    /// Metrics rows this run goes on without (`--allow-metrics-gap`), kept in every
+    /// `status.json` it writes from now on.
+    pub fn record_metrics_gap(&self, gap: String) {
+        *self.metrics_gap.borrow_mut() = gap;
     }
 
     /// Record the loop's step for the final state.
@@ -142,6 +151,7 @@ impl RunDir {
         let s = Status {
             global_step,
             message: message.to_owned(),
+            metrics_gap: self.metrics_gap.borrow().clone(),
             pid: std::process::id(),
             state,
             total_steps: total,

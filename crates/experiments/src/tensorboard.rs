@@ -182,7 +182,7 @@ pub fn text(step: u64, tag: &str, text: &str) -> Event {
     }
 }
 
-fn is_text(event: &Event) -> bool {
+pub fn is_text(event: &Event) -> bool {
     event
         .summary
         .as_ref()

@@ -13,6 +13,7 @@ use crate::signals::{self, StopRequest};
 use anyhow::{Context, Result, anyhow, bail};
 use sa_core::{Env, VecEnv, VecNormalize};
 use sa_ppo::{Agent, Metrics, TrainError, Trainer};
+use sa_run::Status;
 use sa_run::config::config_header;
 use sa_run::metrics::{EPISODIC_LENGTH, EPISODIC_RETURN, EPISODIC_TASK};
 use sa_run::paths::{CONFIG_TOML, METRICS_CSV};
@@ -164,6 +165,60 @@ fn resume_config(stored: &TrainConfig, asked: &TrainConfig, dir: &Path, step: u6
     Ok(())
 }
 
+/// Each metrics file must reach the last step the checkpoint's run logged before it (the last
+/// iteration that wrote its losses, `log_every`; the end itself at a run's last step): a file cut
+/// or deleted since would leave a silent gap. Refused, naming the file and the steps, unless
+/// `allow_metrics_gap`; then the gap is kept in `status.json` (with any an earlier resume kept).
+fn check_metrics_reach(cfg: &TrainConfig, run: &RunDir, ck: &Checkpoint) -> Result<()> {
+    let (step, iteration) = (ck.state.global_step, ck.state.iteration);
+    let c = &ck.config;
+    let logged = if step >= c.total_steps {
+        step
+    } else {
+        let every = c.log_every.max(1);
+        (iteration / every * every * c.ppo.batch_size() as u64).min(step)
+    };
+    let earlier = Status::of_run(run.path())
+        .map(|s| s.metrics_gap)
+        .unwrap_or_default();
+    if logged == 0 {
+        run.record_metrics_gap(earlier);
+        return Ok(());
+    }
+    let short: Vec<String> = crate::metrics::last_steps(run.path(), step, c.tensorboard)?
+        .into_iter()
+        .filter(|(_, last)| last.is_none_or(|l| l < logged))
+        .map(|(path, last)| match last {
+            None => format!("{} is missing (steps 1-{logged})", path.display()),
+            Some(l) => format!(
+                "{} ends at step {l} (steps {}-{logged} missing)",
+                path.display(),
+                l + 1
+            ),
+        })
+        .collect();
+    if short.is_empty() {
+        run.record_metrics_gap(earlier);
+        return Ok(());
+    }
+    let gap = short.join("; ");
+    if !cfg.allow_metrics_gap {
+        bail!(
+            "--resume: the checkpoint is at step {step}, but {gap}: the file was cut or deleted \
+             since, and the resumed run would leave that gap in its metrics. Restore the file, \
+             or pass --allow-metrics-gap to resume with the gap recorded in status.json"
+        );
+    }
+    tracing::warn!("--resume --allow-metrics-gap: {gap}");
+    let kept = if earlier.is_empty() {
+        gap
+    } else {
+        format!("{earlier}; {gap}")
+    };
+    run.record_metrics_gap(kept);
+    Ok(())
+}
+
 /// The trainer of a run: its envs, agent, counters and generators.
 type RunTrainer = Trainer<Box<dyn Agent>, Box<dyn Env>>;
 
@@ -213,6 +268,7 @@ fn resume_point(cfg: &TrainConfig, run: &RunDir, resume: bool) -> Result<Option<
         Some(r) => {
             let step = r.checkpoint.state.global_step;
             resume_config(&r.checkpoint.config, cfg, dir, step)?;
+            check_metrics_reach(cfg, run, &r.checkpoint)?;
             Ok(Some(r))
         }
         None if resume && has_metric_rows(dir) => bail!(

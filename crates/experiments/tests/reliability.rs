@@ -505,3 +505,61 @@ fn killed_at_random_moments_and_resumed_the_run_equals_an_uninterrupted_one() {
     assert_eq!(deterministic_metrics(&out), want, "seed {seed}");
     assert_eq!(status(&out)["state"], "finished");
 }
+
+/// A metrics file cut or deleted before the checkpoint's step: `--resume` names the file and
+/// the missing steps and refuses, unless `--allow-metrics-gap`, which resumes and keeps the gap
+/// in `status.json`. An intact run resumes as ever.
+#[test]
+fn a_metrics_gap_before_the_checkpoint_is_refused_unless_allowed() {
+    let tmp = Tmp::new("gap");
+    let cases: [(&str, fn(&Path)); 4] = [
+        ("cut-csv", |d| {
+            let bytes = std::fs::read(d.join("metrics.csv")).unwrap();
+            std::fs::write(d.join("metrics.csv"), &bytes[..5000]).unwrap();
+        }),
+        ("no-csv", |d| {
+            std::fs::remove_file(d.join("metrics.csv")).unwrap()
+        }),
+        ("no-jsonl", |d| {
+            std::fs::remove_file(d.join("metrics.jsonl")).unwrap()
+        }),
+        ("no-events", |d| {
+            for e in std::fs::read_dir(d).unwrap() {
+                let p = e.unwrap().path();
+                if p.to_string_lossy().contains("tfevents") {
+                    std::fs::remove_file(p).unwrap();
+                }
+            }
+        }),
+    ];
+    for (name, damage) in cases {
+        let out = tmp.join(name);
+        assert!(run(&out, 2048, &[]).status.success());
+        damage(&out);
+        let o = run(&out, 2560, &["--resume"]);
+        let e = stderr(&o);
+        assert!(!o.status.success(), "{name}: {e}");
+        assert!(
+            e.contains("the checkpoint is at step 2048") && e.contains("--allow-metrics-gap"),
+            "{name}: {e}"
+        );
+        assert_eq!(
+            status(&out)["state"],
+            "finished",
+            "{name}: the refusal wrote status"
+        );
+        let o = run(&out, 2560, &["--resume", "--allow-metrics-gap"]);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let s = status(&out);
+        assert_eq!(s["state"], "finished", "{name}");
+        let gap = s["metrics_gap"].as_str().unwrap_or_default().to_owned();
+        assert!(gap.contains("missing"), "{name}: {s}");
+        // The gap stays on record through a later resume, which checks again and passes.
+        assert!(run(&out, 3072, &["--resume"]).status.success(), "{name}");
+        assert_eq!(status(&out)["metrics_gap"], gap.as_str(), "{name}");
+    }
+    let whole = tmp.join("whole");
+    assert!(run(&whole, 2048, &[]).status.success());
+    assert!(run(&whole, 2560, &["--resume"]).status.success());
+    assert!(status(&whole).get("metrics_gap").is_none());
+}

@@ -191,8 +191,15 @@ fn a_truncated_event_file_is_read_up_to_its_last_whole_record() {
         "TensorBoard reads every whole record and stops at the cut"
     );
     // A resume cuts the file back to whole records before it appends: TensorBoard then reads
-    // everything metrics.csv has but the values of the record that was cut.
-    ok(train(&out, 768, &["--resume"]).output().unwrap());
+    // everything metrics.csv has but the values of the record that was cut. (The cut record is
+    // before the checkpoint's step, a gap `--resume` names and goes on with only when asked;
+    // a kill mid-write cuts a record after it, which the resume drops anyway.)
+    let o = train(&out, 768, &["--resume"]).output().unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--allow-metrics-gap"));
+    ok(train(&out, 768, &["--resume", "--allow-metrics-gap"])
+        .output()
+        .unwrap());
     let (scalars, _) = tensorboard_reads(&out);
     let mut csv = csv_scalars(&out);
     for v in &lost.summary.as_ref().unwrap().value {

@@ -21,6 +21,7 @@
 //! let status = Status {
 //!     global_step: 2048,
 //!     message: String::new(),
+//!     metrics_gap: String::new(),
 //!     pid: std::process::id(),
 //!     state: RunState::Finished,
 //!     total_steps: 2048,

@@ -45,6 +45,9 @@ pub struct Status {
     /// The error of a failed run, the signal of an interrupted one; empty otherwise.
     #[serde(default)]
     pub message: String,
+    /// Metrics rows a resume went on without (`--allow-metrics-gap`): which file, which steps.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub metrics_gap: String,
     /// The process that wrote the file, to tell a dead run from a live one.
     #[serde(default)]
     pub pid: u32,
@@ -108,6 +111,7 @@ mod tests {
         let s = Status {
             global_step: 2048,
             message: String::new(),
+            metrics_gap: String::new(),
             pid: 7,
             state: RunState::Finished,
             total_steps: 4096,
