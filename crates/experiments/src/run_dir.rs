@@ -92,6 +92,23 @@ impl RunDir {
             .and_then(|()| file.rewind())
             .and_then(|()| write!(file, "{}", std::process::id()))
             .with_context(|| format!("writing {}", path.display()))?;
+        // Holding the lock, no process trains here: a `running` status is a dead process's
+        // (kill -9, out of memory, a disk too full to write its end). Say so before anything
+        // else reads or resumes it.
+        if let Some(st) = Status::of_run(dir).filter(|s| s.state == RunState::Running) {
+            let ended = Status {
+                state: RunState::Failed,
+                message: format!(
+                    "the `sa train` that trained here (pid {}) ended without recording its end \
+                     (killed, or out of memory or disk) after its checkpoint of step {}; \
+                     `sa train --resume` continues from it",
+                    st.pid, st.global_step
+                ),
+                ..st
+            };
+            write_atomic(&paths.status(), ended.to_json().as_bytes())
+                .with_context(|| format!("writing {}", paths.status().display()))?;
+        }
         // Temp files of a process that died mid-write are never read: remove them.
         for stale in [
             sa_run::fs::tmp_path(&paths.latest()),

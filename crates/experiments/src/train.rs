@@ -477,9 +477,13 @@ fn run_loop(cfg: TrainConfig, run: &RunDir, resume: bool, stop: &StopRequest) ->
         save(&cfg, run, &t, None)?; // the initial state is the first "last good" checkpoint
     }
     let mut metrics = MetricsWriter::open(dir, cfg.tensorboard)?;
-    // TensorBoard's Text tab shows the settings this invocation ran with.
-    let settings = format!("```toml\n{}```", cfg.to_toml());
-    metrics.text(t.global_step, "config", &settings);
+    // TensorBoard's Text tab shows the run's settings, once: a resume past step 0 keeps the
+    // text of the run's start (the event file's truncation keeps what came before the resume
+    // step); config.toml holds what a resume changed.
+    if t.global_step == 0 {
+        let settings = format!("```toml\n{}```", cfg.to_toml());
+        metrics.text(0, "config", &settings);
+    }
     run.status(RunState::Running, t.global_step, cfg.total_steps, "")?;
     // Progress counts to the step the run ends at, never past 100 %.
     let mut progress = Progress::new(end, t.global_step);

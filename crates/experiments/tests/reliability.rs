@@ -563,3 +563,28 @@ fn a_metrics_gap_before_the_checkpoint_is_refused_unless_allowed() {
     assert!(run(&whole, 2560, &["--resume"]).status.success());
     assert!(status(&whole).get("metrics_gap").is_none());
 }
+
+/// A run killed with `kill -9` leaves `status.json` at `running`; the next `sa train` on the
+/// directory (which takes its lock, so no process trains there) records it as failed, naming
+/// the dead process and how to continue, and `--resume` then finishes it.
+#[test]
+fn a_stale_running_status_reads_as_failed_to_the_next_run() {
+    let tmp = Tmp::new("stale");
+    let out = tmp.join("run");
+    let marker = tmp.join("m");
+    let mut child = start_paused(sa_cmd(&out, 2048, &[]), "metrics.flushed:3", &marker);
+    child.kill().unwrap();
+    let _ = child.wait();
+    assert_eq!(status(&out)["state"], "running");
+    let o = run(&out, 2048, &[]);
+    assert!(!o.status.success());
+    let s = status(&out);
+    assert_eq!(s["state"], "failed", "{s}");
+    let msg = s["message"].as_str().unwrap();
+    assert!(
+        msg.contains("ended without recording its end") && msg.contains("--resume"),
+        "{s}"
+    );
+    assert!(run(&out, 2048, &["--resume"]).status.success());
+    assert_eq!(status(&out)["state"], "finished");
+}

@@ -147,10 +147,10 @@ fn tensorboard_reads_every_metric_of_a_killed_and_resumed_run_once() {
     let iterations = &scalars["charts/iteration"];
     assert_eq!(iterations.len(), 16);
     assert!(iterations.windows(2).all(|w| w[0].0 < w[1].0));
-    // The config: once at the start, once at the resume (step 768).
+    // The config: once, at the run's start, however often it was resumed.
     let config = texts["config"].as_array().unwrap();
     let steps: Vec<u64> = config.iter().map(|c| c[0].as_u64().unwrap()).collect();
-    assert_eq!(steps, vec![0, 768]);
+    assert_eq!(steps, vec![0]);
     assert!(config[0][1].as_str().unwrap().contains("num_skills = 4"));
 
     // `--no-tensorboard` writes none.
