@@ -206,6 +206,11 @@ fn bad_inputs_are_refused_with_a_message_that_names_the_fix() {
             vec!["train", "--set", "ppo.lr=1e300"],
             &["`ppo.lr` = 1e300", "must be in (0, 1]"],
         ),
+        // A float prints as a float, not as its 301 digits.
+        (
+            vec!["train", "--set", "ppo.gamma=1e300"],
+            &["`ppo.gamma` = 1e300:"],
+        ),
         // Sizes that cannot fit in memory, refused with the number before anything runs.
         (
             vec!["train", "--set", "sa.num_skills=100000"],

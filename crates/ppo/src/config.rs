@@ -84,9 +84,16 @@ pub struct ConfigError {
 
 impl ConfigError {
     pub fn new(key: &str, value: impl ToString, reason: &str) -> Self {
+        let value = value.to_string();
+        // A float prints in full (`1e300` as 301 digits): show a long number as Rust writes a
+        // float (`1e300`).
+        let value = match value.parse::<f64>() {
+            Ok(v) if value.len() > 17 => format!("{v:?}"),
+            _ => value,
+        };
         Self {
             key: key.to_string(),
-            value: value.to_string(),
+            value,
             reason: reason.to_string(),
         }
     }
