@@ -140,11 +140,24 @@ pub(super) fn compare(env: &str, mut algos: Vec<AlgoSummary>) -> EnvSummary {
             .or_else(|| by_name(&default))
             .or_else(|| algos.iter().find(|a| algo_of(&a.algo) == name))
     };
-    let sa_steps_fraction_of_dac = match (find("sa", "paper"), find("dac", "exact")) {
-        (Some(sa), Some(dac)) if dac.final_mean.is_finite() && dac.final_step > 0.0 => {
-            stats::steps_to_reach(&sa.curve, dac.final_mean).map(|s| s / dac.final_step)
+    let sa = find("sa", "paper");
+    let fraction_of = |baseline: Option<&AlgoSummary>| match (sa, baseline) {
+        (Some(sa), Some(b)) if b.final_mean.is_finite() && b.final_step > 0.0 => {
+            stats::steps_to_reach(&sa.curve, b.final_mean).map(|s| s / b.final_step)
         }
         _ => None,
+    };
+    let sa_steps_fraction_of_dac = fraction_of(find("dac", "exact"));
+    let sa_steps_fraction_of_ahp = fraction_of(find("ahp", ""));
+    // The paper's HumanoidStandup claim ("240 % better" than DAC+PPO and AHP+PPO): SA's final
+    // mean over each option baseline's, every form of it.
+    let sa_over: Vec<(String, f64)> = match sa {
+        Some(sa) if sa.final_mean > 0.0 => algos
+            .iter()
+            .filter(|a| matches!(algo_of(&a.algo), "dac" | "ahp") && a.final_mean > 0.0)
+            .map(|a| (a.algo.clone(), sa.final_mean / a.final_mean))
+            .collect(),
+        _ => Vec::new(),
     };
     let stem = file_safe(env);
     EnvSummary {
@@ -153,6 +166,8 @@ pub(super) fn compare(env: &str, mut algos: Vec<AlgoSummary>) -> EnvSummary {
         winner_ci_overlaps_runner_up,
         best_baseline,
         sa_steps_fraction_of_dac,
+        sa_steps_fraction_of_ahp,
+        sa_over,
         figure_png: format!("figures/{stem}.png"),
         figure_svg: format!("figures/{stem}.svg"),
         algos,

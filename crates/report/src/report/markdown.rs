@@ -171,12 +171,30 @@ pub(super) fn markdown(s: &Summary) -> String {
             None => "",
         };
         let _ = writeln!(md, "\nWinner: **{best}**{sep}.");
-        if let Some(f) = env.sa_steps_fraction_of_dac {
+        for (name, f) in [
+            ("DAC+PPO", env.sa_steps_fraction_of_dac),
+            ("AHP+PPO", env.sa_steps_fraction_of_ahp),
+        ] {
+            if let Some(f) = f {
+                let _ = writeln!(
+                    md,
+                    "SA reaches {name}'s final return in {:.0}% of {name}'s steps \
+                     (the paper: about 40% on HalfCheetah and Swimmer).",
+                    100.0 * f
+                );
+            }
+        }
+        if !env.sa_over.is_empty() && env.env.contains("HumanoidStandup") {
+            let ratios: Vec<String> = env
+                .sa_over
+                .iter()
+                .map(|(a, r)| format!("{r:.2}x {a}'s"))
+                .collect();
             let _ = writeln!(
                 md,
-                "SA reaches DAC+PPO's final return in {:.0}% of DAC+PPO's steps \
-                 (the paper: about 40% on HalfCheetah and Swimmer).",
-                100.0 * f
+                "SA's final return is {} (the paper: 240% better than DAC+PPO and AHP+PPO on \
+                 HumanoidStandup; its authors' logs give about 2.35x).",
+                ratios.join(", ")
             );
         }
         let _ = writeln!(

@@ -128,6 +128,11 @@ pub struct EnvSummary {
     /// SA's steps to reach DAC+PPO's final return over DAC+PPO's own (the paper: about 0.4
     /// on HalfCheetah and Swimmer).
     pub sa_steps_fraction_of_dac: Option<f64>,
+    /// The same for AHP+PPO.
+    pub sa_steps_fraction_of_ahp: Option<f64>,
+    /// SA's final mean return over each form of DAC+PPO's and AHP+PPO's (positive returns
+    /// only): the paper's HumanoidStandup claim, "240 % better".
+    pub sa_over: Vec<(String, f64)>,
     pub figure_png: String,
     pub figure_svg: String,
     pub algos: Vec<AlgoSummary>,

@@ -443,3 +443,52 @@ fn transfer_pairs_get_a_pooled_normalised_iqm_on_task_2() {
     assert!(md.contains("### All pairs together: task 2"), "{md}");
     let _ = fs::remove_dir_all(&root);
 }
+
+#[test]
+fn sa_is_set_against_every_form_of_dac_and_against_ahp() {
+    let root = std::env::temp_dir().join(format!("sa-report-ratios-{}", std::process::id()));
+    let runs_dir = root.join("runs");
+    let labelled = |algo: &str, label: &str| RunSpec {
+        label: label.into(),
+        ..RunSpec::new(algo, "HumanoidStandup-v5", 1)
+    };
+    let specs = vec![
+        labelled("sa", "paper"),
+        labelled("dac", "compat"),
+        labelled("dac", "exact"),
+        labelled("ahp", ""),
+    ];
+    // Positive returns (a ratio of returns means something only then): SA far ahead.
+    for (spec, offset) in specs.iter().zip([3000.0, 1500.0, 1800.0, 1700.0]) {
+        write_run(&runs_dir, spec, offset);
+    }
+    let mut settings = sa_and_ppo("mujoco", vec!["HumanoidStandup-v5".into()], 6000, &runs_dir);
+    settings.algos = vec!["sa".into(), "dac".into(), "ahp".into()];
+    settings.seeds = vec![1];
+    let summary = untimed_report(&settings, &runs_dir, &specs, &root);
+    let env = &summary.envs[0];
+    let of = |name: &str| env.algos.iter().find(|a| a.algo == name).unwrap();
+    let sa = of("sa-paper");
+    let ratio = |name: &str| sa.final_mean / of(name).final_mean;
+    let mut got: Vec<(&str, f64)> = env.sa_over.iter().map(|(a, r)| (a.as_str(), *r)).collect();
+    got.sort_by(|a, b| a.0.cmp(b.0));
+    assert_eq!(
+        got,
+        [
+            ("ahp", ratio("ahp")),
+            ("dac-compat", ratio("dac-compat")),
+            ("dac-exact", ratio("dac-exact"))
+        ]
+    );
+    let ahp = of("ahp");
+    let expected = stats::steps_to_reach(&sa.curve, ahp.final_mean).map(|s| s / ahp.final_step);
+    assert!(expected.is_some());
+    assert_eq!(env.sa_steps_fraction_of_ahp, expected);
+    let md = fs::read_to_string(root.join("report.md")).unwrap();
+    assert!(md.contains("SA reaches AHP+PPO's final return in"), "{md}");
+    assert!(
+        md.contains(&format!("{:.2}x dac-exact's", ratio("dac-exact"))),
+        "{md}"
+    );
+    let _ = fs::remove_dir_all(&root);
+}
