@@ -22,6 +22,7 @@ mod env_speed;
 mod estimate;
 mod fsutil;
 mod grid;
+mod grid_dir;
 mod machine;
 mod mujoco_setup;
 mod mujoco_speed;
@@ -203,7 +204,7 @@ fn reproduce(args: ReproduceArgs) -> Result<()> {
         }
     }
 
-    grid::check_same_grid(&out, &args.scale, &specs, args.add_to_grid)?;
+    grid_dir::check_same_grid(&out, &args.scale, &specs, args.add_to_grid)?;
     if args.executor == Executor::Slurm {
         // Bad Slurm settings are refused before the build and before anything is submitted.
         slurm::check_args(&args.slurm)?;

@@ -1,6 +1,7 @@
 //! The training configuration: defaults, a TOML file, explicit flags, `--set key=value`
 //! overrides (in that order of precedence), validation.
 
+mod bugs;
 mod keys;
 
 use sa_baselines::{FlatPpoConfig, OptionsConfig};
@@ -440,27 +441,7 @@ impl TrainConfig {
         if let Err(e) = self.options.validate("options.") {
             return Err(ConfigError::new("options", "", &e).into());
         }
-        if self.options.dac_pi_hat_row0_bug && self.algo != Algo::Dac {
-            return Err(ConfigError::new(
-                "options.dac_pi_hat_row0_bug",
-                true,
-                &format!("is a bug of DAC+PPO's update, which {} does not have; use --algo dac or leave it out", self.algo),
-            )
-            .into());
-        }
-        for (key, on) in [
-            ("sa.rollout_dropout_bug", self.sa.rollout_dropout_bug),
-            ("sa.action_redraw_bug", self.sa.action_redraw_bug),
-        ] {
-            if on && self.algo != Algo::Sa {
-                return Err(ConfigError::new(
-                    key,
-                    true,
-                    &format!("is a bug of the SA authors' code, which {} does not have; use --algo sa or leave it out", self.algo),
-                )
-                .into());
-            }
-        }
+        self.validate_bug_switches()?;
         if let Err(why) = sa_run::config::check_label(&self.label) {
             return Err(ConfigError::new("label", &self.label, why).into());
         }
